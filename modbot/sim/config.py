@@ -1,0 +1,41 @@
+"""Simulation settings: one typed place for the physics step, perturbations and sensor noise."""
+
+from __future__ import annotations
+
+from pydantic import BaseModel, ConfigDict, Field
+
+
+class SimConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    control_dt: float = Field(1 / 12, gt=0, description="control period, s (the paper's 12 Hz)")
+    # 1/120 s × 10: feet sink ~2.7 mm (p95) against ~6.7 mm at the paper's 1/60 s, which matters on stair
+    # edges, at about half the throughput (~450 control steps/s/core measured); 1/240 s buys little more.
+    substeps: int = Field(10, ge=1, description="physics steps per control step")
+    solver_iterations: int = Field(50, ge=1, description="PyBullet constraint solver iterations")
+    spawn_clearance: float = Field(0.03, ge=0, description="gap between the lowest foot/wheel and the terrain at spawn, m")
+    settle_time: float = Field(0.5, ge=0, description="time the robot stands still after spawn before step 0, s")
+    perturb_xy: float = Field(0.05, ge=0, description="uniform start position noise (±), m")
+    perturb_yaw: float = Field(0.1, ge=0, description="uniform start heading noise (±), rad")
+    perturb_joints: float = Field(0.1, ge=0, description="uniform joint angle noise around nominal (±), rad")
+    flip_up_z: float = Field(0.3, description="flipped when the body's up axis has a world z component below this")
+
+    @property
+    def physics_dt(self) -> float:
+        return self.control_dt / self.substeps
+
+
+class NoiseConfig(BaseModel):
+    """Gaussian sensor noise (standard deviations) of the observation function; zeros turn it off."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    orientation: float = Field(0.01, ge=0, description="roll/pitch noise, rad")
+    angular_velocity: float = Field(0.05, ge=0, description="IMU gyro noise, rad/s")
+    joint_angle: float = Field(0.005, ge=0, description="encoder noise, rad")
+    joint_velocity: float = Field(0.05, ge=0, description="joint velocity noise, rad/s")
+    heightmap: float = Field(0.01, ge=0, description="terrain height noise, m")
+
+    @classmethod
+    def off(cls) -> "NoiseConfig":
+        return cls(orientation=0, angular_velocity=0, joint_angle=0, joint_velocity=0, heightmap=0)
