@@ -1,0 +1,121 @@
+"""``modbot``: the library's command line (designs, URDFs, terrains, evaluation, benchmarks)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from modbot import __version__
+
+
+def _cmd_designs(args: argparse.Namespace) -> int:
+    from modbot.design.library import available, groups, resolve
+
+    for name, path in available().items():
+        design = resolve(name)[0]
+        print(f"{name:<12} {design.to_string()}  {design.description}")
+    for group, names in groups().items():
+        print(f"group {group}: {' '.join(names)}")
+    return 0
+
+
+def _cmd_terrains(args: argparse.Namespace) -> int:
+    from modbot.terrain import available_terrains, load_terrain_spec
+
+    for name in available_terrains():
+        spec = load_terrain_spec(name)
+        print(f"{name:<12} {spec.type:<10} {spec.description}")
+    return 0
+
+
+def _cmd_urdf(args: argparse.Namespace) -> int:
+    from modbot.design.library import resolve
+    from modbot.design.urdf import write_urdf
+
+    designs = resolve(args.design)
+    if len(designs) != 1:
+        raise ValueError(f"design {args.design!r} names {len(designs)} designs; `modbot urdf` writes one")
+    out = Path(args.output or f"{designs[0].to_string()}.urdf")
+    write_urdf(designs[0], out)
+    print(f"wrote {out} ({designs[0].num_joints} actuated joints)")
+    return 0
+
+
+def _cmd_eval(args: argparse.Namespace) -> int:
+    from modbot.design.library import resolve_all
+    from modbot.evaluate import evaluate, format_table, write_rows
+    from modbot.terrain import load_terrain_spec
+
+    designs = resolve_all(args.design)
+    for terrain in args.terrain:
+        load_terrain_spec(terrain)  # fail before any episode runs
+    rows = evaluate(args.controller, designs, args.terrain, args.height_cm, episodes=args.episodes,
+                    steps=args.steps, seed=args.seed, workers=args.workers, progress=not args.quiet)
+    print(format_table(rows))
+    if args.out:
+        write_rows(rows, args.out)
+        print(f"wrote {args.out}")
+    return 0
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from modbot.bench import run_benchmark
+
+    return run_benchmark(args.what, args.out)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="modbot", description=__doc__)
+    parser.add_argument("--version", action="version", version=f"modbot {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("designs", help="list shipped designs and groups")
+    p.set_defaults(func=_cmd_designs)
+    p = sub.add_parser("terrains", help="list terrain specs")
+    p.set_defaults(func=_cmd_terrains)
+
+    p = sub.add_parser("urdf", help="write the URDF of a design")
+    p.add_argument("design", help="design name, JSON path or port string (e.g. lwllwl)")
+    p.add_argument("-o", "--output", help="output file (default: PORTSTRING.urdf)")
+    p.set_defaults(func=_cmd_urdf)
+
+    p = sub.add_parser("eval", help="the paper's protocol: perturbed starts, N steps, distance forward")
+    p.add_argument("--controller", default="tripod", help="tripod, zero, or a policy checkpoint path (.pt)")
+    p.add_argument("--design", action="append", required=True,
+                   help="design name, group (train/test), JSON path or port string; repeatable")
+    p.add_argument("--terrain", action="append", required=True, help="terrain name or spec path; repeatable")
+    p.add_argument("--height-cm", action="append", type=float, default=None,
+                   help="feature height, cm; repeatable (default 10)")
+    p.add_argument("--episodes", type=int, default=10, help="perturbed starts per cell")
+    p.add_argument("--steps", type=int, default=200, help="control steps per episode (12 per second)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the perturbations and terrain jitter")
+    p.add_argument("--workers", type=int, default=None, help="worker processes (default: one per core)")
+    p.add_argument("--out", help="write the rows as JSON here")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_eval)
+
+    p = sub.add_parser("bench", help="benchmarks that print and save JSON figures")
+    p.add_argument("what", choices=["sim"], help="which benchmark")
+    p.add_argument("--out", default=None, help="JSON output (default: bench/results/WHAT.json)")
+    p.set_defaults(func=_cmd_bench)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if getattr(args, "height_cm", "unset") is None:
+        args.height_cm = [10.0]
+    from modbot.design.design import DesignError
+    from modbot.terrain import TerrainError
+
+    try:
+        return args.func(args)
+    except (DesignError, TerrainError, ValueError, FileNotFoundError) as err:
+        print(f"modbot {args.command}: error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,86 @@
+"""Many episodes across worker processes: each worker keeps one simulator per (design, terrain) and reuses it.
+
+PyBullet clients are per process and stepping is CPU-bound, so processes (not threads) give the parallelism;
+workers pin torch to one thread so that learned controllers don't fight each other for the cores.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field
+
+from tqdm import tqdm
+
+from modbot.control.registry import make_controller
+from modbot.design.design import Design
+from modbot.sim.config import SimConfig
+from modbot.sim.rollout import Trajectory, run_episode
+
+
+@dataclass(frozen=True)
+class EpisodeJob:
+    design: str  # port string
+    terrain: str  # terrain name or spec path
+    height_cm: float
+    controller: str  # see modbot.control.registry.make_controller
+    seed: int  # perturbation seed of the start state (and the controller's noise)
+    steps: int = 200
+    terrain_seed: int = 0
+    perturb: bool = True
+    sim: SimConfig = field(default_factory=SimConfig)
+
+
+_SIMULATORS: dict = {}
+_CONTROLLERS: dict = {}
+
+
+def _init_worker() -> None:
+    import torch
+
+    torch.set_num_threads(1)
+
+
+def run_job(job: EpisodeJob) -> Trajectory:
+    """Run one episode in this process, reusing its simulator and controller across jobs."""
+    from modbot.sim.simulator import Simulator
+    from modbot.terrain import make_terrain
+
+    design = Design.from_string(job.design)
+    sim_key = (job.design, job.terrain, job.height_cm, job.terrain_seed, job.sim.model_dump_json())
+    sim = _SIMULATORS.get(sim_key)
+    if sim is None:
+        sim = _SIMULATORS[sim_key] = Simulator(design, make_terrain(job.terrain, job.height_cm, job.terrain_seed),
+                                               job.sim)
+    ctl_key = (job.design, job.controller, job.sim.control_dt)
+    controller = _CONTROLLERS.get(ctl_key)
+    if controller is None:
+        controller = _CONTROLLERS[ctl_key] = make_controller(job.controller, design, job.sim.control_dt)
+    return run_episode(sim, controller, job.steps, job.seed, perturb=job.perturb)
+
+
+def default_workers() -> int:
+    return max(1, len(os.sched_getaffinity(0)))
+
+
+def run_jobs(jobs: list[EpisodeJob], workers: int | None = None, progress: bool = True,
+             desc: str = "episodes") -> list[Trajectory]:
+    """Run every job and return the trajectories in job order. ``workers=1`` runs in this process."""
+    workers = min(workers or default_workers(), len(jobs)) or 1
+    bar = tqdm(total=len(jobs), desc=desc, disable=not progress, unit="ep", dynamic_ncols=True)
+    if workers == 1:
+        out = []
+        for job in jobs:
+            out.append(run_job(job))
+            bar.update()
+        bar.close()
+        return out
+    results: list[Trajectory | None] = [None] * len(jobs)
+    with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=_init_worker) as pool:
+        futures = {pool.submit(run_job, job): i for i, job in enumerate(jobs)}
+        for future in as_completed(futures):
+            results[futures[future]] = future.result()
+            bar.update()
+    bar.close()
+    return results  # type: ignore[return-value]
