@@ -57,23 +57,23 @@ class Simulator:
         self.upper = np.array([j.upper for j in specs])
         self.nominal = np.array([j.nominal for j in specs])
         self._limited = np.isfinite(self.lower)
-        # Wheels have no drive angle in the state; keep the column indices of the state-carrying joint readings.
-        self._angle_cols, self._velocity_cols = self._joint_state_columns()
+        self._module_gather = self._module_state_gather()
+        self._joints_now = None  # joint readings taken at the end of the last step, while still current
         self._set_contact_properties()
         self.torques = np.zeros(len(self.joints))
         self.steps = 0
 
     # --- construction -----------------------------------------------------------------------------------------
-    def _joint_state_columns(self) -> tuple[np.ndarray, np.ndarray]:
-        angles, velocities = [], []
-        k = 0
+    def _module_state_gather(self) -> np.ndarray:
+        """Indices into [angles..., velocities...] that give the module states in layout order."""
+        n = len(self.joints)
+        out, k = [], 0
         for node in self.design.modules:
-            n = len(CATALOG.module(node.type).joints)
-            cols = list(range(k, k + n))
-            angles += cols[:-1] if node.type == "wheel" else cols
-            velocities.append(cols)
-            k += n
-        return np.array(angles), velocities
+            m = len(CATALOG.module(node.type).joints)
+            angles = range(k, k + (m if node.type == "leg" else 1))  # a wheel's drive angle is not kept
+            out += [*angles, *range(n + k, n + k + m)]
+            k += m
+        return np.array(out, dtype=int)
 
     def _set_contact_properties(self) -> None:
         c, r = self.client, self.robot
@@ -111,6 +111,7 @@ class Simulator:
         gx, gy = np.meshgrid(np.linspace(-0.5, 0.5, 11), np.linspace(-0.5, 0.5, 11))
         ground = float(self.terrain.height_at(x + gx, y + gy).max())
         pb.resetBasePositionAndOrientation(r, (x, y, ground + lowest + cfg.spawn_clearance), quat, physicsClientId=c)
+        self._joints_now = None
         self._hold(q0, cfg.settle_time)
         self.steps = 0
         self.torques[:] = 0
@@ -143,7 +144,8 @@ class Simulator:
             raise ValueError(f"action: expected shape ({len(self.joints)},) for design {self.design}, "
                              f"got {action.shape}")
         velocity = action * self.max_speed
-        angles = np.array([s[0] for s in pb.getJointStates(r, self.joints, physicsClientId=c)])
+        readings = self._joints_now or pb.getJointStates(r, self.joints, physicsClientId=c)
+        angles = np.array([s[0] for s in readings])
         # PyBullet does not enforce velocity or position limits for velocity motors: never command past a limit
         # within this control period.
         dt = self.config.control_dt
@@ -154,8 +156,11 @@ class Simulator:
         torque_sum = np.zeros(len(self.joints))
         for _ in range(self.config.substeps):
             pb.stepSimulation(physicsClientId=c)
-            torque_sum += [s[3] for s in pb.getJointStates(r, self.joints, physicsClientId=c)]
+            readings = pb.getJointStates(r, self.joints, physicsClientId=c)
+            torque_sum += [s[3] for s in readings]
         self.torques = torque_sum / self.config.substeps
+        # The last sub-step's readings are the new state's joint readings: keep them for state().
+        self._joints_now = readings
         self.steps += 1
         return self.state()
 
@@ -163,22 +168,14 @@ class Simulator:
     def state(self) -> np.ndarray:
         c, r = self.client, self.robot
         pos, quat = pb.getBasePositionAndOrientation(r, physicsClientId=c)
-        lin, ang = pb.getBaseVelocity(r, physicsClientId=c)
-        rot = np.array(pb.getMatrixFromQuaternion(quat)).reshape(3, 3)
-        rpy = pb.getEulerFromQuaternion(quat)
-        joint_states = pb.getJointStates(r, self.joints, physicsClientId=c)
-        q = np.array([s[0] for s in joint_states])
-        dq = np.array([s[1] for s in joint_states])
-        parts = [np.array([*pos, *rpy, *lin]), rot.T @ np.asarray(ang)]
-        k = 0
-        for node in self.design.modules:
-            n = len(CATALOG.module(node.type).joints)
-            if node.type == "leg":
-                parts += [q[k:k + n], dq[k:k + n]]
-            else:
-                parts += [q[k:k + 1], dq[k:k + n]]
-            k += n
-        return np.concatenate(parts)
+        lin, (wx, wy, wz) = pb.getBaseVelocity(r, physicsClientId=c)
+        m = pb.getMatrixFromQuaternion(quat)  # row-major world-from-body rotation
+        ang_body = (m[0] * wx + m[3] * wy + m[6] * wz, m[1] * wx + m[4] * wy + m[7] * wz,
+                    m[2] * wx + m[5] * wy + m[8] * wz)
+        readings = self._joints_now or pb.getJointStates(r, self.joints, physicsClientId=c)
+        joints = np.array([s[0] for s in readings] + [s[1] for s in readings])
+        body = np.array(pos + pb.getEulerFromQuaternion(quat) + lin + ang_body)
+        return np.concatenate([body, joints[self._module_gather]])
 
     def heightmap(self, state: np.ndarray | None = None) -> np.ndarray:
         """The 21×21 local terrain heights (relative to the body) at the given or current body pose."""

@@ -1,0 +1,116 @@
+"""The PyBullet simulator, observation function, gymnasium API, parallel runner and the tripod baseline."""
+
+import numpy as np
+import pybullet as pb
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+from modbot.control.tripod import TripodController
+from modbot.design.design import Design
+from modbot.design.library import resolve_all
+from modbot.sim.config import NoiseConfig
+from modbot.sim.gym_env import ModbotEnv
+from modbot.sim.layout import DesignLayout
+from modbot.sim.observation import ObservationFunction, observation_size
+from modbot.sim.parallel import EpisodeJob, run_jobs
+from modbot.sim.rollout import run_episode
+from modbot.sim.simulator import Simulator
+from modbot.terrain import make_terrain
+
+
+@pytest.fixture(scope="module")
+def hexapod_sim():
+    with Simulator(Design.from_string("llllll"), make_terrain("flat", 0)) as sim:
+        yield sim
+
+
+def test_state_layout_and_standing_height(hexapod_sim):
+    state = hexapod_sim.reset(seed=0)
+    assert state.shape == (DesignLayout.of(hexapod_sim.design).state_dim,)
+    assert 0.15 < state[2] < 0.25  # resting body height ~0.17-0.20 m
+    assert abs(state[3]) < 0.05 and abs(state[4]) < 0.05
+    assert not hexapod_sim.flipped(state)
+
+
+def test_same_seed_same_rollout_different_seed_differs(hexapod_sim):
+    ctl = TripodController(hexapod_sim.design)
+    a = run_episode(hexapod_sim, ctl, 30, seed=3)
+    b = run_episode(hexapod_sim, ctl, 30, seed=3)
+    c = run_episode(hexapod_sim, ctl, 30, seed=4)
+    np.testing.assert_array_equal(a.states, b.states)
+    assert not np.allclose(a.states[0], c.states[0])
+
+
+def test_velocity_and_position_limits_are_enforced():
+    design = Design.from_string("lnnnnw")
+    with Simulator(design, make_terrain("flat", 0)) as sim:
+        sim.reset(seed=0, perturb=False)
+        max_seen = np.zeros(design.num_joints)
+        for _ in range(40):  # full speed one way: joints must stop at their limits
+            state = sim.step(np.ones(design.num_joints))
+            q = state[12:15]
+            assert np.all(q <= sim.upper[:3] + 0.02)
+            dq = np.concatenate([state[15:18], state[19:21]])
+            max_seen = np.maximum(max_seen, np.abs(dq))
+        assert np.all(max_seen <= sim.max_speed * 1.05)
+        assert np.all(np.abs(sim.torques) <= sim.max_torque + 1e-6)
+        assert state[20] == pytest.approx(sim.max_speed[4], rel=0.05)  # drive spins at its top speed
+
+
+def test_flip_detection():
+    with Simulator(Design.from_string("llllll"), make_terrain("flat", 0)) as sim:
+        sim.reset(seed=0)
+        pb.resetBasePositionAndOrientation(sim.robot, (0, 0, 0.5), pb.getQuaternionFromEuler((3.0, 0, 0)),
+                                           physicsClientId=sim.client)
+        assert sim.flipped()
+
+
+def test_observation_drops_odometry_adds_noise_and_latency():
+    design = Design.from_string("lwllwl")
+    clean = ObservationFunction(design, NoiseConfig.off(), latency_steps=1)
+    s0, s1 = np.arange(42.0), np.arange(42.0) + 100
+    hm = np.zeros((21, 21))
+    first = clean(s0, hm)
+    second = clean(s1, hm)
+    np.testing.assert_array_equal(first.body, s0[[3, 4, 9, 10, 11]])  # roll, pitch, angular velocity
+    np.testing.assert_array_equal(second.body, s0[[3, 4, 9, 10, 11]])  # one step late
+    assert second.flat().shape == (observation_size(design),)
+    noisy = ObservationFunction(design, NoiseConfig(), latency_steps=0, seed=0)(s1, hm)
+    assert not np.allclose(noisy.body, s1[[3, 4, 9, 10, 11]])
+    assert np.abs(noisy.body - s1[[3, 4, 9, 10, 11]]).max() < 0.5
+
+
+def test_gymnasium_api():
+    env = ModbotEnv("lwllwl", "stairs", 4.0, max_steps=20)
+    try:
+        check_env(env, skip_render_check=True)
+        obs, _ = env.reset(seed=1)
+        total, done = 0.0, False
+        while not done:
+            obs, reward, terminated, truncated, _ = env.step(env.action_space.sample())
+            total += reward
+            done = terminated or truncated
+        assert env.observation_space.contains(obs)
+    finally:
+        env.close()
+
+
+def test_parallel_runner_matches_serial():
+    jobs = [EpisodeJob(design="lwllwl", terrain="curbs", height_cm=6, controller="tripod", seed=s, steps=24)
+            for s in range(3)]
+    serial = run_jobs(jobs, workers=1, progress=False)
+    parallel = run_jobs(jobs, workers=2, progress=False)
+    for a, b in zip(serial, parallel):
+        np.testing.assert_allclose(a.states, b.states)
+        assert a.torques.shape == (24, 16) and np.abs(a.torques).sum() > 0
+
+
+@pytest.mark.slow
+def test_tripod_walks_every_shipped_design_on_flat_ground():
+    """The baseline must walk: at least 4 m in 200 steps for every shipped design."""
+    designs = resolve_all(["train", "test", "llllll"])
+    jobs = [EpisodeJob(design=d.to_string(), terrain="flat", height_cm=0, controller="tripod", seed=0)
+            for d in designs]
+    for design, traj in zip(designs, run_jobs(jobs, progress=False)):
+        assert not traj.flipped
+        assert traj.distance >= 4.0, f"{design}: {traj.distance:.2f} m"
