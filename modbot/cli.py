@@ -59,6 +59,12 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_train(args: argparse.Namespace) -> int:
+    from modbot.train.cli import run
+
+    return run(args)
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
     from modbot.bench import run_benchmark
 
@@ -95,6 +101,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_eval)
 
+    p = sub.add_parser("train", help="train or fine-tune a policy (the paper's MBRL loop), headless and resumable")
+    from modbot.train.cli import add_arguments
+
+    add_arguments(p)
+    p.set_defaults(func=_cmd_train)
+
     p = sub.add_parser("bench", help="benchmarks that print and save JSON figures")
     p.add_argument("what", choices=["sim"], help="which benchmark")
     p.add_argument("--out", default=None, help="JSON output (default: bench/results/WHAT.json)")
@@ -112,7 +124,7 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         return args.func(args)
-    except (DesignError, TerrainError, ValueError, FileNotFoundError) as err:
+    except (DesignError, TerrainError, ValueError, FileNotFoundError, FileExistsError) as err:
         print(f"modbot {args.command}: error: {err}", file=sys.stderr)
         return 2
 

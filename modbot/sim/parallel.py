@@ -53,10 +53,15 @@ def run_job(job: EpisodeJob) -> Trajectory:
     if sim is None:
         sim = _SIMULATORS[sim_key] = Simulator(design, make_terrain(job.terrain, job.height_cm, job.terrain_seed),
                                                job.sim)
-    ctl_key = (job.design, job.controller, job.sim.control_dt)
+    # A checkpoint file may be rewritten between batches of jobs (training iterations): key on its mtime too.
+    stamp = os.path.getmtime(job.controller.rsplit(":", 1)[-1]) if job.controller.endswith(".pt") else None
+    ctl_key = (job.design, job.controller, stamp, job.sim.control_dt, sim_key, job.steps)
     controller = _CONTROLLERS.get(ctl_key)
     if controller is None:
-        controller = _CONTROLLERS[ctl_key] = make_controller(job.controller, design, job.sim.control_dt)
+        if len(_CONTROLLERS) > 64:
+            _CONTROLLERS.clear()
+        controller = _CONTROLLERS[ctl_key] = make_controller(job.controller, design, job.sim.control_dt,
+                                                             terrain=sim.terrain, steps=job.steps)
     return run_episode(sim, controller, job.steps, job.seed, perturb=job.perturb)
 
 

@@ -1,0 +1,72 @@
+"""``modbot train`` / ``modbot-serve --train``: run, resume or fine-tune a training run headless."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import yaml
+
+from modbot import paths
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--config", default="smoke",
+                        help="preset (smoke, paper, finetune) or YAML file; fields not given keep their defaults")
+    parser.add_argument("--run-dir", help="where the run writes checkpoints and logs (default: runs/NAME)")
+    parser.add_argument("--resume", metavar="RUN_DIR", help="continue the run in RUN_DIR from its last checkpoint")
+    parser.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                        help="override a config field, e.g. --set iterations=3 --set policy_opt.batch_size=64")
+    parser.add_argument("--export", metavar="FILE.pt", help="copy the final policy here (e.g. checkpoints/NAME.pt)")
+    parser.add_argument("--quiet", action="store_true", help="no progress bars")
+
+
+def parse_overrides(items: list[str]) -> dict:
+    out: dict = {}
+    for item in items:
+        if "=" not in item:
+            raise ValueError(f"--set {item!r}: expected FIELD=VALUE, e.g. iterations=3")
+        key, value = item.split("=", 1)
+        node = out
+        *parents, leaf = key.split(".")
+        for p in parents:
+            node = node.setdefault(p, {})
+        node[leaf] = yaml.safe_load(value)
+    return out
+
+
+def run(args: argparse.Namespace) -> int:
+    from modbot.train.config import TrainConfig, load_config
+    from modbot.train.trainer import Trainer
+
+    if args.resume:
+        run_dir = Path(args.resume)
+        saved = run_dir / "config.yaml"
+        if not saved.exists():
+            raise FileNotFoundError(f"--resume {run_dir}: no config.yaml there (not a run directory)")
+        config = TrainConfig.model_validate(yaml.safe_load(saved.read_text()))
+        trainer = Trainer(config, run_dir, resume=True, progress=not args.quiet)
+    else:
+        config = load_config(args.config, parse_overrides(args.set))
+        run_dir = Path(args.run_dir) if args.run_dir else paths.home() / "runs" / config.name
+        trainer = Trainer(config, run_dir, progress=not args.quiet)
+    final = trainer.run()
+    print(f"final policy: {final}")
+    if args.export:
+        import shutil
+
+        Path(args.export).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(final, args.export)
+        print(f"exported to {args.export}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="modbot train", description=__doc__)
+    add_arguments(parser)
+    return run(parser.parse_args(argv))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,107 @@
+"""The full, typed description of a training run. Every run dumps it (with seed and package version) so that
+it can be reproduced exactly; YAML presets in ``modbot/train/presets/`` are partial overrides of these defaults.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from modbot.learn import DynamicsConfig, ModelTrainConfig, PolicyConfig, PolicyOptConfig, RewardConfig
+from modbot.sim.config import NoiseConfig, SimConfig
+
+PRESETS_DIR = Path(__file__).parent / "presets"
+
+
+class ConfigError(ValueError):
+    """A config file or field that cannot be used; the message names the field and what is allowed."""
+
+
+class DataConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    initial_episodes: int = Field(16, ge=1, description="random spline episodes per design before iteration 1")
+    initial_steps: int = Field(100, ge=2, description="control steps of each random episode (the paper: 100)")
+    spline_knots: int = Field(10, ge=2, description="normally distributed knots per joint per episode")
+    policy_episodes: int = Field(4, ge=0, description="deterministic policy episodes per design × terrain level")
+    noisy_episodes: int = Field(4, ge=0, description="model-planned + correlated-noise episodes per design × level")
+    policy_steps: int = Field(100, ge=2, description="control steps of each on-policy episode")
+    action_noise: float = Field(0.3, ge=0, description="std of the correlated noise on planned actions (fraction of max speed)")
+    start_states_per_design: int = Field(256, ge=1, description="simulated start states kept per design for policy optimisation")
+
+
+class CurriculumConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    step_cm: float = Field(2.0, gt=0, description="feature height added per level, cm (the paper: 2)")
+    max_cm: float = Field(12.0, ge=0, description="highest level, cm")
+    threshold_m: float = Field(2.0, ge=0, description="mean eval distance (top level, all terrains) every design "
+                               "must reach to go up a level, m")
+
+
+class TrainConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    name: str = Field("run", description="run name, used for the run directory and checkpoint names")
+    seed: int = Field(0, description="seed of every random choice in the run")
+    designs: list[str] = Field(default_factory=lambda: ["wllllw", "lwllwl", "llwwll"],
+                               description="training designs: names, groups or port strings")
+    terrains: list[str] = Field(default_factory=lambda: ["stairs", "curbs"], description="training terrain specs")
+    iterations: int = Field(10, ge=1, description="MBRL iterations (model → policy → data)")
+    workers: int | None = Field(None, ge=1, description="simulation worker processes (default: one per core)")
+    torch_threads: int = Field(1, ge=1, description="torch threads in the trainer (1 while simulation runs beside)")
+    init_checkpoint: str | None = Field(None, description="start from this policy/model checkpoint (fine-tuning)")
+    model_steps_first: int = Field(1000, ge=0, description="model gradient steps in iteration 1 (later: model.steps)")
+    policy_steps: int = Field(200, ge=1, description="policy optimisation steps per iteration")
+    sim: SimConfig = Field(default_factory=SimConfig)
+    noise: NoiseConfig = Field(default_factory=NoiseConfig, description="sensor noise in simulated policy runs")
+    data: DataConfig = Field(default_factory=DataConfig)
+    curriculum: CurriculumConfig = Field(default_factory=CurriculumConfig)
+    model: ModelTrainConfig = Field(default_factory=ModelTrainConfig)
+    dynamics: DynamicsConfig = Field(default_factory=DynamicsConfig)
+    policy: PolicyConfig = Field(default_factory=PolicyConfig)
+    policy_opt: PolicyOptConfig = Field(default_factory=PolicyOptConfig)
+    reward: RewardConfig = Field(default_factory=RewardConfig)
+    eval_episodes: int = Field(4, ge=1, description="deterministic episodes per design × terrain at the top level "
+                               "each iteration (curriculum test, logged distance, and on-policy data)")
+    eval_steps: int = Field(200, ge=1, description="control steps of each evaluation episode")
+
+    def dump(self, path: Path) -> None:
+        path.write_text(yaml.safe_dump(self.model_dump(mode="json"), sort_keys=False))
+
+
+def _merge(base: dict, override: dict) -> dict:
+    out = dict(base)
+    for key, value in override.items():
+        out[key] = _merge(out[key], value) if isinstance(value, dict) and isinstance(out.get(key), dict) else value
+    return out
+
+
+def load_config(source: str | Path, overrides: dict | None = None) -> TrainConfig:
+    """A preset name (``smoke``, ``paper``, ``finetune``) or a YAML path, with optional nested overrides."""
+    path = Path(source)
+    if not path.suffix:
+        preset = PRESETS_DIR / f"{source}.yaml"
+        if not preset.exists():
+            names = ", ".join(sorted(p.stem for p in PRESETS_DIR.glob("*.yaml")))
+            raise ConfigError(f"config {source!r}: no such preset ({names}) and not a .yaml path")
+        path = preset
+    try:
+        data = yaml.safe_load(path.read_text()) or {}
+    except OSError as err:
+        raise ConfigError(f"config {path}: cannot read ({err.strerror})") from None
+    except yaml.YAMLError as err:
+        mark = getattr(err, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        raise ConfigError(f"config {path}: malformed YAML{where}") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"config {path}: expected a mapping of fields, got {type(data).__name__}")
+    data = _merge(data, overrides or {})
+    try:
+        return TrainConfig.model_validate(data)
+    except ValidationError as err:
+        first = err.errors()[0]
+        field = ".".join(str(p) for p in first["loc"])
+        raise ConfigError(f"config {path}: field {field}: {first['msg']} (got {first.get('input')!r})") from None

@@ -1,0 +1,308 @@
+"""The MBRL loop of the paper's Algorithm 1, over several designs and terrains at once.
+
+    random spline data on flat ground
+    repeat: fit the modular model on all data → optimise the policy through T-step model rollouts
+            → evaluate in simulation, maybe raise the terrain curriculum → collect on-policy data
+
+Each phase is one small piece (``ModelTrainer``, ``PolicyOptimizer``, ``run_jobs``); this module only wires them,
+keeps the data and start states, logs, and checkpoints after every iteration so ``resume`` loses at most the
+iteration in progress.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from modbot import __version__
+from modbot.design.design import Design
+from modbot.design.library import resolve_all
+from modbot.learn import (
+    ModelTrainer,
+    ModularDynamics,
+    ModularPolicy,
+    NonFiniteLossError,
+    PolicyOptimizer,
+    StartStates,
+    TrajectoryData,
+)
+from modbot.sim.parallel import EpisodeJob, run_jobs
+from modbot.sim.rollout import Trajectory
+from modbot.terrain import TorchHeightGrid, make_terrain
+from modbot.train.checkpoint import atomic_save, load_policy_file, policy_file, safe_load
+from modbot.train.config import TrainConfig
+from modbot.train.curriculum import Curriculum
+from modbot.train.run_log import RunLog
+
+RUN_STATE = "run-state.pt"
+LATEST_POLICY = "policy-latest.pt"
+FINAL_POLICY = "policy.pt"
+
+
+@dataclass(frozen=True)
+class Env:
+    """One terrain at one curriculum level; ``index`` is its place in the heightmap function list."""
+
+    terrain: str
+    height_cm: float
+    index: int
+
+
+class Trainer:
+    def __init__(self, config: TrainConfig, run_dir: str | Path, resume: bool = False, progress: bool = True):
+        self.config = config
+        self.run_dir = Path(run_dir)
+        self.progress = progress
+        torch.set_num_threads(config.torch_threads)
+        self.designs: list[Design] = resolve_all(config.designs)
+        self.curriculum = Curriculum(config.curriculum)
+        self.model = ModularDynamics(config.dynamics)
+        self.policy = ModularPolicy(config.policy)
+        self.model_trainer = ModelTrainer(self.model, config.model)
+        self.data: dict[str, list[TrajectoryData]] = {d.to_string(): [] for d in self.designs}
+        self.chunks: list[str] = []
+        self.starts: dict[str, list[tuple[np.ndarray, int]]] = {d.to_string(): [] for d in self.designs}
+        self.policy_opt_state: dict | None = None
+        self.iteration = 0
+        self.rng = np.random.default_rng(config.seed)
+        torch.manual_seed(config.seed)
+        self._envs: dict[tuple[str, float], Env] = {}
+        self._grids: list[TorchHeightGrid] = []
+        self.log = RunLog(self.run_dir, config.iterations, progress)
+        if resume:
+            self._resume()
+        else:
+            self._start_fresh()
+
+    # --- set-up -------------------------------------------------------------------------------------------------
+    def _start_fresh(self) -> None:
+        if (self.run_dir / RUN_STATE).exists():
+            raise FileExistsError(f"{self.run_dir} already holds a run; use --resume {self.run_dir} to continue it")
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        self.config.dump(self.run_dir / "config.yaml")
+        (self.run_dir / "version.txt").write_text(f"modbot {__version__}\nseed {self.config.seed}\n")
+        if self.config.init_checkpoint:
+            data = load_policy_file(Path(self.config.init_checkpoint))
+            self.policy = ModularPolicy.from_checkpoint(data["policy"])
+            if data.get("model") is not None:
+                self.model = ModularDynamics.from_checkpoint(data["model"])
+                self.model_trainer = ModelTrainer(self.model, self.config.model)
+
+    def env(self, terrain: str, height_cm: float) -> Env:
+        """Height 0 of every terrain is the same flat ground: one shared environment."""
+        key = ("flat", 0.0) if height_cm == 0 else (terrain, float(height_cm))
+        if key not in self._envs:
+            t = make_terrain(key[0], key[1], self.config.seed)
+            self._envs[key] = Env(key[0], key[1], len(self._grids))
+            self._grids.append(TorchHeightGrid(t.grid))
+        return self._envs[key]
+
+    def current_envs(self) -> list[Env]:
+        envs = {self.env(t, h) for t in self.config.terrains for h in self.curriculum.heights()}
+        return sorted(envs, key=lambda e: e.index)
+
+    # --- data -----------------------------------------------------------------------------------------------------
+    def _jobs(self, controller: str, envs: list[Env], episodes: int, steps: int, perturb: bool = True
+              ) -> list[EpisodeJob]:
+        jobs = []
+        for design in self.designs:
+            for env in envs:
+                for _ in range(episodes):
+                    jobs.append(EpisodeJob(design=design.to_string(), terrain=env.terrain, height_cm=env.height_cm,
+                                           controller=controller, seed=int(self.rng.integers(2**31)), steps=steps,
+                                           terrain_seed=self.config.seed, perturb=perturb, sim=self.config.sim))
+        return jobs
+
+    def _simulate(self, jobs: list[EpisodeJob], desc: str) -> list[tuple[EpisodeJob, Trajectory]]:
+        return list(zip(jobs, run_jobs(jobs, workers=self.config.workers, progress=self.progress, desc=desc)))
+
+    def add_data(self, runs: list[tuple[EpisodeJob, Trajectory]], tag: str) -> None:
+        """Group equal-length trajectories per design into chunks; store each chunk once, atomically."""
+        groups: dict[tuple[str, int], list[Trajectory]] = {}
+        for _, traj in runs:
+            if traj.steps >= 2:
+                groups.setdefault((traj.design, traj.steps), []).append(traj)
+        for (design, steps), trajs in groups.items():
+            chunk = TrajectoryData(design, np.stack([t.states for t in trajs]), np.stack([t.actions for t in trajs]),
+                                   np.stack([t.heightmaps for t in trajs]))
+            name = f"data/{tag}-{design}-{steps}.pt"
+            atomic_save({"design": design, "states": chunk.states, "actions": chunk.actions,
+                         "heightmaps": chunk.heightmaps}, self.run_dir / name)
+            self.chunks.append(name)
+            self.data[design].append(chunk)
+        self._add_starts(runs)
+
+    def _add_starts(self, runs: list[tuple[EpisodeJob, Trajectory]]) -> None:
+        """Keep simulated states (with their terrain) as policy-optimisation start states, newest first."""
+        per_design = self.config.data.start_states_per_design
+        for job, traj in runs:
+            env = self.env(job.terrain, job.height_cm)
+            picks = self.rng.integers(0, len(traj.states), size=min(8, len(traj.states)))
+            self.starts[traj.design] = [(traj.states[i], env.index) for i in picks] + self.starts[traj.design]
+            del self.starts[traj.design][per_design:]
+
+    def collect_initial(self) -> None:
+        cfg = self.config.data
+        jobs = self._jobs("spline", [self.env("flat", 0.0)], cfg.initial_episodes, cfg.initial_steps)
+        self.add_data(self._simulate(jobs, "random data"), "initial")
+
+    # --- phases ---------------------------------------------------------------------------------------------------
+    def fit_model(self) -> dict:
+        steps = self.config.model_steps_first if self.iteration == 1 else self.config.model.steps
+        datasets = [chunk for chunks in self.data.values() for chunk in chunks]
+        bar = self.log.bar(steps, f"it {self.iteration} model")
+        result = self.model_trainer.fit(datasets, steps=steps, callback=lambda s: bar.update())
+        bar.close()
+        return result
+
+    def optimise_policy(self) -> PolicyOptimizer:
+        starts = []
+        for design in self.designs:
+            pool = self.starts[design.to_string()]
+            states = torch.as_tensor(np.stack([s for s, _ in pool]), dtype=torch.float32)
+            env = torch.as_tensor([e for _, e in pool], dtype=torch.long)
+            starts.append(StartStates(design, states, env))
+        fns = [g.sample for g in self._grids]
+        opt = PolicyOptimizer(self.policy, self.model, starts, fns, self.config.policy_opt, self.config.reward,
+                              noise=self.config.policy_opt.obs_noise)
+        if self.policy_opt_state is not None:
+            opt.optimizer.load_state_dict(self.policy_opt_state)
+            for group in opt.optimizer.param_groups:
+                group["lr"] = opt.lr
+        bar = self.log.bar(self.config.policy_steps, f"it {self.iteration} policy")
+
+        def on_step(stats: dict) -> None:
+            bar.update()
+            bar.set_postfix(reward=f"{stats['reward']:.3f}", lr=f"{stats['lr']:.1e}")
+            self.log.policy_step(self.iteration, stats)
+
+        opt.run(self.config.policy_steps, callback=on_step)
+        bar.close()
+        self.policy_opt_state = opt.optimizer.state_dict()
+        return opt
+
+    def evaluate(self, policy_path: Path) -> tuple[dict[str, float], list[tuple[EpisodeJob, Trajectory]]]:
+        """Deterministic policy runs on the top curriculum level of every terrain: mean distance per design."""
+        top = [self.env(t, self.curriculum.top_height) for t in self.config.terrains]
+        top = sorted(set(top), key=lambda e: e.index)
+        jobs = self._jobs(str(policy_path), top, self.config.eval_episodes, self.config.eval_steps)
+        runs = self._simulate(jobs, f"it {self.iteration} eval")
+        distances = {d.to_string(): float(np.mean([t.distance for _, t in runs if t.design == d.to_string()]))
+                     for d in self.designs}
+        return distances, runs
+
+    def collect_on_policy(self, policy_path: Path) -> list[tuple[EpisodeJob, Trajectory]]:
+        cfg = self.config.data
+        envs = self.current_envs()
+        jobs = self._jobs(str(policy_path), envs, cfg.policy_episodes, cfg.policy_steps)
+        jobs += self._jobs(f"planned:{cfg.action_noise}:{policy_path}", envs, cfg.noisy_episodes, cfg.policy_steps)
+        return self._simulate(jobs, f"it {self.iteration} data") if jobs else []
+
+    # --- the loop -------------------------------------------------------------------------------------------------
+    def export_policy(self, path: Path, extra: dict | None = None) -> None:
+        atomic_save(policy_file(self.policy, self.model, self.config.model_dump(mode="json"),
+                                [d.to_string() for d in self.designs], list(self.config.terrains),
+                                {"iteration": self.iteration, "curriculum": self.curriculum.state_dict(),
+                                 **(extra or {})}), path)
+
+    def run_iteration(self) -> dict:
+        self.iteration += 1
+        t0 = time.perf_counter()
+        self.log.phase(self.iteration, "model")
+        try:
+            model_result = self.fit_model()
+        except NonFiniteLossError as err:
+            self.log.event(self.iteration, "model_nonfinite", str(err))
+            model_result = {"best_val": float("nan")}
+        t_model = time.perf_counter()
+        self.log.phase(self.iteration, "policy")
+        opt = self.optimise_policy()
+        t_policy = time.perf_counter()
+        latest = self.run_dir / LATEST_POLICY
+        self.export_policy(latest)
+        self.log.phase(self.iteration, "eval")
+        distances, eval_runs = self.evaluate(latest)
+        level_before = self.curriculum.level
+        rose = self.curriculum.update(distances)
+        t_eval = time.perf_counter()
+        self.log.phase(self.iteration, "data")
+        new = self.collect_on_policy(latest)
+        self.add_data(eval_runs + new, f"iter{self.iteration:03d}")
+        t_data = time.perf_counter()
+        summary = opt.summary()
+        history = opt.history
+        row = {
+            "iteration": self.iteration,
+            "model_val_loss": float(model_result.get("best_val") or float("nan")),
+            "imagined_reward": float(np.mean([h["reward"] for h in history[-20:]])) if history else float("nan"),
+            "validation_reward": float(summary["validation"]) if summary["validation"] is not None else float("nan"),
+            "lr": summary["lr"], "lr_reverts": summary["reverts"], "nonfinite_steps": summary["nonfinite"],
+            "eval_distance": float(np.mean(list(distances.values()))),
+            "curriculum_level": level_before, "curriculum_height_cm": level_before * self.config.curriculum.step_cm,
+            "curriculum_rose": rose, "data_transitions": sum(c.num_trajectories * c.horizon
+                                                             for chunks in self.data.values() for c in chunks),
+            "seconds_model": t_model - t0, "seconds_policy": t_policy - t_model, "seconds_eval": t_eval - t_policy,
+            "seconds_data": t_data - t_eval, "seconds_total": t_data - t0,
+            **{f"eval_distance_{d}": v for d, v in distances.items()},
+        }
+        self.log.iteration(row)
+        self.save_state()
+        return row
+
+    def run(self) -> Path:
+        if self.iteration == 0 and not self.chunks:
+            self.log.phase(0, "random data")
+            self.collect_initial()
+            self.save_state()
+        while self.iteration < self.config.iterations:
+            self.run_iteration()
+        final = self.run_dir / FINAL_POLICY
+        self.export_policy(final)
+        self.log.finish(final)
+        return final
+
+    # --- checkpointing --------------------------------------------------------------------------------------------
+    def save_state(self) -> None:
+        atomic_save({
+            "iteration": self.iteration,
+            "policy": self.policy.to_checkpoint(),
+            "model": self.model.to_checkpoint(),
+            "policy_opt": self.policy_opt_state,
+            "curriculum": self.curriculum.state_dict(),
+            "chunks": list(self.chunks),
+            "starts": {d: {"states": torch.as_tensor(np.stack([s for s, _ in v])) if v else torch.zeros(0),
+                           "env": [e for _, e in v]} for d, v in self.starts.items()},
+            "envs": [[e.terrain, e.height_cm] for e in sorted(self._envs.values(), key=lambda e: e.index)],
+            "rng": {"numpy": self.rng.bit_generator.state, "torch": torch.get_rng_state()},
+            "log": self.log.state_dict(),
+        }, self.run_dir / RUN_STATE)
+
+    def _resume(self) -> None:
+        path = self.run_dir / RUN_STATE
+        if not path.exists():
+            raise FileNotFoundError(f"--resume {self.run_dir}: no {RUN_STATE} there (nothing to resume)")
+        state = safe_load(path)
+        self.iteration = int(state["iteration"])
+        self.policy = ModularPolicy.from_checkpoint(state["policy"])
+        self.model = ModularDynamics.from_checkpoint(state["model"])
+        self.model_trainer = ModelTrainer(self.model, self.config.model)
+        self.policy_opt_state = state["policy_opt"]
+        self.curriculum.load_state_dict(state["curriculum"])
+        for terrain, height in state["envs"]:
+            self.env(terrain, height)
+        self.chunks = []
+        for name in state["chunks"]:
+            chunk = safe_load(self.run_dir / name)
+            self.data[chunk["design"]].append(TrajectoryData(chunk["design"], chunk["states"], chunk["actions"],
+                                                             chunk["heightmaps"]))
+            self.chunks.append(name)
+        for design, saved in state["starts"].items():
+            self.starts[design] = [(s.numpy(), int(e)) for s, e in zip(saved["states"], saved["env"])]
+        self.rng.bit_generator.state = state["rng"]["numpy"]
+        torch.set_rng_state(state["rng"]["torch"])
+        self.log.load_state_dict(state["log"])
+        self.log.event(self.iteration, "resumed", f"from iteration {self.iteration}")
