@@ -69,23 +69,47 @@ def default_workers() -> int:
     return max(1, len(os.sched_getaffinity(0)))
 
 
+class WorkerPool:
+    """Worker processes kept alive across many ``run_jobs`` calls (a training run), so each call skips the
+    seconds that spawning workers and importing torch cost."""
+
+    def __init__(self, workers: int | None = None):
+        self.workers = workers or default_workers()
+        self._executor = ProcessPoolExecutor(self.workers, mp_context=mp.get_context("spawn"),
+                                             initializer=_init_worker) if self.workers > 1 else None
+
+    def run(self, jobs: list[EpisodeJob], progress: bool = True, desc: str = "episodes") -> list[Trajectory]:
+        bar = tqdm(total=len(jobs), desc=desc, disable=not progress, unit="ep", dynamic_ncols=True, leave=False)
+        try:
+            if self._executor is None:
+                out = []
+                for job in jobs:
+                    out.append(run_job(job))
+                    bar.update()
+                return out
+            results: list[Trajectory | None] = [None] * len(jobs)
+            futures = {self._executor.submit(run_job, job): i for i, job in enumerate(jobs)}
+            for future in as_completed(futures):
+                results[futures[future]] = future.result()
+                bar.update()
+            return results  # type: ignore[return-value]
+        finally:
+            bar.close()
+
+    def close(self) -> None:
+        if self._executor is not None:
+            self._executor.shutdown(cancel_futures=True)
+            self._executor = None
+
+    def __enter__(self) -> "WorkerPool":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
 def run_jobs(jobs: list[EpisodeJob], workers: int | None = None, progress: bool = True,
              desc: str = "episodes") -> list[Trajectory]:
     """Run every job and return the trajectories in job order. ``workers=1`` runs in this process."""
-    workers = min(workers or default_workers(), len(jobs)) or 1
-    bar = tqdm(total=len(jobs), desc=desc, disable=not progress, unit="ep", dynamic_ncols=True)
-    if workers == 1:
-        out = []
-        for job in jobs:
-            out.append(run_job(job))
-            bar.update()
-        bar.close()
-        return out
-    results: list[Trajectory | None] = [None] * len(jobs)
-    with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=_init_worker) as pool:
-        futures = {pool.submit(run_job, job): i for i, job in enumerate(jobs)}
-        for future in as_completed(futures):
-            results[futures[future]] = future.result()
-            bar.update()
-    bar.close()
-    return results  # type: ignore[return-value]
+    with WorkerPool(min(workers or default_workers(), len(jobs)) or 1) as pool:
+        return pool.run(jobs, progress, desc)

@@ -30,7 +30,7 @@ from modbot.learn import (
     StartStates,
     TrajectoryData,
 )
-from modbot.sim.parallel import EpisodeJob, run_jobs
+from modbot.sim.parallel import EpisodeJob, WorkerPool
 from modbot.sim.rollout import Trajectory
 from modbot.terrain import TorchHeightGrid, make_terrain
 from modbot.train.checkpoint import atomic_save, load_policy_file, policy_file, safe_load
@@ -72,6 +72,7 @@ class Trainer:
         torch.manual_seed(config.seed)
         self._envs: dict[tuple[str, float], Env] = {}
         self._grids: list[TorchHeightGrid] = []
+        self._pool: WorkerPool | None = None
         self.log = RunLog(self.run_dir, config.iterations, progress)
         if resume:
             self._resume()
@@ -118,7 +119,9 @@ class Trainer:
         return jobs
 
     def _simulate(self, jobs: list[EpisodeJob], desc: str) -> list[tuple[EpisodeJob, Trajectory]]:
-        return list(zip(jobs, run_jobs(jobs, workers=self.config.workers, progress=self.progress, desc=desc)))
+        if self._pool is None:
+            self._pool = WorkerPool(self.config.workers)
+        return list(zip(jobs, self._pool.run(jobs, progress=self.progress, desc=desc)))
 
     def add_data(self, runs: list[tuple[EpisodeJob, Trajectory]], tag: str) -> None:
         """Group equal-length trajectories per design into chunks; store each chunk once, atomically."""
@@ -254,12 +257,17 @@ class Trainer:
         return row
 
     def run(self) -> Path:
-        if self.iteration == 0 and not self.chunks:
-            self.log.phase(0, "random data")
-            self.collect_initial()
-            self.save_state()
-        while self.iteration < self.config.iterations:
-            self.run_iteration()
+        try:
+            if self.iteration == 0 and not self.chunks:
+                self.log.phase(0, "random data")
+                self.collect_initial()
+                self.save_state()
+            while self.iteration < self.config.iterations:
+                self.run_iteration()
+        finally:
+            if self._pool is not None:
+                self._pool.close()
+                self._pool = None
         final = self.run_dir / FINAL_POLICY
         self.export_policy(final)
         self.log.finish(final)

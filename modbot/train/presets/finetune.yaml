@@ -1,0 +1,12 @@
+# Fine-tune the shipped policy on one design (override `designs` and `terrains` for yours), keeping its curriculum
+# short: start from the checkpoint's policy and model, collect fresh data for the new design, a few iterations.
+name: finetune
+designs: [wlllwl]
+terrains: [stairs, curbs]
+init_checkpoint: checkpoints/modbot-paper.pt
+iterations: 3
+model_steps_first: 300
+policy_steps: 150
+data: {initial_episodes: 8, policy_episodes: 2, noisy_episodes: 2}
+curriculum: {threshold_m: 2.0}
+policy_opt: {lr: 3.0e-4}

@@ -1,0 +1,108 @@
+"""Training pieces without a full run: configs, the curriculum, checkpoint safety and self-description."""
+
+import pickle
+
+import pytest
+import torch
+
+from modbot.design.design import Design
+from modbot.learn import ModularDynamics, ModularPolicy
+from modbot.train.checkpoint import (
+    CheckpointError,
+    atomic_save,
+    load_policy_controller,
+    load_policy_file,
+    policy_file,
+)
+from modbot.train.config import ConfigError, CurriculumConfig, TrainConfig, load_config
+from modbot.train.curriculum import Curriculum
+
+
+@pytest.mark.parametrize("preset", ["smoke", "paper", "finetune"])
+def test_presets_load(preset):
+    config = load_config(preset)
+    assert isinstance(config, TrainConfig) and config.iterations >= 1
+
+
+def test_config_errors_name_the_field(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("policy_opt:\n  batch_size: -3\n")
+    with pytest.raises(ConfigError, match=r"field policy_opt.batch_size: .*greater than or equal to 1"):
+        load_config(bad)
+    bad.write_text("iterations: [1\n")
+    with pytest.raises(ConfigError, match=r"malformed YAML at line"):
+        load_config(bad)
+    bad.write_text("colour: red\n")
+    with pytest.raises(ConfigError, match=r"field colour: Extra inputs are not permitted"):
+        load_config(bad)
+    with pytest.raises(ConfigError, match=r"no such preset .*smoke"):
+        load_config("nonexistent")
+
+
+def test_config_round_trips_through_its_dump(tmp_path):
+    config = load_config("smoke", {"seed": 7, "policy_opt": {"horizon": 5}})
+    config.dump(tmp_path / "config.yaml")
+    again = load_config(tmp_path / "config.yaml")
+    assert again == config and again.seed == 7 and again.policy_opt.horizon == 5
+
+
+def test_curriculum_rises_only_when_all_designs_pass_and_stays_bounded():
+    c = Curriculum(CurriculumConfig(step_cm=2, max_cm=6, threshold_m=1.0))
+    assert c.heights() == [0.0]
+    assert not c.update({"a": 2.0, "b": 0.5})
+    assert c.level == 0
+    assert c.update({"a": 2.0, "b": 1.5})
+    assert c.heights() == [0.0, 2.0]  # every level reached stays in the mix
+    for _ in range(10):
+        c.update({"a": 5.0, "b": 5.0})
+    assert c.level == 3 and c.top_height == 6.0  # bounded by max_cm
+    assert c.heights() == [0.0, 2.0, 4.0, 6.0]
+    restored = Curriculum(c.config)
+    restored.load_state_dict(c.state_dict())
+    assert restored.level == 3 and restored.history == c.history
+
+
+def _tiny_policy_file(tmp_path, designs):
+    from modbot.learn import DynamicsConfig, GNNConfig, PolicyConfig
+
+    policy = ModularPolicy(PolicyConfig(gnn=GNNConfig(hidden=16, update="gru")))
+    model = ModularDynamics(DynamicsConfig(gnn=GNNConfig(hidden=16, update="mlp")))
+    path = tmp_path / "tiny.pt"
+    atomic_save(policy_file(policy, model, TrainConfig().model_dump(mode="json"), designs, ["flat"]), path)
+    return path
+
+
+def test_policy_file_is_self_describing_and_loads_safely(tmp_path):
+    path = _tiny_policy_file(tmp_path, ["llllll"])
+    data = torch.load(path, weights_only=True)
+    assert data["format"] == "modbot-policy/1"
+    assert data["module_types"]["leg"]["action"] == ["hip", "shoulder", "knee"]
+    assert data["module_types"]["body"]["heightmap"]["points"] == 21
+    assert data["trained_module_types"] == ["leg"]
+    assert data["designs"] == ["llllll"] and data["terrains"] == ["flat"]
+    controller = load_policy_controller(path, Design.from_string("lnllnl"))
+    action = controller.act(torch.zeros(12 + 4 * 6).numpy(), torch.zeros(21, 21).numpy())
+    assert action.shape == (12,) and abs(action).max() <= 1
+
+
+def test_policy_for_unknown_module_type_is_refused(tmp_path):
+    path = _tiny_policy_file(tmp_path, ["llllll"])
+    with pytest.raises(CheckpointError, match=r"trained on leg modules only .* never seen wheel"):
+        load_policy_controller(path, Design.from_string("lwllwl"))
+
+
+class _Evil:
+    def __reduce__(self):
+        return (print, ("this must never run",))
+
+
+def test_pickles_with_code_are_refused(tmp_path):
+    path = tmp_path / "evil.pt"
+    with open(path, "wb") as f:
+        pickle.dump({"format": "modbot-policy/1", "payload": _Evil()}, f)
+    with pytest.raises(CheckpointError, match="cannot be read safely"):
+        load_policy_file(path)
+    other = tmp_path / "other.pt"
+    atomic_save({"format": "something-else"}, other)
+    with pytest.raises(CheckpointError, match="not a modbot policy file"):
+        load_policy_file(other)
