@@ -1,0 +1,27 @@
+"""Small differentiable geometry helpers on body states (``modbot.sim.layout`` body order)."""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor
+
+X, Y, Z, ROLL, PITCH, YAW, VX, VY, VZ, WX, WY, WZ = range(12)
+
+
+def wrap_angle(a: Tensor) -> Tensor:
+    """Angle(s) to (-pi, pi], differentiable everywhere (gradient 1)."""
+    return torch.atan2(torch.sin(a), torch.cos(a))
+
+
+def world_to_yaw(vec: Tensor, yaw: Tensor) -> Tensor:
+    """Rotate ``(..., 3)`` world vectors into the yaw-only (heading) frame: ``R_z(-yaw) v``."""
+    c, s = torch.cos(yaw), torch.sin(yaw)
+    x, y, z = vec.unbind(-1)
+    return torch.stack([c * x + s * y, -s * x + c * y, z], -1)
+
+
+def yaw_to_world(vec: Tensor, yaw: Tensor) -> Tensor:
+    """Inverse of :func:`world_to_yaw`: ``R_z(yaw) v``."""
+    c, s = torch.cos(yaw), torch.sin(yaw)
+    x, y, z = vec.unbind(-1)
+    return torch.stack([c * x - s * y, s * x + c * y, z], -1)

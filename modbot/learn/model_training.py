@@ -1,0 +1,226 @@
+"""Supervised training of the dynamics model on trajectory datasets (the model-learning phase of Algorithm 1).
+
+Each step draws, for every design, ``batch_size / num_designs`` windows of ``multistep_horizon`` transitions from
+the training trajectories and minimises
+    one-step loss (every transition of the windows, true states in)
+    + multistep_weight × multi-step loss (the model fed its own predictions for H steps; at step k the error is
+      that of the predicted change from the predicted state to the true s_{k+1}, normalised like the one-step
+      targets; heightmaps are the recorded ones, i.e. those at the true poses).
+With ``multistep_horizon = 1`` only the one-step loss is used. Losses are the model's weighted mean squared error
+of normalised state changes (``ModularDynamics.loss``). A held-out share of whole trajectories per design gives
+the validation loss; the best-validation parameters are kept (``keep_best``). A NaN/inf loss raises
+:class:`~modbot.learn.errors.NonFiniteLossError`.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import time
+from collections import defaultdict
+from typing import Callable, Sequence
+
+import torch
+from pydantic import BaseModel, ConfigDict, Field
+from torch import Tensor
+
+from modbot.learn.data import TrajectoryData
+from modbot.learn.dynamics import ModularDynamics, apply_delta, state_delta
+from modbot.learn.errors import NonFiniteLossError
+from modbot.learn.graph import compile_batch
+
+
+class ModelTrainConfig(BaseModel):
+    """Settings of supervised model learning."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    steps: int = Field(1000, ge=0, description="gradient steps per fit() call")
+    batch_size: int = Field(512, ge=1, description="windows per step, all designs together (split evenly)")
+    lr: float = Field(1e-3, gt=0, description="Adam learning rate")
+    weight_decay: float = Field(0.0, ge=0, description="Adam (L2) weight decay")
+    grad_clip: float = Field(10.0, ge=0, description="max global gradient norm (0 = no clipping)")
+    multistep_horizon: int = Field(1, ge=1, description="H, transitions per window; 1 = one-step loss only")
+    multistep_weight: float = Field(1.0, ge=0, description="weight of the multi-step loss")
+    val_fraction: float = Field(0.1, ge=0, lt=1, description="share of each design's trajectories held out")
+    eval_every: int = Field(100, ge=1, description="steps between validation losses")
+    max_val_windows: int = Field(2048, ge=1, description="validation windows per design (a fixed random set)")
+    keep_best: bool = Field(True, description="end with the parameters of the best validation loss")
+    refit_normalizers: bool = Field(True, description="fit the model's normalisers on the training data first")
+    seed: int = Field(0, description="seed of the split and the minibatch sampling")
+
+
+class _Windows:
+    """All length-H windows of one design's chunks: a table of (chunk, trajectory, start)."""
+
+    def __init__(self, chunks: list[TrajectoryData], horizon: int):
+        self.chunks = [c for c in chunks if c.horizon >= horizon]
+        self.horizon = horizon
+        rows = []
+        for ci, c in enumerate(self.chunks):
+            n, starts = c.num_trajectories, c.horizon - horizon + 1
+            traj = torch.arange(n).repeat_interleave(starts)
+            start = torch.arange(starts).repeat(n)
+            rows.append(torch.stack([torch.full_like(traj, ci), traj, start], 1))
+        self.table = torch.cat(rows) if rows else torch.zeros((0, 3), dtype=torch.long)
+
+    def __len__(self) -> int:
+        return self.table.shape[0]
+
+    def gather(self, rows: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """-> states (b, H+1, S), actions (b, H, A), heightmaps (b, H+1, 21, 21)."""
+        sel = self.table[rows]
+        offs = torch.arange(self.horizon + 1)
+        s_parts, a_parts, h_parts, order = [], [], [], []
+        for ci in sel[:, 0].unique().tolist():
+            m = torch.nonzero(sel[:, 0] == ci).squeeze(1)
+            c = self.chunks[ci]
+            traj = sel[m, 1].unsqueeze(1)
+            t = sel[m, 2].unsqueeze(1) + offs
+            s_parts.append(c.states[traj, t])
+            a_parts.append(c.actions[traj, t[:, :-1]])
+            h_parts.append(c.heightmaps[traj, t])
+            order.append(m)
+        inv = torch.argsort(torch.cat(order))
+        return torch.cat(s_parts)[inv], torch.cat(a_parts)[inv], torch.cat(h_parts)[inv]
+
+
+def _group(datasets: Sequence[TrajectoryData]) -> dict[str, list[TrajectoryData]]:
+    out: dict[str, list[TrajectoryData]] = defaultdict(list)
+    for d in datasets:
+        out[d.design.to_string()].append(d)
+    return dict(out)
+
+
+class ModelTrainer:
+    """Fits a :class:`ModularDynamics` to trajectories; see the module docstring."""
+
+    def __init__(self, model: ModularDynamics, config: ModelTrainConfig | None = None):
+        self.model = model
+        self.config = config or ModelTrainConfig()
+        self.optimizer = torch.optim.Adam(model.parameters(), lr=self.config.lr,
+                                          weight_decay=self.config.weight_decay)
+        self.generator = torch.Generator().manual_seed(self.config.seed)
+        self.total_steps = 0
+
+    # --- losses -------------------------------------------------------------------------------------------
+    def window_loss(self, designs: Sequence[str], batches: Sequence[tuple[Tensor, Tensor, Tensor]]) -> Tensor:
+        """Composite loss of per-design windows ``[(states (b,H+1,S), actions (b,H,A), heightmaps)]``."""
+        model, cfg = self.model, self.config
+        H = batches[0][1].shape[1]
+        sizes = [s.shape[0] for s, _, _ in batches]
+        # one-step: every transition of every window, true states in
+        g1 = compile_batch(designs, [b * H for b in sizes])
+        s = g1.pack_state([x[:, :-1].reshape(-1, x.shape[-1]) for x, _, _ in batches])
+        s_next = g1.pack_state([x[:, 1:].reshape(-1, x.shape[-1]) for x, _, _ in batches])
+        a = g1.pack_action([u.reshape(-1, u.shape[-1]) for _, u, _ in batches])
+        hm = torch.cat([h[:, :-1].reshape(-1, *h.shape[-2:]) for _, _, h in batches])
+        loss = model.loss(g1, s, a, hm, s_next)
+        if H > 1 and cfg.multistep_weight > 0:
+            g = compile_batch(designs, sizes)
+            state = g.pack_state([x[:, 0] for x, _, _ in batches])
+            multi = loss.new_zeros(())
+            for k in range(H):
+                act = g.pack_action([u[:, k] for _, u, _ in batches])
+                true_next = g.pack_state([x[:, k + 1] for x, _, _ in batches])
+                hm_k = torch.cat([h[:, k] for _, _, h in batches])
+                pred = model(g, state, act, hm_k)
+                target = model.output_norm.normalize(state_delta(state, true_next))
+                multi = multi + model.weighted_error(g, pred, target)
+                state = apply_delta(state, model.output_norm.denormalize(pred))
+            loss = loss + cfg.multistep_weight * multi / H
+        return loss
+
+    # --- fitting ------------------------------------------------------------------------------------------
+    def _fit_normalizers(self, train: dict[str, list[TrajectoryData]]) -> None:
+        designs = list(train)
+        states, nexts, actions = [], [], []
+        for d in designs:
+            chunks = train[d]
+            states.append(torch.cat([c.states[:, :-1].reshape(-1, c.states.shape[-1]) for c in chunks]))
+            nexts.append(torch.cat([c.states[:, 1:].reshape(-1, c.states.shape[-1]) for c in chunks]))
+            actions.append(torch.cat([c.actions.reshape(-1, c.actions.shape[-1]) for c in chunks]))
+        g = compile_batch(designs, [s.shape[0] for s in states])
+        self.model.fit_normalizers(g.pack_state(states), g.pack_action(actions), g.pack_state(nexts))
+
+    @torch.no_grad()
+    def evaluate(self, designs: Sequence[str], windows: Sequence[_Windows], rows: Sequence[Tensor]) -> float:
+        was = self.model.training
+        self.model.eval()
+        try:
+            return float(self.window_loss(designs, [w.gather(r) for w, r in zip(windows, rows)]))
+        finally:
+            self.model.train(was)
+
+    def fit(self, datasets: Sequence[TrajectoryData], steps: int | None = None,
+            callback: Callable[[dict], None] | None = None) -> dict:
+        """Train; returns ``{"train_loss": [...per step], "val_loss": [(step, loss), ...], "best_val", ...}``."""
+        cfg = self.config
+        steps = cfg.steps if steps is None else steps
+        H = cfg.multistep_horizon
+        groups = _group(datasets)
+        if not groups:
+            raise ValueError("ModelTrainer.fit: no datasets given")
+        train, val = {}, {}
+        for d, chunks in groups.items():
+            parts = [c.split(cfg.val_fraction, self.generator) for c in chunks]
+            train[d] = [p[0] for p in parts]
+            val[d] = [p[1] for p in parts if p[1] is not None]
+        designs = list(train)
+        train_w = [_Windows(train[d], H) for d in designs]
+        for d, w in zip(designs, train_w):
+            if len(w) == 0:
+                raise ValueError(f"ModelTrainer.fit: design {d} has no trajectory with at least {H} steps")
+        val_w = [_Windows(val[d], H) for d in designs]
+        has_val = all(len(w) > 0 for w in val_w)
+        val_rows = []
+        if has_val:
+            gen = torch.Generator().manual_seed(cfg.seed + 1)
+            val_rows = [torch.randperm(len(w), generator=gen)[:cfg.max_val_windows] for w in val_w]
+        if cfg.refit_normalizers:
+            self._fit_normalizers(train)
+        self.model.requires_grad_(True)
+        self.model.train()
+        b = max(1, cfg.batch_size // len(designs))
+        history: dict = {"train_loss": [], "val_loss": [], "best_val": None, "seconds": 0.0}
+        best_state, best_val = None, math.inf
+        t0 = time.perf_counter()
+
+        def check_val(step: int) -> None:
+            nonlocal best_state, best_val
+            if not has_val:
+                return
+            v = self.evaluate(designs, val_w, val_rows)
+            history["val_loss"].append((step, v))
+            if not math.isfinite(v):
+                raise NonFiniteLossError(f"model training: non-finite validation loss at step {step}")
+            if v < best_val:
+                best_val = v
+                if cfg.keep_best:
+                    best_state = copy.deepcopy(self.model.state_dict())
+
+        check_val(0)
+        for step in range(1, steps + 1):
+            rows = [torch.randint(len(w), (b,), generator=self.generator) for w in train_w]
+            loss = self.window_loss(designs, [w.gather(r) for w, r in zip(train_w, rows)])
+            if not torch.isfinite(loss):
+                raise NonFiniteLossError(
+                    f"model training: non-finite loss ({float(loss)}) at step {step}; check the dataset for "
+                    "NaN/inf states, actions or heightmaps, or lower the learning rate")
+            self.optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            if cfg.grad_clip > 0:
+                torch.nn.utils.clip_grad_norm_(self.model.parameters(), cfg.grad_clip)
+            self.optimizer.step()
+            self.total_steps += 1
+            history["train_loss"].append(loss.item())
+            if step % cfg.eval_every == 0 or step == steps:
+                check_val(step)
+            if callback is not None:
+                callback({"step": step, "loss": history["train_loss"][-1]})
+        if best_state is not None:
+            self.model.load_state_dict(best_state)
+        history["best_val"] = best_val if has_val else None
+        history["seconds"] = time.perf_counter() - t0
+        self.model.eval()
+        return history

@@ -1,0 +1,186 @@
+"""The recurrent modular visual-motor policy and its observation function.
+
+Observation (``observe``): the state without x, y, yaw and the body's linear velocity (body: roll, pitch, wx, wy,
+wz), module states as they are, plus the heightmap on the body node; Gaussian noise on request.
+
+Policy (``ModularPolicy``): a :class:`ModularGNN` with GRU node updates. Each node keeps a hidden vector across
+control steps; one call = one control step = one internal propagation step. Each limb node outputs, per action
+entry, a Gaussian: mean ``tanh(.)`` in [-1, 1] and a log-std (offset so a fresh network starts at
+``config.init_std``, clamped to [log min_std, log max_std]). Sampled actions are reparameterised
+(``mean + std * eps``, differentiable for BPTT) and clipped to [-1, 1].
+
+Inputs are scaled with fixed, catalog-derived statistics stored as buffers (joint angle minus nominal; joint
+velocities divided by the joint's max speed), so the policy is the same function whatever data it has seen.
+
+Latency: the policy does not delay anything itself; a caller that wants the paper's one-step latency feeds the
+observation of step t-1 at step t (``model_rollout`` and ``controller`` do).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Protocol
+
+import torch
+from pydantic import BaseModel, ConfigDict, Field
+from torch import Tensor, nn
+
+from modbot.design.catalog import CATALOG
+from modbot.design.design import Design
+from modbot.learn.graph import LIMB_TYPES, DesignGraph, GraphBatch, NodeTensors, as_batch
+from modbot.learn.networks import GNNConfig, ModularGNN
+from modbot.learn.normalizer import TypeNormalizers
+from modbot.sim.layout import BODY_OBS_INDEX, action_size
+
+POLICY_INPUT_SIZES = {"body": len(BODY_OBS_INDEX), "leg": 6, "wheel": 3}
+LOG_2PI_E = math.log(2 * math.pi * math.e)
+
+
+class PolicyConfig(BaseModel):
+    """Recurrent modular policy architecture and action distribution."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    gnn: GNNConfig = Field(default_factory=lambda: GNNConfig(update="gru"),
+                           description="network architecture (update should be 'gru')")
+    init_std: float = Field(0.3, gt=0, description="action std of a fresh policy, fraction of max joint speed")
+    min_std: float = Field(0.02, gt=0, description="lower clamp of the action std, fraction of max speed")
+    max_std: float = Field(1.0, gt=0, description="upper clamp of the action std, fraction of max speed")
+
+
+class NoiseLike(Protocol):
+    """Per-field observation noise (``modbot.sim.config.NoiseConfig`` fits): standard deviations."""
+
+    orientation: float  # rad
+    angular_velocity: float  # rad/s
+    joint_angle: float  # rad
+    joint_velocity: float  # rad/s
+    heightmap: float  # m
+
+
+@dataclass
+class Observation:
+    """What the policy sees: packed node observations and the body's heightmap, with their graph."""
+
+    graph: GraphBatch
+    nodes: NodeTensors
+    """body (N_body, 5: roll, pitch, wx, wy, wz); leg (N_leg, 6); wheel (N_wheel, 3)."""
+    heightmap: Tensor
+    """(N_body, 21, 21) terrain height minus body z, m."""
+
+
+def _noise_vectors(noise: float | NoiseLike) -> tuple[dict[str, list[float]], float]:
+    if isinstance(noise, (int, float)):
+        n = float(noise)
+        return {"body": [n] * 5, "leg": [n] * 6, "wheel": [n] * 3}, n
+    o, w, q, v = noise.orientation, noise.angular_velocity, noise.joint_angle, noise.joint_velocity
+    return {"body": [o, o, w, w, w], "leg": [q] * 3 + [v] * 3, "wheel": [q, v, v]}, float(noise.heightmap)
+
+
+def observe(graph: GraphBatch, state: NodeTensors, heightmap: Tensor, noise_std: float | NoiseLike | None = 0.0,
+            generator: torch.Generator | None = None) -> Observation:
+    """The observation function O(s): drops x, y, yaw and linear velocity, adds Gaussian noise if asked.
+
+    ``noise_std``: one std for every entry (and the heightmap, in m), or a per-field object (:class:`NoiseLike`).
+    """
+    nodes = {"body": state["body"][:, list(BODY_OBS_INDEX)], "leg": state["leg"], "wheel": state["wheel"]}
+    if noise_std is None or (isinstance(noise_std, (int, float)) and noise_std == 0):
+        return Observation(graph, nodes, heightmap)
+    per_type, hm_std = _noise_vectors(noise_std)
+    noisy = {}
+    for t, x in nodes.items():
+        std = x.new_tensor(per_type[t])
+        noisy[t] = x + std * torch.randn(x.shape, generator=generator, device=x.device, dtype=x.dtype)
+    if hm_std > 0:
+        heightmap = heightmap + hm_std * torch.randn(heightmap.shape, generator=generator,
+                                                     device=heightmap.device, dtype=heightmap.dtype)
+    return Observation(graph, noisy, heightmap)
+
+
+def gaussian_entropy(std: Tensor) -> Tensor:
+    """Entropy of each independent Gaussian entry, nats."""
+    return 0.5 * LOG_2PI_E + torch.log(std)
+
+
+def _catalog_input_stats() -> dict[str, tuple[list[float], list[float]]]:
+    leg, wheel = CATALOG.leg.joints, CATALOG.wheel.joints
+    return {
+        "body": ([0.0] * 5, [0.3, 0.3, 1.0, 1.0, 1.0]),
+        "leg": ([j.nominal for j in leg] + [0.0] * 3, [0.5] * 3 + [j.max_speed for j in leg]),
+        "wheel": ([wheel[0].nominal, 0.0, 0.0], [0.5, wheel[0].max_speed, wheel[1].max_speed]),
+    }
+
+
+class ModularPolicy(nn.Module):
+    """Recurrent modular Gaussian policy; see the module docstring."""
+
+    def __init__(self, config: PolicyConfig | None = None):
+        super().__init__()
+        self.config = config or PolicyConfig()
+        out_sizes = {"body": 0, **{t: 2 * action_size(t) for t in LIMB_TYPES}}
+        self.net = ModularGNN(POLICY_INPUT_SIZES, out_sizes, self.config.gnn)
+        self.input_norm = TypeNormalizers(POLICY_INPUT_SIZES, min_std=1e-3)
+        for t, (mean, std) in _catalog_input_stats().items():
+            self.input_norm[t].set(torch.tensor(mean), torch.tensor(std))
+        self._log_std_offset = math.log(self.config.init_std)
+        self._log_std_bounds = (math.log(self.config.min_std), math.log(self.config.max_std))
+
+    @property
+    def hidden_size(self) -> int:
+        return self.net.hidden_size
+
+    def initial_hidden(self, batch: int | None, graph: GraphBatch | DesignGraph | Design | str) -> NodeTensors:
+        """Zero hidden vectors for every node: ``{type: (rows, hidden)}``. ``batch`` may be None for a GraphBatch."""
+        g = as_batch(graph, batch)
+        p = next(self.parameters())
+        return {t: p.new_zeros((g.rows[t], self.hidden_size)) for t in g.rows}
+
+    def distribution(self, obs: Observation, hidden: NodeTensors | None) -> tuple[NodeTensors, NodeTensors,
+                                                                                  NodeTensors]:
+        """-> (mean ``{limb type: (rows, A)}``, std, new hidden)."""
+        x = self.input_norm.normalize(obs.nodes)
+        out, h = self.net(obs.graph, x, obs.heightmap, hidden)
+        lo, hi = self._log_std_bounds
+        mean, std = {}, {}
+        for t in LIMB_TYPES:
+            a = action_size(t)
+            mean[t] = torch.tanh(out[t][:, :a])
+            std[t] = torch.exp((out[t][:, a:] + self._log_std_offset).clamp(lo, hi))
+        return mean, std, h
+
+    def act(self, obs: Observation, hidden: NodeTensors | None, deterministic: bool = False,
+            generator: torch.Generator | None = None) -> tuple[NodeTensors, NodeTensors, tuple[NodeTensors,
+                                                                                                NodeTensors]]:
+        """One control step -> (action in [-1, 1], new hidden, (mean, std)); all packed per limb type.
+
+        Stochastic actions are ``clip(mean + std * eps, -1, 1)`` with ``eps ~ N(0, 1)`` (reparameterised).
+        """
+        mean, std, h = self.distribution(obs, hidden)
+        if deterministic:
+            return dict(mean), h, (mean, std)
+        action = {}
+        for t in LIMB_TYPES:
+            m = mean[t]
+            eps = torch.randn(m.shape, generator=generator, device=m.device, dtype=m.dtype)
+            action[t] = (m + std[t] * eps).clamp(-1.0, 1.0)
+        return action, h, (mean, std)
+
+    def entropy(self, graph: GraphBatch, std: NodeTensors) -> Tensor:
+        """``(N_body,)`` mean entropy per action entry of each sample (nats)."""
+        total = graph.sum_to_body(LIMB_TYPES[0], gaussian_entropy(std[LIMB_TYPES[0]]).sum(-1))
+        for t in LIMB_TYPES[1:]:
+            total = total + graph.sum_to_body(t, gaussian_entropy(std[t]).sum(-1))
+        return total / graph.actions_per_sample
+
+    # --- checkpoints --------------------------------------------------------------------------------------
+    def to_checkpoint(self) -> dict:
+        return {"kind": "modbot.policy", "config": self.config.model_dump(), "state_dict": self.state_dict()}
+
+    @classmethod
+    def from_checkpoint(cls, data: dict) -> "ModularPolicy":
+        if data.get("kind") != "modbot.policy":
+            raise ValueError(f"not a policy checkpoint (kind={data.get('kind')!r})")
+        policy = cls(PolicyConfig.model_validate(data["config"]))
+        policy.load_state_dict(data["state_dict"])
+        return policy
