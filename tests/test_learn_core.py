@@ -199,6 +199,17 @@ def test_heightmap_changes_outputs_and_is_optional():
     assert blind(gb, x, None)[0]["leg"].shape == (gb.rows["leg"], 3)
 
 
+def test_heightmap_encoder_first_layer_is_its_conv():
+    from modbot.learn.networks import HeightmapEncoder
+
+    torch.manual_seed(0)
+    enc = HeightmapEncoder((3, 5)).eval()
+    hm = (0.3 * torch.randn(4, 21, 21)).clamp(-0.9, 0.9)  # inside the ±1 m clip
+    ref = enc.norm(enc.rest(enc.act(enc.first(hm.unsqueeze(1)))).flatten(1))  # the plain convolution
+    torch.testing.assert_close(enc(hm), ref, atol=1e-5, rtol=1e-5)
+    assert enc.out_features == 5 * 3 * 3
+
+
 # --- normaliser --------------------------------------------------------------------------------------------
 def test_normalizer_round_trip_and_state_dict():
     gen = torch.Generator().manual_seed(7)

@@ -85,7 +85,7 @@ class DesignGraph:
     def split_state(self, flat: Tensor) -> dict[str, Tensor]:
         """``(..., S)`` -> ``{type: (..., n_type, state_size)}``."""
         _check_last(flat, self.state_dim, "state", self.design)
-        return {t: flat[..., idx] for t, idx in self.state_index.items()}
+        return {t: flat[..., idx.to(flat.device)] for t, idx in self.state_index.items()}
 
     def join_state(self, parts: dict[str, Tensor]) -> Tensor:
         """Inverse of :meth:`split_state`."""
@@ -94,7 +94,7 @@ class DesignGraph:
     def split_action(self, flat: Tensor) -> dict[str, Tensor]:
         """``(..., A)`` -> ``{limb type: (..., n_type, action_size)}``."""
         _check_last(flat, self.action_dim, "action", self.design)
-        return {t: flat[..., idx] for t, idx in self.action_index.items()}
+        return {t: flat[..., idx.to(flat.device)] for t, idx in self.action_index.items()}
 
     def join_action(self, parts: dict[str, Tensor]) -> Tensor:
         return _join(parts, self.action_index, self._action_inverse)

@@ -107,17 +107,19 @@ class ModelTrainer:
     def window_loss(self, designs: Sequence[str], batches: Sequence[tuple[Tensor, Tensor, Tensor]]) -> Tensor:
         """Composite loss of per-design windows ``[(states (b,H+1,S), actions (b,H,A), heightmaps)]``."""
         model, cfg = self.model, self.config
+        device = next(model.parameters()).device
+        batches = [tuple(x.to(device) for x in b) for b in batches]
         H = batches[0][1].shape[1]
         sizes = [s.shape[0] for s, _, _ in batches]
         # one-step: every transition of every window, true states in
-        g1 = compile_batch(designs, [b * H for b in sizes])
+        g1 = compile_batch(designs, [b * H for b in sizes], device=device)
         s = g1.pack_state([x[:, :-1].reshape(-1, x.shape[-1]) for x, _, _ in batches])
         s_next = g1.pack_state([x[:, 1:].reshape(-1, x.shape[-1]) for x, _, _ in batches])
         a = g1.pack_action([u.reshape(-1, u.shape[-1]) for _, u, _ in batches])
         hm = torch.cat([h[:, :-1].reshape(-1, *h.shape[-2:]) for _, _, h in batches])
         loss = model.loss(g1, s, a, hm, s_next)
         if H > 1 and cfg.multistep_weight > 0:
-            g = compile_batch(designs, sizes)
+            g = compile_batch(designs, sizes, device=device)
             state = g.pack_state([x[:, 0] for x, _, _ in batches])
             multi = loss.new_zeros(())
             for k in range(H):
@@ -140,7 +142,9 @@ class ModelTrainer:
             states.append(torch.cat([c.states[:, :-1].reshape(-1, c.states.shape[-1]) for c in chunks]))
             nexts.append(torch.cat([c.states[:, 1:].reshape(-1, c.states.shape[-1]) for c in chunks]))
             actions.append(torch.cat([c.actions.reshape(-1, c.actions.shape[-1]) for c in chunks]))
-        g = compile_batch(designs, [s.shape[0] for s in states])
+        device = next(self.model.parameters()).device
+        states, nexts, actions = ([x.to(device) for x in xs] for xs in (states, nexts, actions))
+        g = compile_batch(designs, [s.shape[0] for s in states], device=device)
         self.model.fit_normalizers(g.pack_state(states), g.pack_action(actions), g.pack_state(nexts))
 
     @torch.no_grad()

@@ -5,7 +5,8 @@ is ONE internal propagation step over the design graph (a star: body <-> limbs):
 
 1. encode: ``e_v = Enc_type(v)(x_v)``; the body input is first extended with the heightmap features
    (21 × 21 grid -> conv layers -> flatten -> BatchNorm1d, appended to the body input vector);
-2. up: each limb sends ``Up_type(e_limb)``; the body aggregates them (sum or mean over its limbs);
+2. up: each limb sends its encoding; the body aggregates them (sum or mean over its limbs) through a per-port
+   linear map (``port_aware``) or a per-type one (``Up_type``, without ports);
 3. body update: ``h'_body = Update_body(e_body + agg, h_body)`` (``combine="concat"``: ``[e_body, agg]``);
 4. down: the updated body sends a message to each limb, ``Down(h'_body)``;
 5. limb update: ``h'_limb = Update_type(e_limb + msg, h_limb)``;
@@ -16,8 +17,8 @@ Doing the up pass before the down pass lets every limb's output depend on every 
 Update = ``GRUCell`` (recurrent policy: ``h`` is carried across calls) or an MLP (model: no carried state).
 
 Port awareness (``port_aware=True``, the default): the body emits one message per port (``Down`` outputs 6
-messages; each limb takes its port's), and limb messages go through a per-port linear map before being summed
-(equivalently, the body reads a 6-slot vector with zeros at empty ports). This is what lets the same leg network
+messages; each limb takes its port's), and limb encodings go through a per-port linear map before being summed
+(the body reads a 6-slot vector, zeros at empty ports, through one linear layer). This is what lets the same leg network
 behave differently at the front and the rear. With ``port_aware=False`` the network is permutation-equivariant
 over same-type modules (plain sum/mean aggregation, one broadcast body message).
 
@@ -57,7 +58,7 @@ class GNNConfig(BaseModel):
     port_aware: bool = Field(True, description="per-port body messages and per-port maps of limb messages")
     activation: Literal["elu", "relu", "tanh", "silu"] = Field("silu", description="hidden-layer nonlinearity")
     heightmap: bool = Field(True, description="append CNN features of the 21×21 heightmap to the body input")
-    cnn_channels: tuple[int, ...] = Field((4, 8), description="output channels of each conv layer (stride 2)")
+    cnn_channels: tuple[int, ...] = Field((8, 16), description="output channels of each conv layer (see HeightmapEncoder)")
     heightmap_clip: float = Field(1.0, gt=0, description="heightmap values are clipped to ± this, m")
     out_init_scale: float = Field(0.1, gt=0, description="scale of the decoders' last-layer initial weights")
 
@@ -77,32 +78,45 @@ def mlp(inp: int, hidden: int, out: int, layers: int, activation: str) -> nn.Seq
 class HeightmapEncoder(nn.Module):
     """``(B, 21, 21)`` heights (terrain minus body z, m) -> ``(B, out_features)`` batch-normalised features.
 
-    Batch norm uses batch statistics in training mode except for a batch of one, where it falls back on the
-    running statistics (so a single robot can be run without switching to ``eval()``).
+    Conv layers: the first has kernel = stride = 3 (non-overlapping 3 × 3 patches, 22.5 cm, giving 7 × 7); the
+    others kernel 3, stride 2. The first is computed as a reshape + matmul with the ``Conv2d``'s own weights:
+    the same function, but its backward pass is ~2× cheaper on CPU than the convolution kernel's.
+    Then flatten and BatchNorm1d. Batch norm uses batch statistics in training mode except for a batch of one,
+    where it falls back on the running statistics (so a single robot can be run without switching to ``eval()``).
     """
 
-    def __init__(self, channels: tuple[int, ...] = (4, 8), clip: float = 1.0, activation: str = "silu"):
+    PATCH = 3
+
+    def __init__(self, channels: tuple[int, ...] = (8, 16), clip: float = 1.0, activation: str = "silu"):
         super().__init__()
+        if not channels:
+            raise ValueError("HeightmapEncoder needs at least one conv layer")
         act = _ACTIVATIONS[activation]
+        self.first = nn.Conv2d(1, channels[0], kernel_size=self.PATCH, stride=self.PATCH)
+        self.act = act()
         mods: list[nn.Module] = []
-        c_in = 1
-        for i, c in enumerate(channels):
-            mods += [nn.Conv2d(c_in, c, kernel_size=5 if i == 0 else 3, stride=2), act()]
-            c_in = c
-        self.conv = nn.Sequential(*mods)
+        for c_in, c in zip(channels[:-1], channels[1:]):
+            mods += [nn.Conv2d(c_in, c, kernel_size=3, stride=2), act()]
+        self.rest = nn.Sequential(*mods)
         self.clip = clip
+        self.side = HEIGHTMAP_POINTS // self.PATCH
         with torch.no_grad():
-            n = self.conv(torch.zeros(1, 1, HEIGHTMAP_POINTS, HEIGHTMAP_POINTS)).numel()
+            n = self.rest(torch.zeros(1, channels[0], self.side, self.side)).numel()
         self.out_features = n
         self.norm = nn.BatchNorm1d(n)
 
     def forward(self, heightmap: Tensor) -> Tensor:
-        x = heightmap.clamp(-self.clip, self.clip).unsqueeze(1)
-        x = self.conv(x).flatten(1)
-        if self.training and x.shape[0] == 1:
+        b, k, m = heightmap.shape[0], self.PATCH, self.side
+        x = heightmap.clamp(-self.clip, self.clip)
+        patches = x.reshape(b, m, k, m, k).transpose(2, 3).reshape(b, m * m, k * k)
+        w = self.first.weight.reshape(self.first.out_channels, k * k)
+        y = self.act(torch.addmm(self.first.bias, patches.reshape(b * m * m, k * k), w.T))
+        y = y.reshape(b, m, m, -1).permute(0, 3, 1, 2)
+        y = self.rest(y).flatten(1)
+        if self.training and y.shape[0] == 1:
             n = self.norm
-            return F.batch_norm(x, n.running_mean, n.running_var, n.weight, n.bias, False, 0.0, n.eps)
-        return self.norm(x)
+            return F.batch_norm(y, n.running_mean, n.running_var, n.weight, n.bias, False, 0.0, n.eps)
+        return self.norm(y)
 
 
 class ModularGNN(nn.Module):
@@ -127,7 +141,8 @@ class ModularGNN(nn.Module):
             self.encoders[t] = nn.Sequential(mlp(in_sizes[t] + (extra if t == "body" else 0), H, H,
                                                  cfg.encoder_layers, act),
                                              _ACTIVATIONS[act]())
-        self.up = nn.ModuleDict({t: nn.Linear(H, H) for t in LIMB_TYPES})
+        # with ports, the per-port gather map already is the (linear) message function
+        self.up = nn.ModuleDict({} if cfg.port_aware else {t: nn.Linear(H, H) for t in LIMB_TYPES})
         slots = NUM_PORTS if cfg.port_aware else 1
         self.gather = nn.Linear(slots * H, H) if cfg.port_aware else nn.Identity()
         self.down = nn.Linear(H, slots * H)
@@ -180,7 +195,7 @@ class ModularGNN(nn.Module):
         if cfg.port_aware:
             slots = enc["body"].new_zeros((nb, NUM_PORTS, H))
             for t in limbs:
-                slots = slots.index_put((graph.limb_body[t], graph.limb_port[t]), self.up[t](enc[t]),
+                slots = slots.index_put((graph.limb_body[t], graph.limb_port[t]), enc[t],
                                         accumulate=True)
             if cfg.aggregation == "mean":
                 slots = slots / graph.limbs_per_sample.clamp_min(1.0).reshape(nb, 1, 1)

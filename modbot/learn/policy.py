@@ -91,11 +91,17 @@ def observe(graph: GraphBatch, state: NodeTensors, heightmap: Tensor, noise_std:
     noisy = {}
     for t, x in nodes.items():
         std = x.new_tensor(per_type[t])
-        noisy[t] = x + std * torch.randn(x.shape, generator=generator, device=x.device, dtype=x.dtype)
+        noisy[t] = x + std * randn_like(x, generator)
     if hm_std > 0:
-        heightmap = heightmap + hm_std * torch.randn(heightmap.shape, generator=generator,
-                                                     device=heightmap.device, dtype=heightmap.dtype)
+        heightmap = heightmap + hm_std * randn_like(heightmap, generator)
     return Observation(graph, noisy, heightmap)
+
+
+def randn_like(x: Tensor, generator: torch.Generator | None) -> Tensor:
+    """Standard normal noise shaped like ``x``, drawn from ``generator`` even if it lives on another device."""
+    if generator is None or generator.device == x.device:
+        return torch.randn(x.shape, generator=generator, device=x.device, dtype=x.dtype)
+    return torch.randn(x.shape, generator=generator, device=generator.device, dtype=x.dtype).to(x.device)
 
 
 def gaussian_entropy(std: Tensor) -> Tensor:
@@ -162,8 +168,7 @@ class ModularPolicy(nn.Module):
         action = {}
         for t in LIMB_TYPES:
             m = mean[t]
-            eps = torch.randn(m.shape, generator=generator, device=m.device, dtype=m.dtype)
-            action[t] = (m + std[t] * eps).clamp(-1.0, 1.0)
+            action[t] = (m + std[t] * randn_like(m, generator)).clamp(-1.0, 1.0)
         return action, h, (mean, std)
 
     def entropy(self, graph: GraphBatch, std: NodeTensors) -> Tensor:

@@ -136,10 +136,12 @@ class PolicyOptimizer:
             if int(s.env.max()) >= len(self.heightmap_fns) or int(s.env.min()) < 0:
                 raise ValueError(f"start states of {s.design.to_string()} name terrain {int(s.env.max())}, "
                                  f"but {len(self.heightmap_fns)} heightmap function(s) were given")
+        self.device = next(policy.parameters()).device
+        self._pools = [(s.states.to(self.device, torch.float32), s.env.to(self.device)) for s in self.starts]
         self.designs = [s.design for s in self.starts]
         self.sub_batch = max(1, cfg.batch_size // len(self.starts))
-        self.graph = compile_batch(self.designs, self.sub_batch)
-        self.val_graph = compile_batch(self.designs, self.sub_batch * cfg.validation_multiplier)
+        self.graph = compile_batch(self.designs, self.sub_batch, device=self.device)
+        self.val_graph = compile_batch(self.designs, self.sub_batch * cfg.validation_multiplier, device=self.device)
         self.generator = torch.Generator().manual_seed(cfg.seed)
         self.optimizer = torch.optim.Adam(policy.parameters(), lr=cfg.lr)
         self.lr = cfg.lr
@@ -158,11 +160,11 @@ class PolicyOptimizer:
 
     # --- buffer -------------------------------------------------------------------------------------------
     def _fresh(self, d: int, n: int, generator: torch.Generator | None = None) -> _Buffer:
-        start = self.starts[d]
-        idx = torch.randint(start.states.shape[0], (n,), generator=generator or self.generator)
-        states = start.states[idx].float()
-        hidden = states.new_zeros((n, start.graph.num_nodes, self.policy.hidden_size))
-        return _Buffer(states, states.clone(), hidden, start.env[idx].clone())
+        pool, env = self._pools[d]
+        idx = torch.randint(pool.shape[0], (n,), generator=generator or self.generator).to(self.device)
+        states = pool[idx]
+        hidden = states.new_zeros((n, self.starts[d].graph.num_nodes, self.policy.hidden_size))
+        return _Buffer(states, states.clone(), hidden, env[idx])
 
     def _pack(self, graph, buffers: Sequence[_Buffer]):
         state = graph.pack_state([b.states for b in buffers])
@@ -182,7 +184,8 @@ class PolicyOptimizer:
             finite = (torch.isfinite(mid[d]).all(1) & torch.isfinite(mid_hidden[d]).flatten(1).all(1)
                       & torch.isfinite(mid_prev[d]).all(1))
             candidates = torch.nonzero(finite).squeeze(1)
-            candidates = candidates[torch.randperm(candidates.numel(), generator=self.generator)][:n_imag]
+            order = torch.randperm(candidates.numel(), generator=self.generator).to(candidates.device)
+            candidates = candidates[order][:n_imag]
             fresh = self._fresh(d, b - candidates.numel())
             self.buffers[d] = _Buffer(torch.cat([fresh.states, mid[d][candidates]]),
                                       torch.cat([fresh.prev, mid_prev[d][candidates]]),
