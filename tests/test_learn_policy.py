@@ -209,13 +209,19 @@ def test_bptt_gradient_reaches_policy_through_model_and_heightmap():
                  "net.decoders.leg"):
         assert any(g.abs().sum() > 0 for n, g in grads.items() if n.startswith(part)), part
     assert slope.grad is not None and slope.grad.abs() > 0  # the heightmap lookup is in the graph
-    # with the pose detached from the lookup, the gradient changes but still flows through the heightmap values
-    policy.zero_grad()
-    slope.grad = None
-    res2 = rollout(model, policy, gb, sloped_heightmap(slope), s0, None, 5, detach_heightmap_pose=True,
-                   generator=torch.Generator().manual_seed(0))
-    (-res2.returns().mean()).backward()
-    assert slope.grad.abs() > 0
+    # x enters the model only through the heightmap lookup (the forward reward telescopes), so the gradient of
+    # the return w.r.t. the initial x is the gradient through the lookup's pose; detaching the pose removes it
+    for detach in (False, True):
+        policy.zero_grad()
+        slope.grad = None
+        x0 = s0["body"][:, :1].clone().requires_grad_(True)
+        start = {**s0, "body": torch.cat([x0, s0["body"][:, 1:]], 1)}
+        res2 = rollout(model, policy, gb, sloped_heightmap(slope), start, None, 5, detach_heightmap_pose=detach,
+                       generator=torch.Generator().manual_seed(0))
+        (-res2.returns().sum()).backward()
+        assert slope.grad.abs() > 0  # the heightmap values stay in the graph either way
+        through_pose = x0.grad.abs().max()
+        assert (through_pose == 0) if detach else (through_pose > 1e-8), (detach, through_pose)
 
 
 def test_route_heightmaps_dispatches_per_sample():

@@ -1,12 +1,11 @@
 """Supervised training of the dynamics model on trajectory datasets (the model-learning phase of Algorithm 1).
 
-Each step draws, for every design, ``batch_size / num_designs`` windows of ``multistep_horizon`` transitions from
-the training trajectories and minimises
-    one-step loss (every transition of the windows, true states in)
-    + multistep_weight × multi-step loss (the model fed its own predictions for H steps; at step k the error is
-      that of the predicted change from the predicted state to the true s_{k+1}, normalised like the one-step
-      targets; heightmaps are the recorded ones, i.e. those at the true poses).
-With ``multistep_horizon = 1`` only the one-step loss is used. Losses are the model's weighted mean squared error
+Each step draws, for every design, ``batch_size / num_designs`` windows of H = ``multistep_horizon`` transitions
+from the training trajectories, feeds the model its own predictions along each window, and minimises
+    L_0 + multistep_weight × mean(L_1 .. L_{H-1})
+where L_k is the error of the predicted change from the (predicted) state k to the true state k+1, normalised like
+the one-step targets. L_0 starts from a true state: it is the one-step loss. Heightmaps are the recorded ones
+(those at the true poses). With H = 1 (or weight 0) only the one-step loss is used; the cost is H model passes. Losses are the model's weighted mean squared error
 of normalised state changes (``ModularDynamics.loss``). A held-out share of whole trajectories per design gives
 the validation loss; the best-validation parameters are kept (``keep_best``). A NaN/inf loss raises
 :class:`~modbot.learn.errors.NonFiniteLossError`.
@@ -99,7 +98,7 @@ class ModelTrainer:
         self.model = model
         self.config = config or ModelTrainConfig()
         self.optimizer = torch.optim.Adam(model.parameters(), lr=self.config.lr,
-                                          weight_decay=self.config.weight_decay)
+                                          weight_decay=self.config.weight_decay, foreach=True)
         self.generator = torch.Generator().manual_seed(self.config.seed)
         self.total_steps = 0
 
@@ -111,27 +110,25 @@ class ModelTrainer:
         batches = [tuple(x.to(device) for x in b) for b in batches]
         H = batches[0][1].shape[1]
         sizes = [s.shape[0] for s, _, _ in batches]
-        # one-step: every transition of every window, true states in
-        g1 = compile_batch(designs, [b * H for b in sizes], device=device)
-        s = g1.pack_state([x[:, :-1].reshape(-1, x.shape[-1]) for x, _, _ in batches])
-        s_next = g1.pack_state([x[:, 1:].reshape(-1, x.shape[-1]) for x, _, _ in batches])
-        a = g1.pack_action([u.reshape(-1, u.shape[-1]) for _, u, _ in batches])
-        hm = torch.cat([h[:, :-1].reshape(-1, *h.shape[-2:]) for _, _, h in batches])
-        loss = model.loss(g1, s, a, hm, s_next)
-        if H > 1 and cfg.multistep_weight > 0:
-            g = compile_batch(designs, sizes, device=device)
-            state = g.pack_state([x[:, 0] for x, _, _ in batches])
-            multi = loss.new_zeros(())
-            for k in range(H):
-                act = g.pack_action([u[:, k] for _, u, _ in batches])
-                true_next = g.pack_state([x[:, k + 1] for x, _, _ in batches])
-                hm_k = torch.cat([h[:, k] for _, _, h in batches])
-                pred = model(g, state, act, hm_k)
-                target = model.output_norm.normalize(state_delta(state, true_next))
-                multi = multi + model.weighted_error(g, pred, target)
+        g = compile_batch(designs, sizes, device=device)
+        state = g.pack_state([x[:, 0] for x, _, _ in batches])
+        steps = H if cfg.multistep_weight > 0 else 1
+        one_step, multi = None, None
+        for k in range(steps):
+            act = g.pack_action([u[:, k] for _, u, _ in batches])
+            true_next = g.pack_state([x[:, k + 1] for x, _, _ in batches])
+            hm_k = torch.cat([h[:, k] for _, _, h in batches])
+            pred = model(g, state, act, hm_k)
+            err = model.weighted_error(g, pred, model.output_norm.normalize(state_delta(state, true_next)))
+            if k == 0:
+                one_step = err  # from a true state: the one-step loss
+            else:
+                multi = err if multi is None else multi + err
+            if k + 1 < steps:
                 state = apply_delta(state, model.output_norm.denormalize(pred))
-            loss = loss + cfg.multistep_weight * multi / H
-        return loss
+        if multi is None:
+            return one_step
+        return one_step + cfg.multistep_weight * multi / (steps - 1)
 
     # --- fitting ------------------------------------------------------------------------------------------
     def _fit_normalizers(self, train: dict[str, list[TrajectoryData]]) -> None:

@@ -5,10 +5,10 @@ is ONE internal propagation step over the design graph (a star: body <-> limbs):
 
 1. encode: ``e_v = Enc_type(v)(x_v)``; the body input is first extended with the heightmap features
    (21 × 21 grid -> conv layers -> flatten -> BatchNorm1d, appended to the body input vector);
-2. up: each limb sends its encoding; the body aggregates them (sum or mean over its limbs) through a per-port
-   linear map (``port_aware``) or a per-type one (``Up_type``, without ports);
+2. up: each limb sends a message ``Up_type(e_limb)`` (``message`` wide); the body sums (or averages) them per
+   port slot and reads the slots through one linear layer;
 3. body update: ``h'_body = Update_body(e_body + agg, h_body)`` (``combine="concat"``: ``[e_body, agg]``);
-4. down: the updated body sends a message to each limb, ``Down(h'_body)``;
+4. down: the updated body sends a message to each limb, ``Down(h'_body)``, read by ``Receive_type``;
 5. limb update: ``h'_limb = Update_type(e_limb + msg, h_limb)``;
 6. decode: ``y_v = Dec_type(h'_v)`` to each node's output size.
 
@@ -17,8 +17,8 @@ Doing the up pass before the down pass lets every limb's output depend on every 
 Update = ``GRUCell`` (recurrent policy: ``h`` is carried across calls) or an MLP (model: no carried state).
 
 Port awareness (``port_aware=True``, the default): the body emits one message per port (``Down`` outputs 6
-messages; each limb takes its port's), and limb encodings go through a per-port linear map before being summed
-(the body reads a 6-slot vector, zeros at empty ports, through one linear layer). This is what lets the same leg network
+messages; each limb takes its port's), and the body reads a 6-slot vector of limb messages (zeros at empty
+ports), i.e. a per-port linear map before the sum. This is what lets the same leg network
 behave differently at the front and the rear. With ``port_aware=False`` the network is permutation-equivariant
 over same-type modules (plain sum/mean aggregation, one broadcast body message).
 
@@ -53,6 +53,7 @@ class GNNConfig(BaseModel):
     update_layers: int = Field(2, ge=1, description="linear layers of the MLP update (update='mlp')")
     decoder_layers: int = Field(2, ge=1, description="linear layers of each node-output decoder")
     combine: Literal["sum", "concat"] = Field("sum", description="update input: encoding + message, or both side by side")
+    message: int = Field(32, ge=1, description="width of each body<->limb message (one per port when port_aware)")
     update: Literal["gru", "mlp"] = Field("mlp", description="node update: GRU cell (recurrent) or MLP")
     aggregation: Literal["sum", "mean"] = Field("sum", description="how the body combines its limbs' messages")
     port_aware: bool = Field(True, description="per-port body messages and per-port maps of limb messages")
@@ -141,11 +142,11 @@ class ModularGNN(nn.Module):
             self.encoders[t] = nn.Sequential(mlp(in_sizes[t] + (extra if t == "body" else 0), H, H,
                                                  cfg.encoder_layers, act),
                                              _ACTIVATIONS[act]())
-        # with ports, the per-port gather map already is the (linear) message function
-        self.up = nn.ModuleDict({} if cfg.port_aware else {t: nn.Linear(H, H) for t in LIMB_TYPES})
-        slots = NUM_PORTS if cfg.port_aware else 1
-        self.gather = nn.Linear(slots * H, H) if cfg.port_aware else nn.Identity()
-        self.down = nn.Linear(H, slots * H)
+        M, slots = cfg.message, (NUM_PORTS if cfg.port_aware else 1)
+        self.up = nn.ModuleDict({t: nn.Linear(H, M) for t in LIMB_TYPES})  # limb -> body message
+        self.gather = nn.Linear(slots * M, H)  # body reads its (per-port) aggregated messages
+        self.down = nn.Linear(H, slots * M)  # body -> limb message(s)
+        self.receive = nn.ModuleDict({t: nn.Linear(M, H) for t in LIMB_TYPES})  # limb reads its message
         self.updates = nn.ModuleDict()
         for t in NODE_TYPES:
             if cfg.update == "gru":
@@ -192,31 +193,31 @@ class ModularGNN(nn.Module):
         h_in = hidden or {}
 
         # up: limbs -> body
+        M = cfg.message
         if cfg.port_aware:
-            slots = enc["body"].new_zeros((nb, NUM_PORTS, H))
+            slots = enc["body"].new_zeros((nb, NUM_PORTS, M))
             for t in limbs:
-                slots = slots.index_put((graph.limb_body[t], graph.limb_port[t]), enc[t],
+                slots = slots.index_put((graph.limb_body[t], graph.limb_port[t]), self.up[t](enc[t]),
                                         accumulate=True)
-            if cfg.aggregation == "mean":
-                slots = slots / graph.limbs_per_sample.clamp_min(1.0).reshape(nb, 1, 1)
-            agg = self.gather(slots.reshape(nb, NUM_PORTS * H))
         else:
-            agg = enc["body"].new_zeros((nb, H))
+            slots = enc["body"].new_zeros((nb, M))
             for t in limbs:
-                agg = agg.index_add(0, graph.limb_body[t], self.up[t](enc[t]))
-            if cfg.aggregation == "mean":
-                agg = agg / graph.limbs_per_sample.clamp_min(1.0).unsqueeze(-1)
+                slots = slots.index_add(0, graph.limb_body[t], self.up[t](enc[t]))
+        if cfg.aggregation == "mean":
+            slots = slots / graph.limbs_per_sample.clamp_min(1.0).reshape((nb,) + (1,) * (slots.ndim - 1))
+        agg = self.gather(slots.reshape(nb, -1))
         h_new = {"body": self._update("body", enc["body"], agg, h_in.get("body"))}
 
         # down: body -> limbs
         down = self.down(h_new["body"])
         if cfg.port_aware:
-            down = down.reshape(nb, NUM_PORTS, H)
+            down = down.reshape(nb, NUM_PORTS, M)
         for t in limbs:
             if cfg.port_aware:
                 msg = down[graph.limb_body[t], graph.limb_port[t]]
             else:
                 msg = down[graph.limb_body[t]]
+            msg = self.receive[t](msg)
             h_new[t] = self._update(t, enc[t], msg, h_in.get(t))
 
         for t in LIMB_TYPES:

@@ -143,7 +143,7 @@ class PolicyOptimizer:
         self.graph = compile_batch(self.designs, self.sub_batch, device=self.device)
         self.val_graph = compile_batch(self.designs, self.sub_batch * cfg.validation_multiplier, device=self.device)
         self.generator = torch.Generator().manual_seed(cfg.seed)
-        self.optimizer = torch.optim.Adam(policy.parameters(), lr=cfg.lr)
+        self.optimizer = torch.optim.Adam(policy.parameters(), lr=cfg.lr, foreach=True)
         self.lr = cfg.lr
         self.steps = 0
         self.reverts = 0
