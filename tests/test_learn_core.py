@@ -370,3 +370,25 @@ def test_reward_terms():
     only_forward = RewardConfig(roll=0, pitch=0, yaw=0, lateral=0, effort=0, stance=0)
     r2, terms2 = total_reward(gb, s, s2, a, only_forward)
     assert set(terms2) == {"forward"} and torch.allclose(r2, f)
+
+
+# --- the two phases together -------------------------------------------------------------------------------
+def test_policy_learns_to_walk_through_a_learned_model():
+    """Model learning then policy optimisation (Algorithm 1 without the simulator): the policy finds, through the
+    learned model alone, that driving the hips forward moves the body forward."""
+    from modbot.learn import ModularPolicy, PolicyConfig, PolicyOptConfig, PolicyOptimizer, StartStates
+
+    torch.manual_seed(0)
+    data = synthetic_trajectories("llnlln", 24, 16, seed=1)
+    model = ModularDynamics(DynamicsConfig(gnn=GNNConfig(hidden=32, cnn_channels=(2, 4))))
+    ModelTrainer(model, ModelTrainConfig(steps=250, batch_size=64, lr=3e-3, eval_every=50, val_fraction=0.2)).fit(
+        [data])
+    policy = ModularPolicy(PolicyConfig(gnn=GNNConfig(hidden=16, cnn_channels=(2, 4), update="gru")))
+    starts = [StartStates("llnlln", data.states[:, 0])]
+    cfg = PolicyOptConfig(batch_size=32, horizon=8, lr=1e-2, validate_every=10, validation_multiplier=2)
+    opt = PolicyOptimizer(policy, model, starts, lambda x, y, yaw, z: (-z)[:, None, None].expand(-1, 21, 21), cfg,
+                          RewardConfig(stance=0.0))
+    before = opt.validate()
+    opt.run(25)
+    best = 8 * DT * 0.3 * 1.5  # T steps with every hip at full speed in the synthetic world
+    assert before < 0.2 * best and opt.validate() > 0.6 * best
