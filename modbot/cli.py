@@ -65,6 +65,20 @@ def _cmd_train(args: argparse.Namespace) -> int:
     return run(args)
 
 
+def _cmd_model_report(args: argparse.Namespace) -> int:
+    from modbot.design.library import resolve_all
+    from modbot.evaluate import write_rows
+    from modbot.train.model_report import format_report, model_report
+
+    rows = model_report(args.checkpoint, resolve_all(args.design), args.terrain, args.height_cm,
+                        episodes=args.episodes, steps=args.steps, horizon=args.horizon, seed=args.seed)
+    print(format_report(rows))
+    if args.out:
+        write_rows(rows, args.out)
+        print(f"wrote {args.out}")
+    return 0
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
     from modbot.bench import run_benchmark
 
@@ -107,6 +121,18 @@ def build_parser() -> argparse.ArgumentParser:
     add_arguments(p)
     p.set_defaults(func=_cmd_train)
 
+    p = sub.add_parser("model-report", help="one- and multi-step prediction error of a checkpoint's model")
+    p.add_argument("checkpoint", help="policy file (.pt) with a model")
+    p.add_argument("--design", action="append", required=True, help="designs or groups; repeatable")
+    p.add_argument("--terrain", action="append", default=None, help="terrains (default: flat); repeatable")
+    p.add_argument("--height-cm", type=float, default=0.0, help="feature height, cm")
+    p.add_argument("--episodes", type=int, default=4, help="held-out episodes per design × terrain × controller")
+    p.add_argument("--steps", type=int, default=60, help="control steps per held-out episode")
+    p.add_argument("--horizon", type=int, default=10, help="open-loop prediction horizon, steps")
+    p.add_argument("--seed", type=int, default=12345, help="seed of the held-out episodes")
+    p.add_argument("--out", help="write the report as JSON here")
+    p.set_defaults(func=_cmd_model_report)
+
     p = sub.add_parser("bench", help="benchmarks that print and save JSON figures")
     p.add_argument("what", choices=["sim"], help="which benchmark")
     p.add_argument("--out", default=None, help="JSON output (default: bench/results/WHAT.json)")
@@ -117,8 +143,10 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    if getattr(args, "height_cm", "unset") is None:
+    if args.command == "eval" and args.height_cm is None:
         args.height_cm = [10.0]
+    if args.command == "model-report" and args.terrain is None:
+        args.terrain = ["flat"]
     from modbot.design.design import DesignError
     from modbot.terrain import TerrainError
 

@@ -144,7 +144,10 @@ class Trainer:
         per_design = self.config.data.start_states_per_design
         for job, traj in runs:
             env = self.env(job.terrain, job.height_cm)
-            picks = self.rng.integers(0, len(traj.states), size=min(8, len(traj.states)))
+            # Random spline commands soon tumble the robot into poses no policy should start from: take only
+            # their first, near-nominal states; policy runs are sampled along their whole length.
+            span = min(len(traj.states), 6) if job.controller == "spline" else len(traj.states)
+            picks = self.rng.integers(0, span, size=min(8, span))
             self.starts[traj.design] = [(traj.states[i], env.index) for i in picks] + self.starts[traj.design]
             del self.starts[traj.design][per_design:]
 
