@@ -1,0 +1,18 @@
+"""The modbot studio: a viser web app to assemble designs and run policies live in PyBullet.
+
+Start it with ``modbot-serve`` (see ``app.server``). The modules, one concern each, in dependency order:
+
+1. ``app.options``    — what the user can pick: shipped designs, terrain specs, controllers (checkpoints, tripod),
+                        and the start-up defaults.
+2. ``app.state``      — pure design-editing state: a draft that may be invalid, the last valid design, mirror
+                        mode, undo/redo; save-name checks and saving into ``designs/``.
+3. ``app.projection`` — camera maths: world point → pixel through a client's camera (tests, benchmark).
+4. ``app.scene``      — drawing into one client's scene: robot links streamed from PyBullet poses, the ghost,
+                        the terrain mesh, port markers, the heightmap points.
+5. ``app.session``    — one browser tab: its editor, its simulation thread (the only thread that touches its
+                        PyBullet clients and robot scene nodes) fed by a command queue, and the session limit.
+6. ``app.jobs``       — the one background training job: subprocess, progress file, cancel, checkpoints.
+7. ``app.gui``        — the Design / Run / Train panels of one tab; callbacks only edit state or enqueue commands.
+8. ``app.server``     — wiring: the viser server, per-client sessions, the job ticker, and the CLI.
+9. ``app.bench``      — ``python -m app.bench``: the live loop's figures, saved to ``bench/results/app.json``.
+"""

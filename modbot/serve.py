@@ -1,23 +1,58 @@
-"""``modbot-serve``: the web studio, or (``--train``) the headless trainer."""
+"""``modbot-serve``: the web studio (``app.server``), or with ``--train`` the headless trainer (``modbot.train``).
+
+    modbot-serve [--host 127.0.0.1] [--port 8080] [--design NAME|STRING] [--terrain NAME] [--height-cm H]
+                 [--checkpoint PATH] [--max-sessions N] [--lite]
+    modbot-serve --train --config FILE.yaml [trainer options...]
+"""
 
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="modbot-serve", description=__doc__)
+    from app.server import add_arguments
+
+    parser = argparse.ArgumentParser(prog="modbot-serve", description=__doc__.split("\n")[0])
     parser.add_argument("--train", action="store_true", help="run the headless trainer instead of the web app")
     parser.add_argument("--config", help="training config (YAML) for --train")
+    add_arguments(parser)
     return parser
 
 
+def run_trainer(argv: list[str]) -> int:
+    """Hand ``--config FILE`` and any further options to ``modbot.train.main``."""
+    try:
+        train = importlib.import_module("modbot.train")
+    except ModuleNotFoundError as err:
+        if err.name not in ("modbot.train",):
+            raise
+        print("modbot-serve --train: error: the trainer (modbot.train) is not installed in this build; "
+              "`modbot train --help` may say more", file=sys.stderr)
+        return 2
+    if not hasattr(train, "main"):
+        print("modbot-serve --train: error: modbot.train has no main(); cannot start the trainer", file=sys.stderr)
+        return 2
+    return int(train.main(argv) or 0)
+
+
 def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if "--train" in argv:
+        rest = [a for a in argv if a != "--train"]
+        if not any(a == "--config" or a.startswith("--config=") for a in rest):
+            print("modbot-serve --train: error: --config FILE.yaml is required", file=sys.stderr)
+            return 2
+        return run_trainer(rest)
     args = build_parser().parse_args(argv)
-    print("modbot-serve: the web studio and the headless trainer are not built yet; "
-          "see `modbot --help` for what works today.", file=sys.stderr)
-    return 2
+    if args.config:
+        print("modbot-serve: error: --config only applies with --train", file=sys.stderr)
+        return 2
+    from app.server import serve
+
+    return serve(args)
 
 
 if __name__ == "__main__":

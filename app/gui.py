@@ -1,0 +1,285 @@
+"""7. The Design / Run / Train panels of one browser tab (``client.gui``).
+
+Callbacks only call ``Session`` methods, which edit pure state or enqueue simulation commands; every callback is
+wrapped by ``guarded`` so bad input gives a notification naming what was wrong and never an exception in the
+server. Assignments made from Python (``handle.value = ...``) also fire viser's update callbacks, with
+``event.client`` None: those are ignored, so the server can mirror state into the widgets without feedback loops.
+"""
+
+from __future__ import annotations
+
+import functools
+import html
+import math
+import traceback
+
+import numpy as np
+
+from app import options
+from modbot.design.catalog import CATALOG
+from modbot.design.design import DesignError
+
+SPEEDS = {"1x (real time)": 1.0, "2x": 2.0, "4x": 4.0, "max": math.inf}
+TRAIN_DESIGNS = ("current design", "train group", "current design + train group")
+TRAIN_TERRAINS = ("current terrain", "all terrains")
+EXPECTED = (DesignError, ValueError, FileNotFoundError, OSError, KeyError, RuntimeError)
+
+
+def guarded(session, what: str):
+    """Decorator for GUI callbacks: programmatic events are ignored, errors become notifications."""
+
+    def wrap(fn):
+        @functools.wraps(fn)
+        def inner(event=None):
+            if event is not None and getattr(event, "client", "user") is None:
+                return None  # the server assigned the value itself
+            try:
+                return fn(event)
+            except EXPECTED as err:
+                session.notify(f"{what}: not done", str(err), "error")
+            except Exception as err:  # unexpected: still never crash the server
+                traceback.print_exc()
+                session.notify(f"{what}: internal error", f"{type(err).__name__}: {err}", "error")
+            return None
+
+        return inner
+
+    return wrap
+
+
+def graph_svg(ports, size: int = 190) -> str:
+    """A top-down diagram of the design graph: the body node, one node per filled port, one edge each."""
+    c, r = size / 2, size * 0.36
+    parts = [f'<svg xmlns="http://www.w3.org/2000/svg" width="{size}" height="{size}" '
+             f'viewBox="0 0 {size} {size}" style="display:block;margin:auto">']
+    colours = {"leg": "#28aa5a", "wheel": "#3278e6", None: "#bbbbbb"}
+    for i, kind in enumerate(ports):
+        port = CATALOG.body.ports[i]
+        x, y = c - r * math.sin(port.angle), c - r * math.cos(port.angle)  # forward is up, left is left
+        if kind is not None:
+            parts.append(f'<line x1="{c}" y1="{c}" x2="{x:.1f}" y2="{y:.1f}" stroke="#555" stroke-width="2"/>')
+        dash = ' stroke-dasharray="3,3"' if kind is None else ""
+        parts.append(f'<circle cx="{x:.1f}" cy="{y:.1f}" r="17" fill="{colours[kind]}" stroke="#333"{dash}/>')
+        label = {"leg": "L", "wheel": "W", None: "·"}[kind]
+        parts.append(f'<text x="{x:.1f}" y="{y + 4:.1f}" font-size="12" text-anchor="middle" fill="white" '
+                     f'font-family="sans-serif">{i + 1}{label}</text>')
+    parts.append(f'<rect x="{c - 22}" y="{c - 26}" width="44" height="52" rx="6" fill="#8c9096" stroke="#333"/>')
+    parts.append(f'<text x="{c}" y="{c + 4}" font-size="11" text-anchor="middle" fill="white" '
+                 f'font-family="sans-serif">body</text>')
+    parts.append(f'<text x="{c}" y="12" font-size="10" text-anchor="middle" fill="#666" '
+                 f'font-family="sans-serif">front</text></svg>')
+    return "".join(parts)
+
+
+def graph_listing(design) -> str:
+    nodes = ", ".join(f"{n.index}:{n.label}" for n in design.nodes)
+    edges = ", ".join(f"{a}–{b}" for a, b in design.edges)
+    return f"nodes {nodes}<br>edges {edges}"
+
+
+class StudioGui:
+    """Builds the panels for one session and keeps the handles the session updates."""
+
+    def __init__(self, session, gui):
+        self.session = session
+        self.gui = gui
+        s = session
+        tabs = gui.add_tab_group()
+        with tabs.add_tab("Design"):
+            self._design_tab(s)
+        with tabs.add_tab("Run"):
+            self._run_tab(s)
+        with tabs.add_tab("Train"):
+            self._train_tab(s)
+        self.tabs = tabs
+
+    # --- Design -----------------------------------------------------------------------------------------------
+    def _design_tab(self, s) -> None:
+        gui = self.gui
+        gui.add_markdown("Pick a module, then click a port marker (1–6) on the body to snap it on.")
+        self.module = gui.add_button_group("Module", ["Leg", "Wheel", "Empty"])
+        self.module.on_click(guarded(s, "Module")(lambda e: s.select_module(e.target.value)))
+        self.selected = gui.add_markdown("")
+        self.mirror = gui.add_checkbox("Mirror mode", False, hint="edit a port and its left-right twin together")
+        self.mirror.on_update(guarded(s, "Mirror mode")(lambda e: s.set_mirror(self.mirror.value)))
+        self.undo_btn = gui.add_button("Undo", icon=None)
+        self.undo_btn.on_click(guarded(s, "Undo")(lambda e: s.undo()))
+        self.redo_btn = gui.add_button("Redo")
+        self.redo_btn.on_click(guarded(s, "Redo")(lambda e: s.redo()))
+        self.design_md = gui.add_markdown("")
+        self.onscreen_md = gui.add_markdown("")
+        self.graph = gui.add_html("")
+        with gui.add_folder("Load"):
+            names = options.design_names() or ["(none)"]
+            self.design_dd = gui.add_dropdown("Shipped design", names, initial_value=names[0])
+            self.load_btn = gui.add_button("Load design")
+            self.load_btn.on_click(guarded(s, "Load design")(lambda e: s.load_design(self.design_dd.value)))
+            self.ports_txt = gui.add_text("Port string", "", hint="six letters l/w/n for ports 1..6, e.g. lwllwl")
+            self.apply_btn = gui.add_button("Apply port string")
+            self.apply_btn.on_click(guarded(s, "Port string")(lambda e: s.apply_port_string(self.ports_txt.value)))
+        with gui.add_folder("Save / export"):
+            self.name_txt = gui.add_text("Name", "", hint="letters, digits, _ and -; saved as designs/NAME.json")
+            self.save_btn = gui.add_button("Save design")
+            self.save_btn.on_click(guarded(s, "Save design")(lambda e: s.save_design(self.name_txt.value)))
+            self.download_btn = gui.add_button("Download URDF")
+            self.download_btn.on_click(guarded(s, "Download URDF")(lambda e: s.download_urdf()))
+        with gui.add_folder("URDF", expand_by_default=False):
+            self.urdf_md = gui.add_markdown("")
+            self.urdf_txt = gui.add_text("URDF", "", multiline=True, disabled=True)
+
+    def confirm_overwrite(self, name: str, on_yes) -> None:
+        """A modal asking before a save replaces an existing design."""
+        s = self.session
+        with self.gui.add_modal(f"Overwrite design '{name}'?") as modal:
+            self.gui.add_markdown(f"`designs/{name}.json` exists (it may be a shipped design). Replace it?")
+            yes = self.gui.add_button("Overwrite", color="red")
+            no = self.gui.add_button("Cancel")
+
+            @guarded(s, "Save design")
+            def _yes(event):
+                modal.close()
+                on_yes()
+
+            yes.on_click(_yes)
+            no.on_click(lambda e: modal.close())
+
+    def show_design(self, editor) -> None:
+        """Draft status, validation message and graph (cheap: runs on every edit)."""
+        draft = editor.draft_string
+        if editor.error:
+            status = (f"**Draft** `{draft}` — ⚠ **invalid**: {html.escape(editor.error)}<br>"
+                      f"The simulation keeps the last valid design `{editor.design.to_string()}`.")
+        else:
+            name = editor.design.name
+            status = f"**Design** `{draft}`" + (f" ({name})" if name and name != draft else "")
+        self.design_md.content = status
+        self.graph.content = graph_svg(editor.ports) + \
+            f'<div style="font-size:11px;color:#555">{graph_listing(editor.design)}</div>'
+        self.undo_btn.disabled = not editor.can_undo
+        self.redo_btn.disabled = not editor.can_redo
+
+    def show_onscreen(self, running: str) -> None:
+        self.onscreen_md.content = f"Robot on screen: `{running}`"
+
+    def show_urdf(self, summary: str, text: str) -> None:
+        self.urdf_md.content = summary
+        self.urdf_txt.value = text
+
+    def show_module(self, module: str, mirror: bool) -> None:
+        self.selected.content = (f"Selected module: **{module}** · mirror mode: **{'on' if mirror else 'off'}**")
+
+    # --- Run --------------------------------------------------------------------------------------------------
+    def _run_tab(self, s) -> None:
+        gui = self.gui
+        self.readouts = gui.add_markdown("")
+        self.sim_buttons = gui.add_button_group("Simulation", ["Play", "Pause", "Reset", "Step"])
+        self.sim_buttons.on_click(guarded(s, "Simulation")(lambda e: s.sim_button(e.target.value)))
+        self.speed = gui.add_dropdown("Speed", list(SPEEDS), initial_value="1x (real time)")
+        self.speed.on_update(guarded(s, "Speed")(lambda e: s.set_speed(SPEEDS[self.speed.value])))
+        self.follow = gui.add_checkbox("Camera follows robot", True)
+        self.follow.on_update(guarded(s, "Camera")(lambda e: s.set_follow(self.follow.value)))
+        self.show_hm = gui.add_checkbox("Show heightmap points", True, hint="the 21×21 points the policy sees")
+        self.show_hm.on_update(guarded(s, "Heightmap")(lambda e: s.set_heightmap_visible(self.show_hm.value)))
+        self.blind = gui.add_checkbox("Blindfold", False, hint="feed the controller a flat heightmap at the "
+                                      "ground height under the body")
+        self.blind.on_update(guarded(s, "Blindfold")(lambda e: s.set_blind(self.blind.value)))
+        with gui.add_folder("Terrain"):
+            names = options.terrain_names() or ["flat"]
+            name, height, seed = s.terrain_args
+            lo, hi, step = options.HEIGHT_RANGE_CM
+            self.terrain = gui.add_dropdown("Type", names, initial_value=name if name in names else names[0])
+            self.height = gui.add_slider("Feature height (cm)", lo, hi, step, float(min(max(height, lo), hi)))
+            self.seed = gui.add_number("Seed", int(seed), min=0, max=2**31 - 1, step=1)
+            for h in (self.terrain, self.height, self.seed):
+                h.on_update(guarded(s, "Terrain")(lambda e: s.set_terrain(
+                    self.terrain.value, self.height.value, self.seed.value)))
+        with gui.add_folder("Controller"):
+            opts = s.controller_options()
+            self.controller = gui.add_dropdown("Controller", list(opts),
+                                               initial_value=options.label_for_spec(s.controller_spec, opts))
+            self.controller.on_update(guarded(s, "Controller")(lambda e: s.set_controller(self.controller.value)))
+            self.refresh_btn = gui.add_button("Refresh controller list")
+            self.refresh_btn.on_click(guarded(s, "Refresh")(lambda e: s.refresh_controllers()))
+        with gui.add_folder("Compare side by side"):
+            self.compare = gui.add_checkbox("Show comparison ghost", False,
+                                            hint="a second robot, its own simulator, drawn offset in y")
+            self.ghost_ctl = gui.add_dropdown("Ghost controller", list(opts), initial_value=options.TRIPOD)
+            for h in (self.compare, self.ghost_ctl):
+                h.on_update(guarded(s, "Compare")(lambda e: s.set_compare(self.compare.value, self.ghost_ctl.value)))
+
+    def set_controller_options(self, opts: dict[str, str], main_spec: str, ghost_spec: str) -> None:
+        labels = list(opts)
+        for handle, spec in ((self.controller, main_spec), (self.ghost_ctl, ghost_spec)):
+            if tuple(labels) != tuple(handle.options):
+                handle.options = labels
+            label = options.label_for_spec(spec, opts)
+            if label in labels and handle.value != label:
+                handle.value = label
+
+    def show_readouts(self, r: dict) -> None:
+        flipped = "**yes**" if r["flipped"] else "no"
+        speed = "max" if math.isinf(r["speed_factor"]) else f"{r['speed_factor']:g}×"
+        text = (f"**t** {r['time']:.1f} s · **forward** {r['distance']:.2f} m · **speed** {r['speed']:.2f} m/s · "
+                f"**flipped** {flipped}<br>{'playing' if r['playing'] else 'paused'} ({speed}) · "
+                f"controller `{r['controller']}`" + (" · **blindfolded**" if r["blind"] else ""))
+        if "ghost_distance" in r:
+            text += (f"<br>ghost `{r['ghost_controller']}`: forward {r['ghost_distance']:.2f} m"
+                     + (" (flipped)" if r["ghost_flipped"] else ""))
+        if self.readouts.content != text:
+            self.readouts.content = text
+
+    # --- Train ------------------------------------------------------------------------------------------------
+    def _train_tab(self, s) -> None:
+        gui = self.gui
+        gui.add_markdown("Train or fine-tune a policy in a background process (the same headless backend as "
+                         "`modbot-serve --train`). One job at a time; it survives a browser reload.")
+        self.train_designs = gui.add_dropdown("Designs", list(TRAIN_DESIGNS), initial_value=TRAIN_DESIGNS[0])
+        self.train_terrains = gui.add_dropdown("Terrains", list(TRAIN_TERRAINS), initial_value=TRAIN_TERRAINS[0])
+        self.train_iters = gui.add_number("Iterations", 20, min=1, max=10000, step=1)
+        self.finetune = gui.add_checkbox("Fine-tune the selected checkpoint", True,
+                                         hint="start from the Run tab's controller if it is a checkpoint")
+        self.train_start = gui.add_button("Start training")
+        self.train_start.on_click(guarded(s, "Start training")(lambda e: s.start_training(
+            self.train_designs.value, self.train_terrains.value, int(self.train_iters.value), self.finetune.value)))
+        self.train_cancel = gui.add_button("Cancel training", color="red")
+        self.train_cancel.on_click(guarded(s, "Cancel training")(lambda e: s.cancel_training()))
+        self.train_progress = gui.add_progress_bar(0.0)
+        self.train_md = gui.add_markdown("No training job yet.")
+        from viser import uplot
+
+        empty = np.zeros(1)
+        self.train_plot = gui.add_uplot(
+            (empty, empty * np.nan, empty * np.nan),
+            (uplot.Series(label="iteration"),
+             uplot.Series(label="eval distance (m)", stroke="#3278e6", width=2),
+             uplot.Series(label="imagined reward", stroke="#e0702a", width=2)),
+            title="Training curve", aspect=1.6, visible=False)
+        self._plot_key = None
+
+    def show_job(self, status) -> None:
+        """Progress bar, status line and the reward / distance curve of the job (``app.jobs.JobStatus``)."""
+        if status is None:
+            self.train_md.content = "No training job yet."
+            self.train_progress.value = 0.0
+            return
+        self.train_progress.value = float(np.clip(100 * status.fraction, 0, 100))
+        self.train_progress.animated = status.state == "running"
+        self.train_md.content = status.describe()
+        self.train_cancel.disabled = status.state != "running"
+        history = status.history
+        key = (status.run_dir, len(history))
+        if key == self._plot_key or not history:
+            return
+        self._plot_key = key
+        it = np.array([h.get("iteration", i) for i, h in enumerate(history)], dtype=float)
+        dist = np.array([_num(h.get("eval_distance")) for h in history], dtype=float)
+        rew = np.array([_num(h.get("imagined_reward")) for h in history], dtype=float)
+        self.train_plot.data = (it, dist, rew)
+        self.train_plot.visible = True
+
+
+def _num(v) -> float:
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        return float("nan")

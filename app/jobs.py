@@ -1,0 +1,256 @@
+"""6. The studio's background training job: one at a time, in a subprocess, owned by the server process.
+
+Interface to the trainer (the same headless backend as ``modbot-serve --train``):
+
+- The studio writes ``RUN_DIR/config.yaml`` and starts
+  ``[sys.executable, "-m", "modbot.cli", "train", "--config", RUN_DIR/config.yaml, "--run-dir", RUN_DIR]``
+  in its own process group, stdout and stderr going to ``RUN_DIR/log.txt``. The config holds::
+
+      designs: [lwllwl, ...]        # port strings
+      terrains: [stairs, ...]       # terrain names (terrains/*.json)
+      height_cm: 10.0               # the studio's current feature height
+      iterations: 20
+      init_checkpoint: null         # or a .pt path to fine-tune
+      seed: 0
+
+- The trainer reports progress by rewriting ``RUN_DIR/progress.json`` (atomically, ideally) with
+  ``{"iteration": int, "iterations": int, "phase": str, "eta_s": float | null,
+  "history": [{"iteration": int, "eval_distance": float, "imagined_reward": float}, ...]}``;
+  a missing, partial or malformed file is skipped (the last good reading stays).
+- When it exits with status 0 its checkpoint is ``RUN_DIR/checkpoint-final.pt`` (else ``final.pt``,
+  ``policy.pt``, or the newest ``*.pt`` in the run directory); finished runs' checkpoints are offered as
+  controllers (``finished_checkpoints``), also those of earlier server runs.
+- Cancelling sends SIGTERM to the job's process group, then SIGKILL after a grace period.
+
+The job lives in the ``JobManager`` of the server process, so a browser reload finds it again; a second start
+while one runs raises ``JobError`` saying which job is running.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import yaml
+
+PROGRESS_FILE = "progress.json"
+CONFIG_FILE = "config.yaml"
+LOG_FILE = "log.txt"
+FINAL_NAMES = ("checkpoint-final.pt", "final.pt", "policy.pt")
+
+
+class JobError(RuntimeError):
+    """A job request that cannot be carried out (e.g. another job is running); the message says why."""
+
+
+def trainer_command(config_path: Path, run_dir: Path) -> list[str]:
+    return [sys.executable, "-m", "modbot.cli", "train", "--config", str(config_path), "--run-dir", str(run_dir)]
+
+
+def find_checkpoint(run_dir: Path) -> Path | None:
+    run_dir = Path(run_dir)
+    for name in FINAL_NAMES:
+        if (run_dir / name).is_file():
+            return run_dir / name
+    found = sorted(run_dir.glob("*.pt"), key=lambda p: p.stat().st_mtime, reverse=True)
+    return found[0] if found else None
+
+
+@dataclass
+class JobStatus:
+    name: str
+    run_dir: str
+    state: str  # running, done, failed, cancelled
+    iteration: int = 0
+    iterations: int = 0
+    phase: str = "starting"
+    eta_s: float | None = None
+    history: list = field(default_factory=list)
+    checkpoint: str | None = None
+    returncode: int | None = None
+    message: str = ""
+    started: float = 0.0
+    ended: float | None = None
+
+    @property
+    def fraction(self) -> float:
+        if self.state == "done":
+            return 1.0
+        return min(1.0, self.iteration / self.iterations) if self.iterations else 0.0
+
+    def describe(self) -> str:
+        elapsed = (self.ended or time.time()) - self.started
+        head = f"**{self.name}** — {self.state}"
+        if self.state == "running":
+            eta = f", about {self.eta_s:.0f} s left" if self.eta_s is not None else ""
+            head += f": {self.phase}, iteration {self.iteration}/{self.iterations or '?'}{eta}"
+        head += f" ({elapsed:.0f} s)"
+        if self.history:
+            last = self.history[-1]
+            head += (f"<br>last eval distance {last.get('eval_distance', float('nan')):.2f} m, "
+                     f"imagined reward {last.get('imagined_reward', float('nan')):.3g}")
+        if self.checkpoint:
+            head += f"<br>checkpoint `{self.checkpoint}` is in the controller list"
+        if self.message:
+            head += f"<br>{self.message}"
+        return head
+
+
+class JobManager:
+    """At most one training job; thread-safe (GUI callbacks of many tabs and the server's ticker call it)."""
+
+    def __init__(self, runs_dir: Path, command: Callable[[Path, Path], list[str]] = trainer_command,
+                 env: dict | None = None, grace_s: float = 5.0):
+        self.runs_dir = Path(runs_dir)
+        self.command = command
+        self.env = env
+        self.grace_s = grace_s
+        self._lock = threading.RLock()
+        self._proc: subprocess.Popen | None = None
+        self._status: JobStatus | None = None
+        self._log = None
+        self._cancelled = False
+
+    # --- control ----------------------------------------------------------------------------------------------
+    def start(self, config: dict, name: str | None = None) -> JobStatus:
+        with self._lock:
+            current = self.poll()
+            if current is not None and current.state == "running":
+                raise JobError(f"a training job is already running ({current.name}, iteration "
+                               f"{current.iteration}/{current.iterations or '?'}); cancel it or wait for it "
+                               "to finish — one job at a time")
+            name = name or time.strftime("job-%Y%m%d-%H%M%S")
+            run_dir = self.runs_dir / name
+            n = 1
+            while run_dir.exists():
+                n += 1
+                run_dir = self.runs_dir / f"{name}-{n}"
+            run_dir.mkdir(parents=True)
+            config_path = run_dir / CONFIG_FILE
+            config_path.write_text(yaml.safe_dump(dict(config), sort_keys=False))
+            cmd = self.command(config_path, run_dir)
+            self._log = open(run_dir / LOG_FILE, "wb")
+            env = dict(os.environ if self.env is None else self.env)
+            try:
+                self._proc = subprocess.Popen(cmd, stdout=self._log, stderr=subprocess.STDOUT, cwd=os.getcwd(),
+                                              env=env, start_new_session=True)
+            except OSError as err:
+                self._log.close()
+                raise JobError(f"cannot start the trainer ({' '.join(cmd[:4])} ...): {err}") from None
+            self._cancelled = False
+            self._status = JobStatus(name=run_dir.name, run_dir=str(run_dir), state="running",
+                                     iterations=int(config.get("iterations", 0) or 0), started=time.time())
+            return self._copy()
+
+    def cancel(self) -> bool:
+        """Stop the running job (its whole process group); False when none runs."""
+        with self._lock:
+            if self._proc is None or self._proc.poll() is not None:
+                return False
+            self._cancelled = True
+            pgid = os.getpgid(self._proc.pid)
+            os.killpg(pgid, signal.SIGTERM)
+            try:
+                self._proc.wait(self.grace_s)
+            except subprocess.TimeoutExpired:
+                os.killpg(pgid, signal.SIGKILL)
+                self._proc.wait(self.grace_s)
+            self.poll()
+            return True
+
+    def shutdown(self) -> None:
+        self.cancel()
+
+    # --- readings ---------------------------------------------------------------------------------------------
+    def poll(self) -> JobStatus | None:
+        """Refresh from the process and ``progress.json``; a copy of the status (None before any job)."""
+        with self._lock:
+            st = self._status
+            if st is None:
+                return None
+            if st.state == "running":
+                self._read_progress(st)
+                rc = self._proc.poll() if self._proc is not None else None
+                if rc is not None:
+                    self._finish(st, rc)
+            return self._copy()
+
+    status = poll
+
+    def _read_progress(self, st: JobStatus) -> None:
+        path = Path(st.run_dir) / PROGRESS_FILE
+        try:
+            data = json.loads(path.read_text())
+        except (OSError, ValueError):
+            return
+        if not isinstance(data, dict):
+            return
+        try:
+            st.iteration = int(data.get("iteration", st.iteration))
+            st.iterations = int(data.get("iterations", st.iterations) or st.iterations)
+            st.phase = str(data.get("phase", st.phase))
+            eta = data.get("eta_s")
+            st.eta_s = float(eta) if eta is not None else None
+            history = data.get("history", st.history)
+            if isinstance(history, list):
+                st.history = [h for h in history if isinstance(h, dict)]
+        except (TypeError, ValueError):
+            pass
+
+    def _finish(self, st: JobStatus, rc: int) -> None:
+        self._read_progress(st)
+        st.returncode = rc
+        st.ended = time.time()
+        if self._log is not None:
+            self._log.close()
+            self._log = None
+        if self._cancelled:
+            st.state, st.message = "cancelled", "cancelled by the user"
+            return
+        ckpt = find_checkpoint(Path(st.run_dir)) if rc == 0 else None
+        if rc == 0 and ckpt is not None:
+            st.state, st.checkpoint, st.phase = "done", str(ckpt), "done"
+            st.message = ""
+        else:
+            st.state = "failed"
+            tail = self.log_tail(st)
+            why = f"exit status {rc}" if rc != 0 else "it exited without writing a checkpoint"
+            st.message = f"the trainer failed ({why}); log {st.run_dir}/{LOG_FILE}:<br>`{tail}`"
+
+    def log_tail(self, st: JobStatus | None = None, chars: int = 300) -> str:
+        st = st or self._status
+        if st is None:
+            return ""
+        try:
+            text = (Path(st.run_dir) / LOG_FILE).read_text(errors="replace")
+        except OSError:
+            return ""
+        return " ".join(text.strip().splitlines()[-3:])[-chars:].replace("`", "'")
+
+    def _copy(self) -> JobStatus | None:
+        st = self._status
+        if st is None:
+            return None
+        return JobStatus(**{**st.__dict__, "history": list(st.history)})
+
+    def finished_checkpoints(self) -> list[Path]:
+        """Checkpoints of finished runs under ``runs_dir`` (newest first), earlier server runs included."""
+        if not self.runs_dir.is_dir():
+            return []
+        with self._lock:
+            running = self._status.run_dir if self._status and self._status.state == "running" else None
+        out = []
+        for run in self.runs_dir.iterdir():
+            if run.is_dir() and str(run) != running:
+                ckpt = find_checkpoint(run)
+                if ckpt is not None:
+                    out.append(ckpt)
+        return sorted(out, key=lambda p: p.stat().st_mtime, reverse=True)

@@ -1,0 +1,270 @@
+"""4. Drawing into one client's scene (``client.scene``): robot, ghost, terrain, port markers, heightmap points.
+
+Robot: one scene frame per URDF link, named by the link (``/robot/port3_leg_upper``), each with that link's
+visuals (``build_urdf(design).robot.links[*].visuals``: box / cylinder / sphere primitives made into
+``trimesh.creation`` meshes, merged per colour) as children at their visual origins. Every tick the frames get
+the link world poses PyBullet reports (``Simulator.link_poses()``), all inside one ``atomic()`` block so the
+browser applies a whole pose set at once. No forward kinematics runs in Python.
+
+Nothing here is thread-safe by itself: the session's simulation thread is the only caller for the robot,
+ghost, terrain and heightmap nodes (see ``app.session``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import trimesh
+
+from modbot.design.catalog import CATALOG
+from modbot.design.design import Design
+from modbot.design.urdf import build_urdf
+
+PORT_MARKER_HEIGHT = 0.15  # marker centre above the plate top, m: above the leg's shoulder actuator
+PORT_MARKER_RADIUS = 0.035
+MODULE_COLOURS = {"leg": (40, 170, 90), "wheel": (50, 120, 230), None: (170, 170, 170)}
+GROUND_COLOUR = (196, 186, 170)
+FEATURE_COLOUR = (150, 130, 110)
+
+
+def _colour(visual) -> tuple[int, int, int]:
+    rgba = None
+    if visual.material is not None and visual.material.color is not None:
+        rgba = visual.material.color.rgba
+    if rgba is None:
+        return (160, 160, 160)
+    return tuple(int(round(255 * float(c))) for c in rgba[:3])
+
+
+def visual_mesh(visual) -> trimesh.Trimesh | None:
+    """A URDF visual (primitive geometry) as a mesh in its link's frame."""
+    g = visual.geometry
+    if g.box is not None:
+        mesh = trimesh.creation.box(extents=np.asarray(g.box.size, dtype=float))
+    elif g.cylinder is not None:
+        mesh = trimesh.creation.cylinder(radius=float(g.cylinder.radius), height=float(g.cylinder.length),
+                                         sections=20)
+    elif g.sphere is not None:
+        mesh = trimesh.creation.icosphere(subdivisions=2, radius=float(g.sphere.radius))
+    else:
+        return None  # meshes are not produced by modbot's URDFs
+    if visual.origin is not None:
+        mesh.apply_transform(np.asarray(visual.origin, dtype=float))
+    return mesh
+
+
+@dataclass
+class LinkMeshes:
+    """One link's visuals merged per colour: [(colour, vertices, faces)]."""
+
+    name: str
+    parts: list[tuple[tuple[int, int, int], np.ndarray, np.ndarray]] = field(default_factory=list)
+
+
+def _link_entry(link) -> LinkMeshes:
+    by_colour: dict[tuple[int, int, int], list[trimesh.Trimesh]] = {}
+    for visual in link.visuals:
+        mesh = visual_mesh(visual)
+        if mesh is not None:
+            by_colour.setdefault(_colour(visual), []).append(mesh)
+    entry = LinkMeshes(link.name)
+    for colour, meshes in by_colour.items():
+        merged = trimesh.util.concatenate(meshes) if len(meshes) > 1 else meshes[0]
+        entry.parts.append((colour, np.asarray(merged.vertices, np.float32), np.asarray(merged.faces, np.int32)))
+    return entry
+
+
+_LINK_CACHE: dict[str, LinkMeshes] = {}
+
+
+def link_meshes(design: Design) -> dict[str, LinkMeshes]:
+    """Link name → merged visual meshes, from the design's URDF.
+
+    A link's visuals depend only on its name (body, or module type + port: ``port3_leg_upper``), so they are
+    cached by name: the first call builds the all-legs and all-wheels URDFs, later designs only look up."""
+    if not _LINK_CACHE:
+        for letters in ("llllll", "wwwwww"):
+            for link in build_urdf(Design.from_string(letters)).robot.links:
+                _LINK_CACHE[link.name] = _link_entry(link)
+    out = {"body": _LINK_CACHE["body"]}
+    for node in design.modules:
+        prefix = f"port{node.port}_{node.type}_"
+        out.update({n: m for n, m in _LINK_CACHE.items() if n.startswith(prefix)})
+    return out
+
+
+class RobotView:
+    """Frames per link under ``root``; ``offset`` shifts the whole robot (the ghost is drawn beside the robot)."""
+
+    def __init__(self, scene, root: str = "/robot", opacity: float | None = None,
+                 offset: tuple[float, float, float] = (0.0, 0.0, 0.0), tint: tuple[int, int, int] | None = None):
+        self.scene = scene
+        self.root = root
+        self.opacity = opacity
+        self.offset = np.asarray(offset, dtype=float)
+        self.tint = tint
+        self.frames: list = []
+        self.link_names: list[str] = []
+        self.design: Design | None = None
+        self._root_handle = None
+
+    def build(self, design: Design, link_names: list[str], positions=None, wxyz=None) -> None:
+        """(Re)create the frames and meshes for ``design``; ``link_names`` in ``link_poses()`` order.
+
+        Links already drawn (same name, hence same visuals) keep their nodes: a port edit only adds and removes
+        the links of the ports that changed, which keeps the click-to-screen time short."""
+        meshes = link_meshes(design)
+        missing = [n for n in link_names if n not in meshes]
+        if missing:
+            raise ValueError(f"robot view: PyBullet links {missing} are not in the URDF of {design}")
+        if self._root_handle is None:
+            self._root_handle = self.scene.add_frame(self.root, show_axes=False, position=tuple(self.offset))
+        old = dict(zip(self.link_names, self.frames))
+        for name, frame in old.items():
+            if name not in link_names:
+                frame.remove()
+        frames = []
+        for i, name in enumerate(link_names):
+            pose = {} if positions is None else {"position": tuple(positions[i]), "wxyz": tuple(wxyz[i])}
+            frame = old.get(name)
+            if frame is not None:
+                if pose:
+                    frame.position, frame.wxyz = pose["position"], pose["wxyz"]
+                frames.append(frame)
+                continue
+            frame = self.scene.add_frame(f"{self.root}/{name}", show_axes=False, **pose)
+            for k, (colour, vertices, faces) in enumerate(meshes[name].parts):
+                colour = self.tint if self.tint is not None else colour
+                self.scene.add_mesh_simple(f"{self.root}/{name}/visual{k}", vertices, faces, color=colour,
+                                           opacity=self.opacity, flat_shading=False,
+                                           cast_shadow=self.opacity is None)
+            frames.append(frame)
+        self.frames = frames
+        self.link_names = list(link_names)
+        self.design = design
+
+    def update(self, positions: np.ndarray, wxyz: np.ndarray) -> None:
+        """Set every link frame's world pose (call inside ``atomic()``)."""
+        for frame, p, q in zip(self.frames, positions, wxyz):
+            frame.position = p
+            frame.wxyz = q
+
+    def set_visible(self, visible: bool) -> None:
+        if self._root_handle is not None:
+            self._root_handle.visible = visible
+
+    def clear(self) -> None:
+        if self._root_handle is not None:
+            self._root_handle.remove()
+        self._root_handle = None
+        self.frames = []
+        self.link_names = []
+        self.design = None
+
+
+def port_local_position(port: int) -> np.ndarray:
+    """Where port ``port``'s marker sits in the body frame."""
+    p = CATALOG.body.ports[port - 1]
+    return np.array([p.x, p.y, CATALOG.body.half_thickness + PORT_MARKER_HEIGHT])
+
+
+class PortMarkers:
+    """Six clickable spheres (with number labels) in a frame that follows the body pose."""
+
+    def __init__(self, scene, on_click, root: str = "/ports"):
+        self.scene = scene
+        self.frame = scene.add_frame(root, show_axes=False)
+        self.root = root
+        self.on_click = on_click
+        self.handles: dict[int, object] = {}
+        self.kinds: dict[int, str | None] = {}
+        for port in range(1, 7):
+            self._add(port, None)
+            p = port_local_position(port)
+            scene.add_label(f"{root}/label{port}", str(port), position=tuple(p + [0, 0, 0.06]),
+                            anchor="bottom-center")
+
+    def _add(self, port: int, kind: str | None) -> None:
+        handle = self.scene.add_icosphere(f"{self.root}/port{port}", radius=PORT_MARKER_RADIUS,
+                                          color=MODULE_COLOURS[kind], subdivisions=2,
+                                          position=tuple(port_local_position(port)), cast_shadow=False)
+        handle.on_click(lambda event, port=port: self.on_click(port, event))
+        self.handles[port] = handle
+        self.kinds[port] = kind
+
+    def set_kinds(self, ports) -> None:
+        """Colour each marker by the module its port holds in the draft (green leg, blue wheel, grey empty)."""
+        for port, kind in enumerate(ports, start=1):
+            if self.kinds.get(port, "unset") != kind:
+                self.handles[port].color = MODULE_COLOURS[kind]
+                self.kinds[port] = kind
+
+    def follow(self, position, wxyz) -> None:
+        self.frame.position = position
+        self.frame.wxyz = wxyz
+
+    def set_visible(self, visible: bool) -> None:
+        self.frame.visible = visible
+
+    def world_position(self, port: int) -> np.ndarray:
+        """The marker's world position (for aiming clicks)."""
+        from app.projection import quat_to_matrix
+
+        return quat_to_matrix(self.frame.wxyz) @ port_local_position(port) + np.asarray(self.frame.position)
+
+
+def draw_terrain(scene, terrain, name: str = "/terrain") -> None:
+    """The terrain as meshes: the ground quad and the feature boxes in a darker colour."""
+    from modbot.terrain import terrain_mesh
+
+    vertices, faces = terrain_mesh(terrain)
+    scene.add_mesh_simple(f"{name}/ground", vertices[:4], faces[:2], color=GROUND_COLOUR, flat_shading=True,
+                          side="double", cast_shadow=False)
+    if len(faces) > 2:
+        scene.add_mesh_simple(f"{name}/features", vertices[4:], faces[2:] - 4, color=FEATURE_COLOUR,
+                              flat_shading=True)
+    else:
+        scene.remove_by_name(f"{name}/features")
+    x_min, x_max, y_min, y_max = terrain.extent
+    scene.add_grid(f"{name}/grid", width=x_max - x_min, height=y_max - y_min, cell_size=0.5,
+                   section_size=1.0, position=((x_min + x_max) / 2, (y_min + y_max) / 2, 0.001),
+                   cell_color=(170, 160, 145), section_color=(130, 120, 105))
+
+
+class HeightmapView:
+    """The 21×21 points the policy sees, drawn in the world (terrain height under each point)."""
+
+    def __init__(self, scene, name: str = "/heightmap"):
+        from modbot.terrain import heightmap_offsets
+
+        self.scene = scene
+        self.name = name
+        self.offsets = heightmap_offsets().reshape(-1, 2)
+        self.handle = None
+        self.visible = True
+
+    def update(self, state: np.ndarray, heightmap: np.ndarray, blind: bool) -> None:
+        if not self.visible:
+            return
+        x, y, z, yaw = state[0], state[1], state[2], state[5]
+        c, s = np.cos(yaw), np.sin(yaw)
+        ox, oy = self.offsets[:, 0], self.offsets[:, 1]
+        points = np.column_stack([x + c * ox - s * oy, y + s * ox + c * oy,
+                                  z + np.asarray(heightmap, dtype=float).reshape(-1) + 0.012]).astype(np.float32)
+        if blind:
+            colours = np.tile(np.array([[120, 120, 120]], np.uint8), (len(points), 1))
+        else:
+            rel = np.clip(points[:, 2] / 0.4, 0, 1)  # terrain height: blue at the ground, red at 40 cm
+            colours = np.column_stack([40 + 215 * rel, 120 + 60 * (1 - rel), 255 * (1 - rel)]).astype(np.uint8)
+        if self.handle is None:
+            self.handle = self.scene.add_point_cloud(self.name, points, colours, point_size=0.011,
+                                                     point_shape="circle", precision="float32")
+        else:
+            self.handle.points = points
+            self.handle.colors = colours
+
+    def set_visible(self, visible: bool) -> None:
+        self.visible = visible
+        if self.handle is not None:
+            self.handle.visible = visible

@@ -1,0 +1,69 @@
+"""Fixtures for the studio's end-to-end tests: an in-process studio (lite render) and headless Chromium.
+
+Chromium comes from Debian (``apt-get install -y chromium chromium-driver``); Playwright's own browser download
+is not used. The tests skip, saying why, only when ``/usr/bin/chromium`` is absent.
+"""
+
+from __future__ import annotations
+
+import os
+import socket
+import time
+
+import pytest
+
+CHROMIUM = "/usr/bin/chromium"
+FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+         "--disable-background-networking", "--disable-component-update", "--disable-sync",
+         "--enable-unsafe-swiftshader"]
+VIEWPORT = {"width": 1400, "height": 900}
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def studio(tmp_path_factory):
+    if not os.path.exists(CHROMIUM):
+        pytest.skip(f"{CHROMIUM} is absent: install it with `apt-get update && apt-get install -y chromium "
+                    "chromium-driver` to run the browser tests")
+    from app.server import Studio, StudioConfig
+
+    st = Studio(StudioConfig(port=free_port(), lite=True, checkpoint="tripod", design="llllll",
+                             terrain="stairs", height_cm=10.0, max_sessions=2,
+                             runs_dir=str(tmp_path_factory.mktemp("runs"))))
+    yield st
+    st.stop()
+
+
+@pytest.fixture(scope="module")
+def browser(studio):
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
+        yield b
+        b.close()
+
+
+@pytest.fixture()
+def tab(studio, browser):
+    """(page, session): a fresh browser tab and its server-side session, robot on screen."""
+    before = {id(s) for s in studio.session_list()}
+    page = browser.new_page(viewport=VIEWPORT)
+    page.goto(studio.url)
+    deadline = time.time() + 60
+    session = None
+    while time.time() < deadline and session is None:
+        new = [s for s in studio.session_list() if id(s) not in before]
+        if new and new[0].onscreen:
+            session = new[0]
+        time.sleep(0.05)
+    assert session is not None, "the browser tab never got a session"
+    page.wait_for_function("document.body.innerText.includes('Robot on screen')", timeout=30000)
+    yield page, session
+    page.close()
+
