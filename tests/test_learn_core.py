@@ -118,7 +118,8 @@ def _net(port_aware: bool = True, update: str = "mlp", heightmap: bool = True) -
 
 
 def _inputs(gb, gen):
-    return {"body": torch.randn(gb.rows["body"], 4, generator=gen), "leg": torch.randn(gb.rows["leg"], 5, generator=gen),
+    return {"body": torch.randn(gb.rows["body"], 4, generator=gen),
+            "leg": torch.randn(gb.rows["leg"], 5, generator=gen),
             "wheel": torch.randn(gb.rows["wheel"], 3, generator=gen)}
 
 

@@ -5,8 +5,9 @@ from the training trajectories, feeds the model its own predictions along each w
     L_0 + multistep_weight × mean(L_1 .. L_{H-1})
 where L_k is the error of the predicted change from the (predicted) state k to the true state k+1, normalised like
 the one-step targets. L_0 starts from a true state: it is the one-step loss. Heightmaps are the recorded ones
-(those at the true poses). With H = 1 (or weight 0) only the one-step loss is used; the cost is H model passes. Losses are the model's weighted mean squared error
-of normalised state changes (``ModularDynamics.loss``). A held-out share of whole trajectories per design gives
+(those at the true poses). With H = 1 (or weight 0) only the one-step loss is used; the cost is H model passes.
+Errors are the model's weighted mean squared error of normalised state changes (``ModularDynamics.weighted_error``,
+as in ``ModularDynamics.loss``). A held-out share of whole trajectories per design gives
 the validation loss; the best-validation parameters are kept (``keep_best``). A NaN/inf loss raises
 :class:`~modbot.learn.errors.NonFiniteLossError`.
 """

@@ -48,18 +48,18 @@ class GNNConfig(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
-    hidden: int = Field(128, ge=1, description="width of node encodings, messages and hidden states")
+    hidden: int = Field(128, ge=1, description="width of node encodings and hidden states")
     encoder_layers: int = Field(1, ge=1, description="linear layers of each node-input encoder")
     update_layers: int = Field(2, ge=1, description="linear layers of the MLP update (update='mlp')")
     decoder_layers: int = Field(2, ge=1, description="linear layers of each node-output decoder")
-    combine: Literal["sum", "concat"] = Field("sum", description="update input: encoding + message, or both side by side")
+    combine: Literal["sum", "concat"] = Field("sum", description="update input: encoding + message, or both stacked")
     message: int = Field(32, ge=1, description="width of each body<->limb message (one per port when port_aware)")
     update: Literal["gru", "mlp"] = Field("mlp", description="node update: GRU cell (recurrent) or MLP")
     aggregation: Literal["sum", "mean"] = Field("sum", description="how the body combines its limbs' messages")
     port_aware: bool = Field(True, description="per-port body messages and per-port maps of limb messages")
     activation: Literal["elu", "relu", "tanh", "silu"] = Field("silu", description="hidden-layer nonlinearity")
     heightmap: bool = Field(True, description="append CNN features of the 21×21 heightmap to the body input")
-    cnn_channels: tuple[int, ...] = Field((8, 16), description="output channels of each conv layer (see HeightmapEncoder)")
+    cnn_channels: tuple[int, ...] = Field((8, 16), description="output channels of each conv (see HeightmapEncoder)")
     heightmap_clip: float = Field(1.0, gt=0, description="heightmap values are clipped to ± this, m")
     out_init_scale: float = Field(0.1, gt=0, description="scale of the decoders' last-layer initial weights")
 

@@ -63,7 +63,7 @@ class PolicyOptConfig(BaseModel):
     validation_multiplier: int = Field(10, ge=1, description="validation set size, in batches")
     validation_tolerance: float = Field(0.0, ge=0, description="allowed validation-reward drop before a revert")
     obs_noise: float = Field(0.0, ge=0, description="std of observation noise in training rollouts (rad, rad/s, m)")
-    detach_heightmap_pose: bool = Field(False, description="no gradient through the heightmap lookup's pose (~30% faster)")
+    detach_heightmap_pose: bool = Field(False, description="no gradient through the heightmap lookup's pose (faster)")
     max_nonfinite: int = Field(5, ge=1, description="consecutive NaN/inf steps tolerated before raising")
     seed: int = Field(0, description="seed of the buffer sampling, action and observation noise")
 
