@@ -207,7 +207,7 @@ class ModelTrainer:
             loss = self.window_loss(designs, [w.gather(r) for w, r in zip(train_w, rows)])
             if not torch.isfinite(loss):
                 raise NonFiniteLossError(
-                    f"model training: non-finite loss ({float(loss)}) at step {step}; check the dataset for "
+                    f"model training: non-finite loss ({loss.item()}) at step {step}; check the dataset for "
                     "NaN/inf states, actions or heightmaps, or lower the learning rate")
             self.optimizer.zero_grad(set_to_none=True)
             loss.backward()
