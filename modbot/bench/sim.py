@@ -23,7 +23,8 @@ CASES = [("llllll", "flat", 0.0), ("llllll", "stairs", 10.0), ("lwllwl", "flat",
 STEPS = 400
 
 
-def _env_rate(design: str, terrain: str, height: float, steps: int) -> dict:
+def _env_rate(design: str, terrain: str, height: float, steps: int, rounds: int = 4) -> dict:
+    """Environment steps and bare physics steps, timed in alternating rounds so load changes hit both alike."""
     d = Design.from_string(design)
     with Simulator(d, make_terrain(terrain, height)) as sim:
         controller = TripodController(d, sim.config.control_dt)
@@ -32,44 +33,49 @@ def _env_rate(design: str, terrain: str, height: float, steps: int) -> dict:
         for _ in range(steps):  # record a realistic action sequence first, outside the timing
             actions.append(controller.act(state, None))
             state = sim.step(actions[-1])
-        state = sim.reset(seed=0)
-        t0 = time.perf_counter()
-        for a in actions:
-            state = sim.step(a)
-            sim.heightmap(state)
-        env_time = time.perf_counter() - t0
-        sim.reset(seed=0)
-        t0 = time.perf_counter()
-        for _ in range(steps * sim.config.substeps):
-            pb.stepSimulation(physicsClientId=sim.client)
-        bare_time = time.perf_counter() - t0
-    return {"steps_per_s": steps / env_time, "bare_steps_per_s": steps / bare_time,
-            "overhead": env_time / bare_time - 1.0}
+        env_time = bare_time = 0.0
+        per_round = steps // rounds
+        for r in range(rounds):
+            sim.reset(seed=0)
+            chunk = actions[r * per_round:(r + 1) * per_round]
+            t0 = time.perf_counter()
+            for a in chunk:
+                state = sim.step(a)
+                sim.heightmap(state)
+            env_time += time.perf_counter() - t0
+            sim.reset(seed=0)
+            for a in chunk[: per_round // 2]:  # walk into a comparable pose, then time the same physics bare
+                sim.step(a)
+            t0 = time.perf_counter()
+            for _ in range(per_round * sim.config.substeps):
+                pb.stepSimulation(physicsClientId=sim.client)
+            bare_time += time.perf_counter() - t0
+    n = per_round * rounds
+    return {"steps_per_s": n / env_time, "bare_steps_per_s": n / bare_time, "overhead": env_time / bare_time - 1.0}
 
 
-def _worker(args) -> float:
+def _worker(args) -> None:
     import torch
 
     torch.set_num_threads(1)
-    t0 = time.perf_counter()
     _env_rate(*args)
-    return time.perf_counter() - t0
 
 
 def benchmark_sim(steps: int = STEPS) -> dict:
     cores = len(os.sched_getaffinity(0))
     rows = []
     for design, terrain, height in CASES:
+        t0 = time.perf_counter()
         single = _env_rate(design, terrain, height, steps)
+        single_wall = time.perf_counter() - t0
         ctx = mp.get_context("spawn")
         with ctx.Pool(cores) as pool:
-            pool.map(_worker, [(design, "flat", 0.0, 10)] * cores)  # warm the workers' imports
+            pool.map(_worker, [(design, "flat", 0.0, 8)] * cores)  # warm the workers' imports
             t0 = time.perf_counter()
             pool.map(_worker, [(design, terrain, height, steps)] * cores)
             wall = time.perf_counter() - t0
-        # Each worker also runs the bare-physics pass; scale the total steps accordingly.
-        per_job = steps / single["steps_per_s"] + steps / single["bare_steps_per_s"]
-        parallel_speedup = cores * per_job / wall
+        # The same whole job, once per process: the speed-up is work done per wall second against one process.
+        parallel_speedup = cores * single_wall / wall
         rows.append({"design": design, "terrain": terrain, "height_cm": height,
                      "control_steps_per_s": round(single["steps_per_s"], 1),
                      "bare_physics_control_steps_per_s": round(single["bare_steps_per_s"], 1),
