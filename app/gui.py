@@ -233,14 +233,18 @@ class StudioGui:
         gui = self.gui
         gui.add_markdown("Train or fine-tune a policy in a background process (the same headless backend as "
                          "`modbot-serve --train`). One job at a time; it survives a browser reload.")
+        presets = options.train_presets()
+        self.train_preset = gui.add_dropdown("Preset", presets, initial_value="smoke" if "smoke" in presets
+                                             else presets[0], hint="modbot/train/presets: smoke is seconds-scale")
         self.train_designs = gui.add_dropdown("Designs", list(TRAIN_DESIGNS), initial_value=TRAIN_DESIGNS[0])
         self.train_terrains = gui.add_dropdown("Terrains", list(TRAIN_TERRAINS), initial_value=TRAIN_TERRAINS[0])
-        self.train_iters = gui.add_number("Iterations", 20, min=1, max=10000, step=1)
+        self.train_iters = gui.add_number("Iterations", 2, min=1, max=10000, step=1)
         self.finetune = gui.add_checkbox("Fine-tune the selected checkpoint", True,
                                          hint="start from the Run tab's controller if it is a checkpoint")
         self.train_start = gui.add_button("Start training")
         self.train_start.on_click(guarded(s, "Start training")(lambda e: s.start_training(
-            self.train_designs.value, self.train_terrains.value, int(self.train_iters.value), self.finetune.value)))
+            self.train_designs.value, self.train_terrains.value, int(self.train_iters.value), self.finetune.value,
+            self.train_preset.value)))
         self.train_cancel = gui.add_button("Cancel training", color="red")
         self.train_cancel.on_click(guarded(s, "Cancel training")(lambda e: s.cancel_training()))
         self.train_progress = gui.add_progress_bar(0.0)
@@ -253,6 +257,8 @@ class StudioGui:
             (uplot.Series(label="iteration"),
              uplot.Series(label="eval distance (m)", stroke="#3278e6", width=2),
              uplot.Series(label="imagined reward", stroke="#e0702a", width=2)),
+            scales={"x": uplot.Scale(time=False, auto=True)},
+            axes=(uplot.Axis(label="iteration"), uplot.Axis()),
             title="Training curve", aspect=1.6, visible=False)
         self._plot_key = None
 

@@ -4,22 +4,26 @@ Interface to the trainer (the same headless backend as ``modbot-serve --train``)
 
 - The studio writes ``RUN_DIR/config.yaml`` and starts
   ``[sys.executable, "-m", "modbot.cli", "train", "--config", RUN_DIR/config.yaml, "--run-dir", RUN_DIR]``
-  in its own process group, stdout and stderr going to ``RUN_DIR/log.txt``. The config holds::
+  (plus ``--quiet``: no progress bars in the log) in its own process group, stdout and stderr going to
+  ``RUN_DIR/log.txt``. The config is a ``modbot.train.config.TrainConfig`` document: the preset picked in the
+  Train tab (``modbot/train/presets/*.yaml``) with these fields set by the studio::
 
+      name: job-20260101-120000
       designs: [lwllwl, ...]        # port strings
       terrains: [stairs, ...]       # terrain names (terrains/*.json)
-      height_cm: 10.0               # the studio's current feature height
-      iterations: 20
-      init_checkpoint: null         # or a .pt path to fine-tune
+      iterations: 3
+      init_checkpoint: null         # or the .pt path to fine-tune
       seed: 0
 
 - The trainer reports progress by rewriting ``RUN_DIR/progress.json`` (atomically, ideally) with
   ``{"iteration": int, "iterations": int, "phase": str, "eta_s": float | null,
-  "history": [{"iteration": int, "eval_distance": float, "imagined_reward": float}, ...]}``;
+  "history": [{"iteration": int, "eval_distance": float, "imagined_reward": float}, ...],
+  "status": "running" | "done", "checkpoint": path (when done)}``;
   a missing, partial or malformed file is skipped (the last good reading stays).
-- When it exits with status 0 its checkpoint is ``RUN_DIR/checkpoint-final.pt`` (else ``final.pt``,
-  ``policy.pt``, or the newest ``*.pt`` in the run directory); finished runs' checkpoints are offered as
-  controllers (``finished_checkpoints``), also those of earlier server runs.
+- When it exits with status 0 its checkpoint is the ``checkpoint`` of ``progress.json``, else the first of
+  ``RUN_DIR/checkpoint-final.pt``, ``final.pt``, ``policy.pt`` (what ``modbot train`` writes), else the newest
+  ``*.pt`` there (not ``run-state.pt``); finished runs' checkpoints are offered as controllers (``finished_checkpoints``), also
+  those of earlier server runs.
 - Cancelling sends SIGTERM to the job's process group, then SIGKILL after a grace period.
 
 The job lives in the ``JobManager`` of the server process, so a browser reload finds it again; a second start
@@ -52,15 +56,28 @@ class JobError(RuntimeError):
 
 
 def trainer_command(config_path: Path, run_dir: Path) -> list[str]:
-    return [sys.executable, "-m", "modbot.cli", "train", "--config", str(config_path), "--run-dir", str(run_dir)]
+    return [sys.executable, "-m", "modbot.cli", "train", "--config", str(config_path), "--run-dir", str(run_dir),
+            "--quiet"]
 
 
-def find_checkpoint(run_dir: Path) -> Path | None:
+def find_checkpoint(run_dir: Path, newest_fallback: bool = False) -> Path | None:
+    """The run's final policy; ``newest_fallback``: else the newest ``*.pt`` (not the resumable run state)."""
     run_dir = Path(run_dir)
+    try:
+        named = json.loads((run_dir / PROGRESS_FILE).read_text()).get("checkpoint")
+    except (OSError, ValueError, AttributeError):
+        named = None
+    if named:
+        path = Path(named) if Path(named).is_absolute() else run_dir / Path(named).name
+        if path.is_file():
+            return path
     for name in FINAL_NAMES:
         if (run_dir / name).is_file():
             return run_dir / name
-    found = sorted(run_dir.glob("*.pt"), key=lambda p: p.stat().st_mtime, reverse=True)
+    if not newest_fallback:
+        return None
+    found = sorted((p for p in run_dir.glob("*.pt") if p.name != "run-state.pt"),
+                   key=lambda p: p.stat().st_mtime, reverse=True)
     return found[0] if found else None
 
 
@@ -134,8 +151,9 @@ class JobManager:
                 n += 1
                 run_dir = self.runs_dir / f"{name}-{n}"
             run_dir.mkdir(parents=True)
+            config = {**dict(config), "name": run_dir.name}
             config_path = run_dir / CONFIG_FILE
-            config_path.write_text(yaml.safe_dump(dict(config), sort_keys=False))
+            config_path.write_text(yaml.safe_dump(config, sort_keys=False))
             cmd = self.command(config_path, run_dir)
             self._log = open(run_dir / LOG_FILE, "wb")
             env = dict(os.environ if self.env is None else self.env)
@@ -215,7 +233,7 @@ class JobManager:
         if self._cancelled:
             st.state, st.message = "cancelled", "cancelled by the user"
             return
-        ckpt = find_checkpoint(Path(st.run_dir)) if rc == 0 else None
+        ckpt = find_checkpoint(Path(st.run_dir), newest_fallback=True) if rc == 0 else None
         if rc == 0 and ckpt is not None:
             st.state, st.checkpoint, st.phase = "done", str(ckpt), "done"
             st.message = ""

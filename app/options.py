@@ -78,6 +78,37 @@ def label_for_spec(spec: str, options: dict[str, str]) -> str:
     return spec
 
 
+NO_PRESET = "(trainer defaults)"
+
+
+def train_presets() -> list[str]:
+    """The trainer's presets (``modbot/train/presets/*.yaml``), or the trainer's defaults only."""
+    d = _presets_dir()
+    names = sorted(p.stem for p in d.glob("*.yaml")) if d is not None else []
+    return names or [NO_PRESET]
+
+
+def train_preset(name: str) -> dict:
+    """A preset's fields (a partial ``TrainConfig``), ``{}`` for the defaults."""
+    import yaml
+
+    if name == NO_PRESET:
+        return {}
+    d = _presets_dir()
+    path = d / f"{name}.yaml" if d is not None else None
+    if path is None or not path.is_file() or "/" in name:
+        raise ValueError(f"training preset {name!r}: not found; available: {', '.join(train_presets())}")
+    return dict(yaml.safe_load(path.read_text()) or {})
+
+
+def _presets_dir() -> Path | None:
+    try:
+        from modbot.train.config import PRESETS_DIR
+    except Exception:  # the trainer is optional for the studio
+        return None
+    return Path(PRESETS_DIR)
+
+
 def resolve_one_design(spec: str) -> Design:
     """A design argument (name, group, JSON path or port string) → one design; a group gives its first member."""
     designs = resolve(spec)

@@ -30,6 +30,31 @@ from modbot.design.library import available, groups
 GHOST_OFFSET_Y = 1.2  # m: the comparison robot is drawn this far to the left of the robot
 
 
+def training_config(current: Design, terrain: str, seed: int, controller_spec: str, designs: str, terrains: str,
+                    iterations: int, finetune: bool, preset: str = options.NO_PRESET) -> dict:
+    """A TrainConfig document for the Train tab's choices: the preset's fields with the studio's designs,
+    terrains, iterations, checkpoint to fine-tune (the Run tab's controller, if it is a checkpoint) and seed."""
+    from app.gui import TRAIN_DESIGNS, TRAIN_TERRAINS
+
+    if designs not in TRAIN_DESIGNS:
+        raise ValueError(f"designs {designs!r}: choose one of {', '.join(TRAIN_DESIGNS)}")
+    if terrains not in TRAIN_TERRAINS:
+        raise ValueError(f"terrains {terrains!r}: choose one of {', '.join(TRAIN_TERRAINS)}")
+    if int(iterations) < 1:
+        raise ValueError(f"iterations {iterations}: must be at least 1")
+    named = available()
+    group = [Design.load(named[n]).to_string() for n in groups().get("train", []) if n in named]
+    chosen = {TRAIN_DESIGNS[0]: [current.to_string()], TRAIN_DESIGNS[1]: group,
+              TRAIN_DESIGNS[2]: [current.to_string()] + [g for g in group if g != current.to_string()]}[designs]
+    if not chosen:
+        raise ValueError("designs: the train group is empty (designs/groups.json)")
+    init = controller_spec if finetune and str(controller_spec).endswith(".pt") else None
+    config = options.train_preset(preset)
+    config.update(designs=chosen, terrains=[terrain] if terrains == TRAIN_TERRAINS[0] else options.terrain_names(),
+                  iterations=int(iterations), init_checkpoint=init, seed=int(seed))
+    return config
+
+
 class SessionLimit:
     """At most ``max_sessions`` live sessions; the others queue in arrival order."""
 
@@ -313,30 +338,16 @@ class Session:
         self.worker.submit("compare", self.compare, self.ghost_spec)
 
     # --- Train tab -------------------------------------------------------------------------------------------------
-    def training_config(self, designs: str, terrains: str, iterations: int, finetune: bool) -> dict:
-        from app.gui import TRAIN_DESIGNS, TRAIN_TERRAINS
+    def training_config(self, designs: str, terrains: str, iterations: int, finetune: bool,
+                        preset: str = options.NO_PRESET) -> dict:
+        return training_config(self.editor.design, self.terrain_args[0], self.terrain_args[2],
+                               self.controller_spec, designs, terrains, iterations, finetune, preset)
 
-        if designs not in TRAIN_DESIGNS:
-            raise ValueError(f"designs {designs!r}: choose one of {', '.join(TRAIN_DESIGNS)}")
-        if terrains not in TRAIN_TERRAINS:
-            raise ValueError(f"terrains {terrains!r}: choose one of {', '.join(TRAIN_TERRAINS)}")
-        if int(iterations) < 1:
-            raise ValueError(f"iterations {iterations}: must be at least 1")
-        current = self.editor.design.to_string()
-        group = [Design.load(available()[n]).to_string() for n in groups().get("train", []) if n in available()]
-        chosen = {TRAIN_DESIGNS[0]: [current], TRAIN_DESIGNS[1]: group,
-                  TRAIN_DESIGNS[2]: [current] + [g for g in group if g != current]}[designs]
-        if not chosen:
-            raise ValueError("designs: the train group is empty (designs/groups.json)")
-        name, height, seed = self.terrain_args
-        init = self.controller_spec if finetune and self.controller_spec.endswith(".pt") else None
-        return {"designs": chosen, "terrains": [name] if terrains == TRAIN_TERRAINS[0] else options.terrain_names(),
-                "height_cm": height, "iterations": int(iterations), "init_checkpoint": init, "seed": seed}
-
-    def start_training(self, designs: str, terrains: str, iterations: int, finetune: bool) -> None:
+    def start_training(self, designs: str, terrains: str, iterations: int, finetune: bool,
+                       preset: str = options.NO_PRESET) -> None:
         from app.jobs import JobError
 
-        config = self.training_config(designs, terrains, iterations, finetune)
+        config = self.training_config(designs, terrains, iterations, finetune, preset)
         try:
             status = self.studio.jobs.start(config)
         except JobError as err:

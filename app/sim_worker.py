@@ -110,9 +110,20 @@ def _nlerp(q0: np.ndarray, q1: np.ndarray, a: float) -> np.ndarray:
     return q / np.linalg.norm(q, axis=1, keepdims=True)
 
 
+_TORCH_THREADS_SET = False
+
+
 def default_controller_factory(spec: str, design: Design):
+    global _TORCH_THREADS_SET
     from modbot.control.registry import make_controller
 
+    if str(spec).endswith(".pt") and not _TORCH_THREADS_SET:
+        # One policy step is a few small matrix products: torch's intra-op threads only contend with the
+        # physics, the pose stream and the other tabs (measured: 17 ms per act with 2 threads, 4.6 ms with 1).
+        import torch
+
+        torch.set_num_threads(1)
+        _TORCH_THREADS_SET = True
     return make_controller(spec, design)
 
 

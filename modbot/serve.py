@@ -41,11 +41,7 @@ def run_trainer(argv: list[str]) -> int:
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if "--train" in argv:
-        rest = [a for a in argv if a != "--train"]
-        if not any(a == "--config" or a.startswith("--config=") for a in rest):
-            print("modbot-serve --train: error: --config FILE.yaml is required", file=sys.stderr)
-            return 2
-        return run_trainer(rest)
+        return run_trainer([a for a in argv if a != "--train"])  # the trainer parses (and defaults) the rest
     args = build_parser().parse_args(argv)
     if args.config:
         print("modbot-serve: error: --config only applies with --train", file=sys.stderr)

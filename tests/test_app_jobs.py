@@ -103,3 +103,23 @@ def test_malformed_progress_is_skipped(tmp_path):
     st = wait_state(jobs, {"done", "failed"})
     assert st.state == "failed" and "without writing a checkpoint" in st.message
     json.dumps(st.history)
+
+
+def test_training_config_from_the_train_tab():
+    from app import options
+    from app.session import training_config
+    from modbot.design.design import Design
+
+    cfg = training_config(Design.from_string("lwllwl"), "curbs", 3, "tripod", "current design + train group",
+                          "all terrains", 2, True, options.NO_PRESET)
+    assert cfg["designs"][0] == "lwllwl" and len(cfg["designs"]) == len(set(cfg["designs"])) >= 3
+    assert set(cfg["terrains"]) == set(options.terrain_names())
+    assert cfg["init_checkpoint"] is None and cfg["iterations"] == 2 and cfg["seed"] == 3
+    cfg = training_config(Design.from_string("wnnnnw"), "stairs", 0, "checkpoints/x.pt", "current design",
+                          "current terrain", 1, True, options.train_presets()[0])
+    assert cfg["designs"] == ["wnnnnw"] and cfg["terrains"] == ["stairs"] and cfg["init_checkpoint"] == "checkpoints/x.pt"
+    with pytest.raises(ValueError, match="iterations"):
+        training_config(Design.from_string("wnnnnw"), "stairs", 0, "tripod", "current design", "current terrain",
+                        0, False)
+    with pytest.raises(ValueError, match="preset"):
+        options.train_preset("../../etc/passwd")

@@ -206,13 +206,14 @@ def test_session_limit():
 def test_serve_cli_routes_train(monkeypatch, capsys):
     import modbot.serve as serve
 
-    assert serve.main(["--train"]) == 2
-    assert "--config" in capsys.readouterr().err
     calls = []
     fake = types.SimpleNamespace(main=lambda argv: calls.append(argv) or 0)
     monkeypatch.setattr(serve.importlib, "import_module", lambda name: fake)
     assert serve.main(["--train", "--config", "x.yaml", "--quiet"]) == 0
-    assert calls == [["--config", "x.yaml", "--quiet"]]
+    assert serve.main(["--train"]) == 0
+    assert calls == [["--config", "x.yaml", "--quiet"], []]
+    assert serve.main(["--config", "x.yaml"]) == 2  # --config without --train
+    assert "only applies with --train" in capsys.readouterr().err
 
     def missing(name):
         raise ModuleNotFoundError("No module named 'modbot.train'", name="modbot.train")

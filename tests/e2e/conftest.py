@@ -25,16 +25,36 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+FAKE_TRAINER = r'''
+import json, sys, time, pathlib
+args = sys.argv[1:]
+run = pathlib.Path(args[args.index("--run-dir") + 1])
+n = 4
+for i in range(1, n + 1):
+    hist = [{"iteration": k, "eval_distance": 0.3 * k, "imagined_reward": -1 + 0.2 * k} for k in range(1, i + 1)]
+    (run / "p.tmp").write_text(json.dumps({"iteration": i, "iterations": n, "phase": "policy", "eta_s": n - i,
+                                           "history": hist}))
+    (run / "p.tmp").replace(run / "progress.json")
+    time.sleep(0.6)
+(run / "policy.pt").write_bytes(b"not a real checkpoint")
+'''
+
+
 @pytest.fixture(scope="module")
 def studio(tmp_path_factory):
     if not os.path.exists(CHROMIUM):
         pytest.skip(f"{CHROMIUM} is absent: install it with `apt-get update && apt-get install -y chromium "
                     "chromium-driver` to run the browser tests")
+    import sys
+
     from app.server import Studio, StudioConfig
 
+    script = tmp_path_factory.mktemp("trainer") / "fake_trainer.py"
+    script.write_text(FAKE_TRAINER)
     st = Studio(StudioConfig(port=free_port(), lite=True, checkpoint="tripod", design="llllll",
                              terrain="stairs", height_cm=10.0, max_sessions=2,
-                             runs_dir=str(tmp_path_factory.mktemp("runs"))))
+                             runs_dir=str(tmp_path_factory.mktemp("runs"))),
+                job_command=lambda cfg, run: [sys.executable, str(script), "--config", str(cfg), "--run-dir", str(run)])
     yield st
     st.stop()
 

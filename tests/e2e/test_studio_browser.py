@@ -74,6 +74,12 @@ def test_load_shipped_design(tab):
     page.get_by_role("button", name="Load design").click()
     wait_for(lambda: session.onscreen == "wlllwl", what="loaded design on screen")
     page_shows(page, "Robot on screen: wlllwl")
+    wait_for(lambda: "port1_wheel_drive" in session.gui.urdf_txt.value, what="the URDF panel to follow")
+    with page.expect_download() as download:
+        page.get_by_role("button", name="Download URDF").click()
+    assert download.value.suggested_filename == "wlllwl.urdf"
+    text = open(download.value.path()).read()
+    assert 'robot name="modbot_wlllwl"' in text and "port5_wheel_steer" in text
 
 
 def test_run_moves_forward(tab):
@@ -113,3 +119,82 @@ def test_invalid_action_notifies_and_app_still_answers(tab):
     page.get_by_role("button", name="Step", exact=True).click()
     wait_for(lambda: session.last_readouts.get("time", 0) > 0.05, what="a single step")
     assert session.last_readouts["controller"] == "tripod"
+
+
+def test_train_job_progress_survives_reload_and_checkpoint_is_listed(tab, studio):
+    page, session = tab
+    page.get_by_role("tab", name="Train").click()
+    page.get_by_role("button", name="Start training").click()
+    page_shows(page, "running")
+    job = studio.jobs.poll()
+    assert job.state == "running"
+    page.get_by_role("button", name="Start training").click()  # one job at a time
+    page_shows(page, "already running")
+    # A reload is a new tab and session: the job is still there.
+    page.reload()
+    wait_for(lambda: any(s.onscreen and s is not session for s in studio.session_list()), timeout=60,
+             what="the reloaded tab's session")
+    page.get_by_role("tab", name="Train").click()
+    page_shows(page, job.name)
+    wait_for(lambda: studio.jobs.poll().state == "done", timeout=30, what="the job to finish")
+    page_shows(page, "is in the controller list")
+    page.wait_for_selector("canvas >> nth=0")
+    time.sleep(1.5)  # let the ticker push the final curve
+    page.screenshot(path=str(SCREENSHOTS / "train.png"))
+    new = [s for s in studio.session_list() if s is not session][-1]
+    labels = list(new.controller_options())
+    assert any(label.endswith("policy.pt") for label in labels), labels
+    # The fake trainer's checkpoint cannot control anything: a notification, the tripod keeps going.
+    label = next(label for label in labels if label.endswith("policy.pt"))
+    new.set_controller(label)
+    page_shows(page, "Controller unavailable")
+    assert new.worker.call(lambda w: w.main.spec) == "tripod" and new.onscreen == "llllll"
+
+
+def test_session_limit_queue_and_close_on_disconnect(tab, studio, browser):
+    page, session = tab
+    assert studio.limit.max_sessions == 2
+    second = browser.new_page(viewport={"width": 900, "height": 600})
+    second.goto(studio.url)
+    page_shows(second, "Robot on screen", timeout=60000)
+    third = browser.new_page(viewport={"width": 900, "height": 600})
+    third.goto(studio.url)
+    page_shows(third, "The studio is full", timeout=60000)
+    assert len(studio.session_list()) == 2
+    workers = [s.worker for s in studio.session_list() if s is not session]
+    second.close()  # its simulation closes, and the waiting tab gets the slot
+    wait_for(lambda: not workers[0].is_alive(), what="the closed tab's simulation thread to end")
+    page_shows(third, "Robot on screen", timeout=60000)
+    assert len(studio.session_list()) == 2
+    third.close()
+    wait_for(lambda: len(studio.session_list()) == 1, what="the third tab's session to close")
+
+
+def test_save_checks_names_and_confirms_overwrite(tab, tmp_path, monkeypatch):
+    import shutil
+
+    from modbot import paths
+    from modbot.design.design import Design
+
+    page, session = tab
+    home = tmp_path / "home"
+    for sub in ("designs", "terrains"):
+        shutil.copytree(paths.home() / sub, home / sub)
+    monkeypatch.setenv("MODBOT_HOME", str(home))  # saving writes into this copy, not the repository
+    fill_text(page, session.gui.name_txt, "Name", "../escape")
+    page.get_by_role("button", name="Save design").click()
+    page_shows(page, "not a safe file name")
+    fill_text(page, session.gui.ports_txt, "Port string", "wnllnw")
+    page.get_by_role("button", name="Apply port string").click()
+    wait_for(lambda: session.onscreen == "wnllnw", what="typed design on screen")
+    fill_text(page, session.gui.name_txt, "Name", "lwllwl")  # a shipped design: asks first
+    page.get_by_role("button", name="Save design").click()
+    page_shows(page, "Overwrite design 'lwllwl'?")
+    assert Design.load(home / "designs" / "lwllwl.json").to_string() == "lwllwl"
+    page.get_by_role("button", name="Overwrite").click()
+    page_shows(page, "Design saved")
+    assert Design.load(home / "designs" / "lwllwl.json").to_string() == "wnllnw"
+    fill_text(page, session.gui.name_txt, "Name", "my-bot")
+    page.get_by_role("button", name="Save design").click()
+    wait_for(lambda: (home / "designs" / "my-bot.json").exists(), what="the new design file")
+    wait_for(lambda: "my-bot" in session.gui.design_dd.options, what="the saved design in the load list")
