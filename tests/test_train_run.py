@@ -1,0 +1,75 @@
+"""Whole training runs at smoke size: the loop, its artefacts, and resuming after ``kill -9``."""
+
+import csv
+import json
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+import torch
+import yaml
+
+from modbot.train.checkpoint import load_policy_file
+
+
+def _checkpointed_iteration(run_dir) -> int:
+    path = run_dir / "run-state.pt"
+    return int(torch.load(path, weights_only=True)["iteration"]) if path.exists() else -1
+
+
+def _train_cmd(*args: str) -> list[str]:
+    return [sys.executable, "-m", "modbot.cli", "train", "--quiet", *args]
+
+
+@pytest.mark.slow
+def test_kill_9_then_resume_loses_at_most_the_iteration_in_progress(tmp_path):
+    run_dir = tmp_path / "run"
+    proc = subprocess.Popen(_train_cmd("--config", "smoke", "--set", "iterations=3", "--run-dir", str(run_dir)),
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    deadline = time.time() + 240
+    try:
+        while time.time() < deadline:
+            if _checkpointed_iteration(run_dir) >= 1:
+                break
+            if proc.poll() is not None:
+                pytest.fail(f"training ended early: {proc.stdout.read()}")
+            time.sleep(0.5)
+        else:
+            pytest.fail("iteration 1 never finished")
+    finally:
+        import os
+
+        os.killpg(proc.pid, signal.SIGKILL)  # the trainer and its simulation workers, without warning
+        proc.wait()
+    done_before = torch.load(run_dir / "run-state.pt", weights_only=True)["log"]["rows"]
+    assert 1 <= len(done_before) < 3
+
+    result = subprocess.run(_train_cmd("--resume", str(run_dir)), capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stdout + result.stderr
+    rows = list(csv.DictReader(open(run_dir / "metrics.csv")))
+    assert [int(r["iteration"]) for r in rows] == [1, 2, 3]
+    assert float(rows[0]["eval_distance"]) == pytest.approx(done_before[0]["eval_distance"])
+    assert "resumed" in (run_dir / "events.csv").read_text()
+    progress = json.loads((run_dir / "progress.json").read_text())
+    assert progress["status"] == "done" and progress["iteration"] == 3
+
+    saved = yaml.safe_load((run_dir / "config.yaml").read_text())
+    assert saved["iterations"] == 3 and saved["name"] == "smoke"
+    assert (run_dir / "curves.png").stat().st_size > 1000
+    policy = load_policy_file(run_dir / "policy.pt")
+    assert policy["designs"] == ["lwllwl"] and policy["iteration"] == 3
+    assert policy["curriculum"]["level"] >= 0
+    state = torch.load(run_dir / "run-state.pt", weights_only=True)
+    assert state["iteration"] == 3 and state["policy_opt"] is not None and state["chunks"]
+
+
+def test_a_second_fresh_run_into_the_same_directory_is_refused(tmp_path):
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    (run_dir / "run-state.pt").write_bytes(b"")
+    result = subprocess.run(_train_cmd("--config", "smoke", "--run-dir", str(run_dir)), capture_output=True,
+                            text=True, timeout=120)
+    assert result.returncode == 2
+    assert "already holds a run; use --resume" in result.stderr
