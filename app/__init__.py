@@ -9,8 +9,9 @@ Start it with ``modbot-serve`` (see ``app.server``). The modules, one concern ea
 3. ``app.projection`` — camera maths: world point → pixel through a client's camera (tests, benchmark).
 4. ``app.scene``      — drawing into one client's scene: robot links streamed from PyBullet poses, the ghost,
                         the terrain mesh, port markers, the heightmap points.
-5. ``app.session``    — one browser tab: its editor, its simulation thread (the only thread that touches its
-                        PyBullet clients and robot scene nodes) fed by a command queue, and the session limit.
+5. ``app.sim_worker`` — (5a) one tab's simulation thread: the only thread touching its PyBullet clients and
+                        robot scene nodes, fed by a command queue; real-time pacing, interpolated pose stream.
+   ``app.session``    — (5b) one browser tab: editor + scene + panels + worker wired together; the session limit.
 6. ``app.jobs``       — the one background training job: subprocess, progress file, cancel, checkpoints.
 7. ``app.gui``        — the Design / Run / Train panels of one tab; callbacks only edit state or enqueue commands.
 8. ``app.server``     — wiring: the viser server, per-client sessions, the job ticker, and the CLI.

@@ -120,7 +120,7 @@ def _click_latency(session, page, clicks: int) -> dict:
 
 
 def run(out: Path, seconds: float = 6.0, clicks: int = 8, design: str = "llllll", terrain: str = "stairs",
-        height_cm: float = 10.0, controller: str = "tripod") -> dict:
+        height_cm: float = 10.0, controller: str = "tripod", policies: tuple[str, ...] = ()) -> dict:
     if not os.path.exists(CHROMIUM):
         raise SystemExit(f"app.bench: {CHROMIUM} is absent (apt-get install -y chromium chromium-driver); "
                          "the benchmark needs one connected browser tab")
@@ -150,15 +150,30 @@ def run(out: Path, seconds: float = 6.0, clicks: int = 8, design: str = "llllll"
                 "realtime": _play(session, page, 1.0, seconds),
                 "max_speed": _play(session, page, math.inf, seconds),
             }
+            for spec in policies:  # the same loop with a learned policy in it
+                session.worker.submit("controller", spec)
+                got = session.worker.call(lambda w: w.main.spec, timeout=60)
+                entry = {"controller": got}
+                if got != spec:
+                    entry["error"] = "the checkpoint could not control the design (fell back); not measured"
+                else:
+                    entry.update(realtime=_play(session, page, 1.0, seconds),
+                                 max_speed=_play(session, page, math.inf, seconds))
+                results.setdefault("policies", []).append(entry)
             browser.close()
     finally:
         studio.stop()
     rt, mx = results["realtime"], results["max_speed"]
-    results["goals"] = {
-        "sim_s_per_wall_s_realtime>=1.0(-2%)": rt["sim_s_per_wall_s"] >= 0.98,
-        "sim_s_per_wall_s_capacity>=1.0_with_margin": mx["sim_s_per_wall_s"] >= 2.0,
-        "pose_updates_per_s>=30": rt["pose_updates_per_s"] >= 30,
-    }
+    measured = [(results["controller"], rt, mx)] + [(p["controller"], p["realtime"], p["max_speed"])
+                                                    for p in results.get("policies", []) if "realtime" in p]
+    results["goals"] = {}
+    for name, r, m in measured:
+        tag = "tripod" if name == "tripod" else "policy"
+        results["goals"].update({
+            f"{tag}: real-time pace >= 0.98 sim s / wall s": r["sim_s_per_wall_s"] >= 0.98,
+            f"{tag}: capacity >= 2 sim s / wall s (margin over 1.0)": m["sim_s_per_wall_s"] >= 2.0,
+            f"{tag}: pose updates >= 30 Hz at 1x": r["pose_updates_per_s"] >= 30,
+        })
     results["date"] = time.strftime("%Y-%m-%d %H:%M:%S")
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(results, indent=2) + "\n")
@@ -172,8 +187,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--clicks", type=int, default=8, help="port clicks timed")
     parser.add_argument("--design", default="llllll")
     parser.add_argument("--controller", default="tripod", help="tripod or a checkpoint path")
+    parser.add_argument("--policy", action="append", default=None,
+                        help="also measure with this checkpoint in the loop (repeatable; default: the newest "
+                             "checkpoint in checkpoints/, if any)")
     args = parser.parse_args(argv)
-    results = run(Path(args.out), args.seconds, args.clicks, args.design, controller=args.controller)
+    if args.policy is None:
+        from app.options import checkpoints
+
+        found = checkpoints()
+        args.policy = [str(found[0])] if found else []
+    results = run(Path(args.out), args.seconds, args.clicks, args.design, controller=args.controller,
+                  policies=tuple(args.policy))
     print(json.dumps(results, indent=2))
     print(f"wrote {args.out}")
     return 0 if all(results["goals"].values()) else 1

@@ -125,7 +125,9 @@ class StudioGui:
             self.download_btn.on_click(guarded(s, "Download URDF")(lambda e: s.download_urdf()))
         with gui.add_folder("URDF", expand_by_default=False):
             self.urdf_md = gui.add_markdown("")
-            self.urdf_txt = gui.add_text("URDF", "", multiline=True, disabled=True)
+            # Raw HTML <pre>: the browser inserts it directly; a 20 kB textarea or markdown code block took
+            # ~0.5 s of browser time per edit under software rendering.
+            self.urdf_html = gui.add_html("")
 
     def confirm_overwrite(self, name: str, on_yes) -> None:
         """A modal asking before a save replaces an existing design."""
@@ -162,8 +164,10 @@ class StudioGui:
         self.onscreen_md.content = f"Robot on screen: `{running}`"
 
     def show_urdf(self, summary: str, text: str) -> None:
+        self.urdf_text = text
         self.urdf_md.content = summary
-        self.urdf_txt.value = text
+        self.urdf_html.content = ('<pre style="max-height:320px;overflow:auto;font-size:10px;line-height:1.25;'
+                                  'margin:0;padding:4px;background:#f4f4f4">' + html.escape(text) + "</pre>")
 
     def show_module(self, module: str, mirror: bool) -> None:
         self.selected.content = (f"Selected module: **{module}** · mirror mode: **{'on' if mirror else 'off'}**")

@@ -94,6 +94,44 @@ def link_meshes(design: Design) -> dict[str, LinkMeshes]:
     return out
 
 
+def _fast_pose_writer():
+    """A pose writer that queues viser's position/orientation messages directly.
+
+    The public setters (``frame.position = ...``) validate, cast and compare each vector: ~0.12 ms per link
+    against ~0.012 ms for the message itself (measured: 4.5 vs 0.47 ms for 19 links). The poses come straight
+    from PyBullet and are finite, so the fast path skips that; it uses viser internals and falls back to the
+    setters if they are not there (another viser version)."""
+    try:
+        from viser import _messages
+
+        set_pos, set_rot = _messages.SetPositionMessage, _messages.SetOrientationMessage
+    except (ImportError, AttributeError):
+        return None
+
+    def write(handle, position, wxyz) -> bool:
+        impl = getattr(handle, "_impl", None)
+        queue = getattr(getattr(impl, "api", None), "_queue_scene_message", None)
+        if queue is None or getattr(impl, "removed", False):
+            return False
+        impl.position[:] = position
+        impl.wxyz[:] = wxyz
+        queue(set_pos(impl.name, position))
+        queue(set_rot(impl.name, wxyz))
+        return True
+
+    return write
+
+
+_WRITE_POSE = _fast_pose_writer()
+
+
+def set_pose(handle, position, wxyz) -> None:
+    """Set a scene node's pose (position 3-tuple, wxyz 4-tuple of floats)."""
+    if _WRITE_POSE is None or not _WRITE_POSE(handle, tuple(position), tuple(wxyz)):
+        handle.position = position
+        handle.wxyz = wxyz
+
+
 class RobotView:
     """Frames per link under ``root``; ``offset`` shifts the whole robot (the ghost is drawn beside the robot)."""
 
@@ -146,9 +184,9 @@ class RobotView:
 
     def update(self, positions: np.ndarray, wxyz: np.ndarray) -> None:
         """Set every link frame's world pose (call inside ``atomic()``)."""
-        for frame, p, q in zip(self.frames, positions, wxyz):
-            frame.position = p
-            frame.wxyz = q
+        for frame, p, q in zip(self.frames, np.asarray(positions, dtype=float).tolist(),
+                               np.asarray(wxyz, dtype=float).tolist()):
+            set_pose(frame, p, q)
 
     def set_visible(self, visible: bool) -> None:
         if self._root_handle is not None:
@@ -201,8 +239,7 @@ class PortMarkers:
                 self.kinds[port] = kind
 
     def follow(self, position, wxyz) -> None:
-        self.frame.position = position
-        self.frame.wxyz = wxyz
+        set_pose(self.frame, np.asarray(position, dtype=float).tolist(), np.asarray(wxyz, dtype=float).tolist())
 
     def set_visible(self, visible: bool) -> None:
         self.frame.visible = visible

@@ -132,6 +132,7 @@ class Session:
         self._last_readout_t = 0.0
         self._follow_xy: np.ndarray | None = None
         self._urdf_cache: dict[str, tuple[str, str]] = {}
+        self._urdf_timer: threading.Timer | None = None
         self._submitted = self.editor.design.ports
 
         scene = client.scene
@@ -165,6 +166,8 @@ class Session:
         if self.closed:
             return
         self.closed = True
+        if self._urdf_timer is not None:
+            self._urdf_timer.cancel()
         self.worker.stop()
 
     # --- Design tab ------------------------------------------------------------------------------------------------
@@ -383,7 +386,24 @@ class Session:
             if self.click_started is not None:
                 self.click_latencies.append(time.perf_counter() - self.click_started)
                 self.click_started = None
-            self.gui.show_urdf(*self._urdf_texts(design))  # after the robot: the URDF text is slower to make
+            self._schedule_urdf(design)
+
+    def _schedule_urdf(self, design: Design, delay: float = 0.4) -> None:
+        """Refresh the URDF panel shortly after the robot is drawn: making the text (~60 ms of Python) and
+        shipping ~20 kB right away would hold up the robot's own messages; rapid edits coalesce."""
+        if self._urdf_timer is not None:
+            self._urdf_timer.cancel()
+
+        def show() -> None:
+            try:
+                if not self.closed and self.onscreen == design.to_string():
+                    self.gui.show_urdf(*self._urdf_texts(design))
+            except Exception:
+                traceback.print_exc()
+
+        self._urdf_timer = threading.Timer(delay, show)
+        self._urdf_timer.daemon = True
+        self._urdf_timer.start()
 
     def robot_removed(self, slot: str) -> None:
         (self.robot_view if slot == "main" else self.ghost_view).clear()

@@ -63,7 +63,12 @@ def test_click_port_attaches_wheel(tab):
     page.get_by_role("button", name="Redo").click()
     wait_for(lambda: session.onscreen == "wwlllw", what="redo")
     page_shows(page, "Robot on screen: wwlllw")
-    time.sleep(0.3)
+    # For the screenshot: hide the heightmap points (Run tab), come back to the Design tab.
+    page.get_by_role("tab", name="Run").click()
+    page.get_by_label("Show heightmap points").uncheck()
+    wait_for(lambda: not session.show_heightmap, what="heightmap hidden")
+    page.get_by_role("tab", name="Design").click()
+    time.sleep(0.5)
     page.screenshot(path=str(SCREENSHOTS / "design.png"))
 
 
@@ -74,7 +79,7 @@ def test_load_shipped_design(tab):
     page.get_by_role("button", name="Load design").click()
     wait_for(lambda: session.onscreen == "wlllwl", what="loaded design on screen")
     page_shows(page, "Robot on screen: wlllwl")
-    wait_for(lambda: "port1_wheel_drive" in session.gui.urdf_txt.value, what="the URDF panel to follow")
+    wait_for(lambda: "port1_wheel_drive" in session.gui.urdf_text, what="the URDF panel to follow")
     with page.expect_download() as download:
         page.get_by_role("button", name="Download URDF").click()
     assert download.value.suggested_filename == "wlllwl.urdf"
