@@ -228,7 +228,7 @@ class SimWorker(threading.Thread):
                 batch.append(self.commands.get_nowait())
             except queue.Empty:
                 break
-        need_world = need_ctl = need_ghost = False
+        need_world = need_ctl = need_ghost = refeed = False
         actions: list[tuple] = []
         for cmd in batch:
             kind = cmd[0]
@@ -252,6 +252,7 @@ class SimWorker(threading.Thread):
                 self.speed = float(cmd[1])
                 self._anchor = None
             elif kind == "blind":
+                refeed = refeed or bool(cmd[1]) != self.blind
                 self.blind = bool(cmd[1])
             elif kind == "seed":
                 self.seed = int(cmd[1])
@@ -259,6 +260,10 @@ class SimWorker(threading.Thread):
                 actions.append(cmd)
         if need_world or need_ctl or need_ghost:
             self._rebuild(world=need_world, controllers=need_ctl or need_world, ghost=need_ghost or need_world)
+        elif refeed and self.main is not None:  # show what the controller is fed now, also while paused
+            for w in self._worlds():
+                w.heightmap = self._feed_heightmap(w)
+            self._publish(force=True)
         for cmd in actions:
             self._action(cmd)
 

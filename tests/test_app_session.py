@@ -186,6 +186,9 @@ def test_blindfold_feeds_flat_heightmap_and_compare_ghost(worker):
     assert f[1] and np.ptp(f[0]) == 0.0
     assert rec.frames[-1].ghost_positions is not None
     w.submit("blind", False)
+    hm, real = w.call(lambda w: (w.main.heightmap, w.main.sim.heightmap(w.main.state)))
+    np.testing.assert_array_equal(hm, real)  # refreshed at once, before any step
+    assert rec.frames[-1].blind is False
     w.submit("step")
     hm, real = w.call(lambda w: (w.main.heightmap, w.main.sim.heightmap(w.main.state)))
     np.testing.assert_array_equal(hm, real)
