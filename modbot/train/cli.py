@@ -18,7 +18,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--resume", metavar="RUN_DIR", help="continue the run in RUN_DIR from its last checkpoint")
     parser.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                         help="override a config field, e.g. --set iterations=3 --set policy_opt.batch_size=64")
-    parser.add_argument("--export", metavar="FILE.pt", help="copy the final policy here (e.g. checkpoints/NAME.pt)")
+    parser.add_argument("--export", metavar="FILE.pt",
+                        help="copy the run's best policy (policy-best.pt) here, e.g. checkpoints/NAME.pt")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
 
 
@@ -38,7 +39,7 @@ def parse_overrides(items: list[str]) -> dict:
 
 def run(args: argparse.Namespace) -> int:
     from modbot.train.config import TrainConfig, load_config
-    from modbot.train.trainer import Trainer
+    from modbot.train.trainer import BEST_POLICY, Trainer
 
     if args.resume:
         run_dir = Path(args.resume)
@@ -52,13 +53,13 @@ def run(args: argparse.Namespace) -> int:
         run_dir = Path(args.run_dir) if args.run_dir else paths.home() / "runs" / config.name
         trainer = Trainer(config, run_dir, progress=not args.quiet)
     final = trainer.run()
-    print(f"final policy: {final}")
+    print(f"final policy: {final}; best: {final.with_name(BEST_POLICY)}")
     if args.export:
         import shutil
 
         Path(args.export).parent.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(final, args.export)
-        print(f"exported to {args.export}")
+        shutil.copyfile(final.with_name(BEST_POLICY), args.export)
+        print(f"exported the best policy to {args.export}")
     return 0
 
 

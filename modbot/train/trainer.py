@@ -11,6 +11,7 @@ iteration in progress.
 
 from __future__ import annotations
 
+import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -40,6 +41,7 @@ from modbot.train.run_log import RunLog
 
 RUN_STATE = "run-state.pt"
 LATEST_POLICY = "policy-latest.pt"
+BEST_POLICY = "policy-best.pt"
 FINAL_POLICY = "policy.pt"
 
 
@@ -58,6 +60,7 @@ class Trainer:
         self.run_dir = Path(run_dir)
         self.progress = progress
         torch.set_num_threads(config.torch_threads)
+        torch.manual_seed(config.seed)  # before any network is built: the run is reproducible from its config
         self.designs: list[Design] = resolve_all(config.designs)
         self.curriculum = Curriculum(config.curriculum)
         self.model = ModularDynamics(config.dynamics)
@@ -67,9 +70,9 @@ class Trainer:
         self.chunks: list[str] = []
         self.starts: dict[str, list[tuple[np.ndarray, int]]] = {d.to_string(): [] for d in self.designs}
         self.policy_opt_state: dict | None = None
+        self.best: tuple[int, float] | None = None  # (curriculum level, eval distance) of policy-best.pt
         self.iteration = 0
         self.rng = np.random.default_rng(config.seed)
-        torch.manual_seed(config.seed)
         self._envs: dict[tuple[str, float], Env] = {}
         self._grids: list[TorchHeightGrid] = []
         self._pool: WorkerPool | None = None
@@ -215,6 +218,13 @@ class Trainer:
                                 {"iteration": self.iteration, "curriculum": self.curriculum.state_dict(),
                                  **(extra or {})}), path)
 
+    def _keep_if_best(self, policy_path: Path, level: int, distance: float) -> None:
+        """BPTT through a learned model can regress from one iteration to the next: keep the policy with the best
+        eval distance on the hardest curriculum level reached as ``policy-best.pt``."""
+        if self.best is None or (level, distance) > self.best:
+            self.best = (level, distance)
+            shutil.copyfile(policy_path, self.run_dir / BEST_POLICY)
+
     def run_iteration(self) -> dict:
         self.iteration += 1
         t0 = time.perf_counter()
@@ -233,6 +243,7 @@ class Trainer:
         self.log.phase(self.iteration, "eval")
         distances, eval_runs = self.evaluate(latest)
         level_before = self.curriculum.level
+        self._keep_if_best(latest, level_before, float(np.mean(list(distances.values()))))
         rose = self.curriculum.update(distances)
         t_eval = time.perf_counter()
         self.log.phase(self.iteration, "data")
@@ -284,6 +295,7 @@ class Trainer:
             "model": self.model.to_checkpoint(),
             "policy_opt": self.policy_opt_state,
             "curriculum": self.curriculum.state_dict(),
+            "best": list(self.best) if self.best is not None else None,
             "chunks": list(self.chunks),
             "starts": {d: {"states": torch.as_tensor(np.stack([s for s, _ in v])) if v else torch.zeros(0),
                            "env": [e for _, e in v]} for d, v in self.starts.items()},
@@ -303,6 +315,7 @@ class Trainer:
         self.model_trainer = ModelTrainer(self.model, self.config.model)
         self.policy_opt_state = state["policy_opt"]
         self.curriculum.load_state_dict(state["curriculum"])
+        self.best = tuple(state["best"]) if state["best"] is not None else None
         for terrain, height in state["envs"]:
             self.env(terrain, height)
         self.chunks = []

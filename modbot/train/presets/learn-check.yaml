@@ -1,0 +1,17 @@
+# The CI learning check: one design with wheels on flat ground, tiny networks, three iterations of the full loop.
+# A broken learner ends near 0 m; a working one drives forward (see tests/test_learning.py).
+name: learn-check
+designs: [lwllwl]
+terrains: [flat]
+iterations: 3
+model_steps_first: 600
+policy_steps: 60
+data: {initial_episodes: 24, initial_steps: 100, policy_episodes: 6, noisy_episodes: 6, policy_steps: 60,
+       start_states_per_design: 128}
+model: {steps: 300, batch_size: 256, eval_every: 100}
+dynamics: {gnn: {hidden: 32, update: mlp}}
+policy: {gnn: {hidden: 32, update: gru}}
+policy_opt: {batch_size: 64, horizon: 12, validate_every: 20, validation_multiplier: 4}
+reward: {yaw: 0.01, roll: 0.01, pitch: 0.01, stance: 0.005, effort: 0.01}
+eval_episodes: 2
+eval_steps: 100
