@@ -8,7 +8,6 @@
 from __future__ import annotations
 
 import argparse
-import importlib
 import sys
 
 
@@ -23,19 +22,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def run_trainer(argv: list[str]) -> int:
-    """Hand ``--config FILE`` and any further options to ``modbot.train.main``."""
-    try:
-        train = importlib.import_module("modbot.train")
-    except ModuleNotFoundError as err:
-        if err.name not in ("modbot.train",):
-            raise
-        print("modbot-serve --train: error: the trainer (modbot.train) is not installed in this build; "
-              "`modbot train --help` may say more", file=sys.stderr)
-        return 2
-    if not hasattr(train, "main"):
-        print("modbot-serve --train: error: modbot.train has no main(); cannot start the trainer", file=sys.stderr)
-        return 2
-    return int(train.main(argv) or 0)
+    """Hand ``--config FILE`` and any further options to the same entry point as ``modbot train``."""
+    from modbot.train import main as train_main
+
+    return int(train_main(argv) or 0)
 
 
 def main(argv: list[str] | None = None) -> int:
