@@ -27,7 +27,7 @@ All rows of one type, across designs and samples, run as one matmul (see ``modbo
 
 from __future__ import annotations
 
-from typing import Literal, Mapping
+from typing import Callable, Literal, Mapping
 
 import torch
 from pydantic import BaseModel, ConfigDict, Field
@@ -164,6 +164,10 @@ class ModularGNN(nn.Module):
     def hidden_size(self) -> int:
         return self.config.hidden
 
+    def compile_step(self, graph: GraphBatch) -> "GNNStep":
+        """Inference-only, eval-mode :meth:`forward` specialised to ``graph`` (see :class:`GNNStep`)."""
+        return GNNStep(self, graph)
+
     def _update(self, t: str, e: Tensor, m: Tensor, h: Tensor | None) -> Tensor:
         x = torch.cat([e, m], -1) if self.config.combine == "concat" else e + m
         if self.config.update == "gru":
@@ -229,4 +233,246 @@ class ModularGNN(nn.Module):
                 out[t] = self.decoders[t](h_new[t])
             else:
                 out[t] = body_in.new_zeros((h_new[t].shape[0], self.out_sizes.get(t, 0)))
+        return out, h_new
+
+
+# --- inference fast path -------------------------------------------------------------------------------------
+# At batch 1 every torch call costs a few microseconds of dispatch whatever its size, so these classes work out
+# once what depends only on the graph and run each layer as one plain call on the module's own parameters: no
+# nn.Module.__call__, no per-call index or shape work. They hold references to the parameter objects (which
+# follow in-place updates and load_state_dict), not copies; rebuild them after replacing modules or moving the
+# network to another device (their index tensors live on the device they were built for).
+
+
+def _functional(module: nn.Module) -> Callable[[Tensor], Tensor]:
+    """A ``Sequential`` of Linear / activation layers (nested allowed) as one plain function, same kernels."""
+    steps: list[Callable[[Tensor], Tensor]] = []
+
+    def add(m: nn.Module) -> None:
+        if isinstance(m, nn.Sequential):
+            for child in m:
+                add(child)
+        elif type(m) is nn.Linear:
+            w, b = m.weight, m.bias
+            steps.append(lambda x, w=w, b=b: F.linear(x, w, b))
+        elif type(m) is nn.SiLU:
+            steps.append(torch._C._nn.silu)
+        elif type(m) is nn.ReLU:
+            steps.append(torch.relu)
+        elif type(m) is nn.Tanh:
+            steps.append(torch.tanh)
+        elif type(m) is nn.ELU:
+            steps.append(lambda x, a=m.alpha: F.elu(x, a))
+        else:
+            steps.append(m)  # anything else runs as the module itself
+
+    add(module)
+    if len(steps) == 1:
+        return steps[0]
+    if len(steps) == 2:
+        f, g = steps
+        return lambda x: g(f(x))
+    if len(steps) == 3:
+        f, g, h = steps
+        return lambda x: h(g(f(x)))
+
+    def run(x: Tensor) -> Tensor:
+        for f in steps:
+            x = f(x)
+        return x
+
+    return run
+
+
+class _HeightmapStep:
+    """:class:`HeightmapEncoder` in eval mode for a fixed batch of ``nb`` heightmaps.
+
+    The patch extraction is one precomputed gather; each later convolution is a gather of its input patches
+    (im2col with a precomputed index) and one ``linear`` with the ``Conv2d``'s own weights, several times
+    cheaper than the convolution kernel on these tiny inputs (the same sums, in another order: equal to ~1e-7).
+    Activations stay position-major, ``(nb * positions, channels)``, until the final flatten to the
+    ``(C, H, W)`` order. Batch norm is ATen's eval-mode kernel on the running statistics, as in
+    ``HeightmapEncoder.forward``. An unusual convolution (groups, padding, dilation) sends the rest of the
+    encoder through its modules.
+    """
+
+    def __init__(self, enc: HeightmapEncoder, nb: int):
+        self.enc, self.nb = enc, nb
+        dev = enc.first.weight.device
+        k, m, n = enc.PATCH, enc.side, HEIGHTMAP_POINTS
+        # patch (b, i, j) x offset (di, dj) -> flat heightmap index, as reshape(b, m, k, m, k).transpose(2, 3)
+        b, i, di, j, dj = torch.meshgrid(*(torch.arange(v) for v in (nb, m, k, m, k)), indexing="ij")
+        flat = b * n * n + (i * k + di) * n + (j * k + dj)
+        self.patch_index = flat.permute(0, 1, 3, 2, 4).reshape(-1).to(dev)
+        self.k2, self.c1, self.clip = k * k, enc.first.out_channels, enc.clip
+        self.first_w, self.first_b = enc.first.weight, enc.first.bias
+        self.act = _functional(enc.act)
+        self.layers: list[tuple] = []  # ("conv", weight, bias, index, (out channels, patch size)) / ("fn", f)
+        side, channels, exact = m, self.c1, True
+        for mod in enc.rest:
+            if (type(mod) is nn.Conv2d and mod.groups == 1 and mod.padding == (0, 0) and mod.dilation == (1, 1)
+                    and mod.bias is not None):
+                (kh, kw), (sh, sw) = mod.kernel_size, mod.stride
+                oh, ow = (side - kh) // sh + 1, (side - kw) // sw + 1
+                # rows (b, oi, oj), columns (c, a, e) as the conv weight's (C_in, kh, kw)
+                bb, oi, oj, c, a, e = torch.meshgrid(*(torch.arange(v) for v in (nb, oh, ow, channels, kh, kw)),
+                                                     indexing="ij")
+                pos = (oi * sh + a) * side + (oj * sw + e)
+                idx = (bb * side * side + pos) * channels + c
+                self.layers.append(("conv", mod.weight, mod.bias, idx.reshape(-1).to(dev),
+                                    (mod.out_channels, channels * kh * kw)))
+                side, channels = oh, mod.out_channels
+            elif isinstance(mod, nn.Conv2d):
+                exact = False
+                break
+            else:
+                self.layers.append(("fn", _functional(mod)))
+        self.exact, self.channels_out = exact, channels
+        norm = enc.norm
+        self.bn = (norm.weight, norm.bias, norm.running_mean, norm.running_var, False, 0.0, norm.eps, False)
+
+    def __call__(self, heightmap: Tensor) -> Tensor:
+        nb, k2 = self.nb, self.k2
+        patches = heightmap.reshape(-1).index_select(0, self.patch_index).clamp_(-self.clip, self.clip)
+        y = self.act(F.linear(patches.view(-1, k2), self.first_w.view(self.c1, k2), self.first_b))
+        if not self.exact:
+            return self._rest_as_modules(y)
+        for layer in self.layers:
+            if layer[0] == "conv":
+                _, w, b, idx, (out_ch, size) = layer
+                y = F.linear(y.reshape(-1).index_select(0, idx).view(-1, size), w.view(out_ch, size), b)
+            else:
+                y = layer[1](y)
+        c = self.channels_out
+        y = (y.t() if nb == 1 else y.view(nb, -1, c).transpose(1, 2)).reshape(nb, -1)
+        return torch.batch_norm(y, *self.bn)
+
+    def _rest_as_modules(self, y: Tensor) -> Tensor:
+        enc, nb, m = self.enc, self.nb, self.enc.side
+        y = y.reshape(nb, m, m, -1).permute(0, 3, 1, 2)
+        y = enc.rest(y).flatten(1)
+        return torch.batch_norm(y, *self.bn)
+
+
+def _update_fn(module: nn.Module) -> Callable[[Tensor, Tensor], Tensor]:
+    if type(module) is nn.GRUCell:
+        wi, wh, bi, bh = module.weight_ih, module.weight_hh, module.bias_ih, module.bias_hh
+        return lambda x, h: torch.gru_cell(x, h, wi, wh, bi, bh)
+    f = _functional(module)
+    return lambda x, h: f(x)
+
+
+class GNNStep:
+    """:meth:`ModularGNN.forward` in evaluation mode, specialised to one :class:`GraphBatch` for inference.
+
+    Worked out once: which limb types are present, and the gathers that place limb messages in their port slots
+    and hand each limb its port's body message (a precomputed index, or nothing at all when the rows are already
+    in slot order, as for the hexapod); the heightmap encoder as :class:`_HeightmapStep`. The scatter-add into
+    port slots became a gather (each port holds at most one limb, so its sum had a single term). Results equal
+    ``net.eval()(graph, ...)`` to float rounding (~1e-7). Built by :meth:`ModularGNN.compile_step`; call it under
+    ``inference_mode`` or ``no_grad``.
+    """
+
+    def __init__(self, net: "ModularGNN", graph: GraphBatch):
+        cfg = net.config
+        self.net, self.graph, self.config = net, graph, cfg
+        dev = next(net.parameters()).device
+        self.nb = nb = graph.rows["body"]
+        H, M = cfg.hidden, cfg.message
+        self.H, self.M = H, M
+        self.limbs = limbs = [t for t in LIMB_TYPES if graph.rows[t] > 0]
+        self.concat = cfg.combine == "concat"
+        self.port_aware = cfg.port_aware
+        self.body_encoder = _functional(net.encoders["body"])
+        self.body_update = _update_fn(net.updates["body"])
+        self.gather = _functional(net.gather)
+        self.down = _functional(net.down)
+        self.hm = _HeightmapStep(net.heightmap_encoder, nb) if net.heightmap_encoder is not None else None
+        self.mean_scale = None
+        if cfg.aggregation == "mean":
+            shape = (nb, NUM_PORTS, M) if cfg.port_aware else (nb, M)
+            count = graph.limbs_per_sample.clamp_min(1.0).to(dev)
+            self.mean_scale = count.reshape((nb,) + (1,) * (len(shape) - 1))
+        self.slot_index: Tensor | None = None  # rows of cat([zero row, up messages...]) per (body, port) slot
+        self.slot_identity = False
+        down_index: dict[str, Tensor | None] = {}
+        if cfg.port_aware:
+            flat = {t: (graph.limb_body[t] * NUM_PORTS + graph.limb_port[t]).cpu() for t in limbs}
+            every = torch.cat([flat[t] for t in limbs]) if limbs else torch.zeros(0, dtype=torch.long)
+            if every.numel() != every.unique().numel():
+                raise ValueError("GNNStep: a port holds more than one limb")
+            idx = torch.zeros(nb * NUM_PORTS, dtype=torch.long)
+            idx[every] = torch.arange(1, every.numel() + 1)
+            ident = torch.arange(nb * NUM_PORTS)
+            self.slot_identity = len(limbs) == 1 and torch.equal(every, ident)
+            self.slot_index = idx.to(dev)
+            for t in limbs:
+                whole = flat[t].numel() == nb * NUM_PORTS and torch.equal(flat[t], ident)
+                down_index[t] = None if whole else flat[t].to(dev)
+        else:
+            for t in limbs:
+                down_index[t] = graph.limb_body[t].to(dev)
+        # per present limb type: (type, encoder, up, receive, update, decoder or None, down gather index)
+        self.limb_steps = [(t, _functional(net.encoders[t]), _functional(net.up[t]), _functional(net.receive[t]),
+                            _update_fn(net.updates[t]),
+                            _functional(net.decoders[t]) if t in net.decoders else None, down_index[t])
+                           for t in limbs]
+        self.body_decoder = _functional(net.decoders["body"]) if "body" in net.decoders else None
+        # constant zero-row / zero-width outputs for absent types (nothing can be written into them)
+        p = next(net.parameters())
+        self.empty_hidden = {t: p.new_zeros((0, H)) for t in LIMB_TYPES if t not in limbs}
+        self.empty_out = {t: p.new_zeros((graph.rows[t], net.out_sizes.get(t, 0))) for t in NODE_TYPES
+                          if t not in net.decoders or (t != "body" and t not in limbs)}
+        self.zero_row = p.new_zeros((1, M))
+
+    def __call__(self, inputs: NodeTensors, heightmap: Tensor | None,
+                 hidden: NodeTensors | None) -> tuple[NodeTensors, NodeTensors]:
+        """-> (outputs, new node states), as :meth:`ModularGNN.forward` in eval mode."""
+        nb, M = self.nb, self.M
+        body_in = inputs["body"]
+        if self.hm is not None:
+            if heightmap is None:
+                raise ValueError("this network takes a heightmap (config.heightmap=True) but none was given")
+            body_in = torch.cat([body_in, self.hm(heightmap)], dim=-1)
+        e_body = self.body_encoder(body_in)
+        hidden = hidden or {}
+        concat = self.concat
+        encs, ups = [], []
+        for step in self.limb_steps:
+            e = step[1](inputs[step[0]])
+            encs.append(e)
+            ups.append(step[2](e))
+        if self.port_aware:
+            if self.slot_identity:
+                slots = ups[0]
+            else:
+                slots = torch.cat([self.zero_row] + ups).index_select(0, self.slot_index)
+            if self.mean_scale is not None:
+                slots = slots.view(nb, NUM_PORTS, M) / self.mean_scale
+        else:
+            slots = e_body.new_zeros((nb, M))
+            for step, u in zip(self.limb_steps, ups):
+                slots = slots.index_add(0, step[6], u)
+            if self.mean_scale is not None:
+                slots = slots / self.mean_scale
+        agg = self.gather(slots.reshape(nb, -1))
+        x = torch.cat([e_body, agg], -1) if concat else e_body + agg
+        h = hidden.get("body")
+        h_body = self.body_update(x, h if h is not None else x.new_zeros((nb, self.H)))
+        h_new = {"body": h_body}
+        out = {"body": self.body_decoder(h_body)} if self.body_decoder is not None else {}
+        down = self.down(h_body)
+        if self.port_aware:
+            down = down.view(nb * NUM_PORTS, M)
+        for step, e in zip(self.limb_steps, encs):
+            t, _, _, receive, update, decoder, idx = step
+            msg = receive(down if idx is None else down.index_select(0, idx))
+            x = torch.cat([e, msg], -1) if concat else e + msg
+            h = hidden.get(t)
+            h_t = update(x, h if h is not None else x.new_zeros((x.shape[0], self.H)))
+            h_new[t] = h_t
+            if decoder is not None:
+                out[t] = decoder(h_t)
+        h_new.update(self.empty_hidden)
+        out.update(self.empty_out)
         return out, h_new

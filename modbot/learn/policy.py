@@ -29,7 +29,7 @@ from torch import Tensor, nn
 from modbot.design.catalog import CATALOG
 from modbot.design.design import Design
 from modbot.learn.graph import LIMB_TYPES, DesignGraph, GraphBatch, NodeTensors, as_batch
-from modbot.learn.networks import GNNConfig, ModularGNN
+from modbot.learn.networks import GNNConfig, GNNStep, ModularGNN
 from modbot.learn.normalizer import TypeNormalizers
 from modbot.sim.layout import BODY_OBS_INDEX, action_size
 
@@ -85,8 +85,19 @@ def observe(graph: GraphBatch, state: NodeTensors, heightmap: Tensor, noise_std:
     ``noise_std``: one std for every entry (and the heightmap, in m), or a per-field object (:class:`NoiseLike`).
     """
     nodes = {"body": state["body"][:, list(BODY_OBS_INDEX)], "leg": state["leg"], "wheel": state["wheel"]}
-    if noise_std is None or (isinstance(noise_std, (int, float)) and noise_std == 0):
-        return Observation(graph, nodes, heightmap)
+    nodes, heightmap = add_observation_noise(nodes, heightmap, noise_std, generator)
+    return Observation(graph, nodes, heightmap)
+
+
+def no_noise(noise_std: float | NoiseLike | None) -> bool:
+    return noise_std is None or (isinstance(noise_std, (int, float)) and noise_std == 0)
+
+
+def add_observation_noise(nodes: NodeTensors, heightmap: Tensor, noise_std: float | NoiseLike | None,
+                          generator: torch.Generator | None = None) -> tuple[NodeTensors, Tensor]:
+    """``observe``'s noise: per type in ``nodes`` order (body, leg, wheel), then the heightmap (if its std > 0)."""
+    if no_noise(noise_std):
+        return nodes, heightmap
     per_type, hm_std = _noise_vectors(noise_std)
     noisy = {}
     for t, x in nodes.items():
@@ -94,7 +105,7 @@ def observe(graph: GraphBatch, state: NodeTensors, heightmap: Tensor, noise_std:
         noisy[t] = x + std * randn_like(x, generator)
     if hm_std > 0:
         heightmap = heightmap + hm_std * randn_like(heightmap, generator)
-    return Observation(graph, noisy, heightmap)
+    return noisy, heightmap
 
 
 def randn_like(x: Tensor, generator: torch.Generator | None) -> Tensor:
@@ -171,6 +182,10 @@ class ModularPolicy(nn.Module):
             action[t] = (m + std[t] * randn_like(m, generator)).clamp(-1.0, 1.0)
         return action, h, (mean, std)
 
+    def compile_step(self, graph: GraphBatch) -> "PolicyStep":
+        """Inference fast path for ``graph``: :meth:`act` in eval mode, minus per-call overhead (``PolicyStep``)."""
+        return PolicyStep(self, graph)
+
     def entropy(self, graph: GraphBatch, std: NodeTensors) -> Tensor:
         """``(N_body,)`` mean entropy per action entry of each sample (nats)."""
         total = graph.sum_to_body(LIMB_TYPES[0], gaussian_entropy(std[LIMB_TYPES[0]]).sum(-1))
@@ -189,3 +204,48 @@ class ModularPolicy(nn.Module):
         policy = cls(PolicyConfig.model_validate(data["config"]))
         policy.load_state_dict(data["state_dict"])
         return policy
+
+
+class PolicyStep:
+    """:meth:`ModularPolicy.act` in evaluation mode for one fixed :class:`GraphBatch`, for closed-loop inference.
+
+    The same function and random draws as ``policy.eval()`` then ``act`` (to float rounding, ~1e-7; see
+    :class:`modbot.learn.networks.GNNStep` for what is precomputed); it leaves the module's train/eval flag
+    alone, so it is safe while another thread trains the same policy. ``std`` is only computed for stochastic
+    actions. Call under ``inference_mode`` or ``no_grad``. Rebuild after replacing the policy's modules (updating
+    their values in place, e.g. by an optimiser or ``load_state_dict``, is fine).
+    """
+
+    def __init__(self, policy: ModularPolicy, graph: GraphBatch):
+        self.policy, self.graph = policy, graph
+        self.net = GNNStep(policy.net, graph)
+        present = [t for t in POLICY_INPUT_SIZES if t == "body" or graph.rows[t] > 0]
+        self.norm = [(t, policy.input_norm[t].mean, policy.input_norm[t].std) for t in present
+                     if t in policy.input_norm]
+        self.heads = [(t, action_size(t)) for t in LIMB_TYPES]
+        p = next(policy.parameters())
+        self.empty_action = {t: p.new_zeros((0, action_size(t))) for t in LIMB_TYPES if graph.rows[t] == 0}
+
+    def __call__(self, nodes: NodeTensors, heightmap: Tensor | None, hidden: NodeTensors | None,
+                 deterministic: bool = True, generator: torch.Generator | None = None
+                 ) -> tuple[NodeTensors, NodeTensors]:
+        """Observed ``nodes`` (as ``Observation.nodes``) -> (action ``{limb type: (rows, A)}``, new hidden)."""
+        x = dict(nodes)
+        for t, mean, std in self.norm:
+            x[t] = (x[t] - mean) / std
+        out, h = self.net(x, heightmap, hidden)
+        action = {}
+        if deterministic:
+            for t, a in self.heads:
+                if t not in self.empty_action:
+                    action[t] = torch.tanh(out[t].narrow(1, 0, a))
+            action.update(self.empty_action)
+            return action, h
+        p = self.policy
+        lo, hi = p._log_std_bounds
+        for t, a in self.heads:  # every type, zero rows included: the same generator draws as ``act``
+            o = out[t]
+            m = torch.tanh(o[:, :a])
+            std = torch.exp((o[:, a:] + p._log_std_offset).clamp(lo, hi))
+            action[t] = (m + std * randn_like(m, generator)).clamp(-1.0, 1.0)
+        return action, h
