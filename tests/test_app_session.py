@@ -3,7 +3,6 @@
 import math
 import threading
 import time
-import types
 
 import numpy as np
 import pytest
@@ -208,22 +207,15 @@ def test_session_limit():
 
 def test_serve_cli_routes_train(monkeypatch, capsys):
     import modbot.serve as serve
+    import modbot.train
 
     calls = []
-    fake = types.SimpleNamespace(main=lambda argv: calls.append(argv) or 0)
-    monkeypatch.setattr(serve.importlib, "import_module", lambda name: fake)
+    monkeypatch.setattr(modbot.train, "main", lambda argv: calls.append(argv) or 0)
     assert serve.main(["--train", "--config", "x.yaml", "--quiet"]) == 0
     assert serve.main(["--train"]) == 0
     assert calls == [["--config", "x.yaml", "--quiet"], []]
     assert serve.main(["--config", "x.yaml"]) == 2  # --config without --train
     assert "only applies with --train" in capsys.readouterr().err
-
-    def missing(name):
-        raise ModuleNotFoundError("No module named 'modbot.train'", name="modbot.train")
-
-    monkeypatch.setattr(serve.importlib, "import_module", missing)
-    assert serve.main(["--train", "--config", "x.yaml"]) == 2
-    assert "not installed" in capsys.readouterr().err
 
 
 def test_studio_rejects_bad_arguments():

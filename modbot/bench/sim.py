@@ -1,9 +1,9 @@
 """Simulation throughput: control steps per second, the environment's overhead over bare physics, and scaling
 across worker processes.
 
-Overhead is measured on the same robot in the same world: the environment's step (velocity-limit clipping, motor
-commands, torque readings each sub-step, state read-out, heightmap) against the bare ``stepSimulation`` calls it
-makes, with the motors left as they were.
+Overhead is measured on the same robot in the same world replaying the same actions: the environment's step
+(velocity-limit clipping, motor commands, torque readings each sub-step, state read-out, heightmap) against a raw
+PyBullet loop that only sets the motor targets and calls ``stepSimulation``.
 """
 
 from __future__ import annotations
@@ -35,20 +35,24 @@ def _env_rate(design: str, terrain: str, height: float, steps: int, rounds: int 
             state = sim.step(actions[-1])
         env_time = bare_time = 0.0
         per_round = steps // rounds
+        forces = list(sim.max_torque)
         for r in range(rounds):
-            sim.reset(seed=0)
             chunk = actions[r * per_round:(r + 1) * per_round]
+            sim.reset(seed=0)
             t0 = time.perf_counter()
             for a in chunk:
                 state = sim.step(a)
                 sim.heightmap(state)
             env_time += time.perf_counter() - t0
+            # The least a raw PyBullet loop must do for the same actions: set the motors, step the physics.
             sim.reset(seed=0)
-            for a in chunk[: per_round // 2]:  # walk into a comparable pose, then time the same physics bare
-                sim.step(a)
             t0 = time.perf_counter()
-            for _ in range(per_round * sim.config.substeps):
-                pb.stepSimulation(physicsClientId=sim.client)
+            for a in chunk:
+                pb.setJointMotorControlArray(sim.robot, sim.joints, pb.VELOCITY_CONTROL,
+                                             targetVelocities=list(a * sim.max_speed), forces=forces,
+                                             physicsClientId=sim.client)
+                for _ in range(sim.config.substeps):
+                    pb.stepSimulation(physicsClientId=sim.client)
             bare_time += time.perf_counter() - t0
     n = per_round * rounds
     return {"steps_per_s": n / env_time, "bare_steps_per_s": n / bare_time, "overhead": env_time / bare_time - 1.0}

@@ -11,7 +11,8 @@ data: {initial_episodes: 24, initial_steps: 100, policy_episodes: 6, noisy_episo
 model: {steps: 300, batch_size: 256, eval_every: 100}
 dynamics: {gnn: {hidden: 32, update: mlp}}
 policy: {gnn: {hidden: 32, update: gru}}
-policy_opt: {batch_size: 64, horizon: 12, validate_every: 20, validation_multiplier: 4}
-reward: {yaw: 0.01, roll: 0.01, pitch: 0.01, stance: 0.005, effort: 0.01}
+policy_opt: {batch_size: 64, horizon: 12, lr: 3.0e-3, validate_every: 20, validation_multiplier: 4}
+# Stance and large effort penalties trap this tiny policy near standing still; the check is about learning to move.
+reward: {yaw: 0.01, roll: 0.01, pitch: 0.01, stance: 0.0, effort: 0.001}
 eval_episodes: 2
 eval_steps: 100
