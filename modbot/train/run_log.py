@@ -70,7 +70,8 @@ class RunLog:
                 writer.writeheader()
             writer.writerow({"iteration": iteration, **stats})
         if stats.get("reverted"):
-            self.event(iteration, "lr_revert", f"validation reward fell; lr now {stats['lr']:.2e}")
+            self.event(iteration, "lr_revert",
+                       f"validation reward fell: policy reverted, lr now {stats['lr_after']:.2e}")
         if stats.get("skipped"):
             self.event(iteration, "nonfinite", "NaN/inf loss or gradient: step skipped and policy reverted")
 

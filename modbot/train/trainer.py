@@ -185,6 +185,7 @@ class Trainer:
         bar = self.log.bar(self.config.policy_steps, f"it {self.iteration} policy")
 
         def on_step(stats: dict) -> None:
+            stats = {**stats, "lr_after": opt.lr}  # the step's own "lr" is the one it was taken with
             bar.update()
             bar.set_postfix(reward=f"{stats['reward']:.3f}", lr=f"{stats['lr']:.1e}")
             self.log.policy_step(self.iteration, stats)
