@@ -134,7 +134,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_model_report)
 
     p = sub.add_parser("bench", help="benchmarks that print and save JSON figures")
-    p.add_argument("what", choices=["sim"], help="which benchmark")
+    p.add_argument("what", choices=["sim", "learn"], help="which benchmark")
     p.add_argument("--out", default=None, help="JSON output (default: bench/results/WHAT.json)")
     p.set_defaults(func=_cmd_bench)
     return parser

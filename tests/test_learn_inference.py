@@ -202,3 +202,15 @@ def test_policies_that_override_act_take_the_plain_path():
     s, hm = states("llllll", 2, 1)
     run(ctrl, s, hm)
     assert policy.calls == 2
+
+
+def test_layers_without_a_functional_form_take_the_plain_path():
+    policy = make_policy(5)
+    policy.net.decoders["leg"] = torch.nn.Sequential(torch.nn.Dropout(0.5), *policy.net.decoders["leg"])
+    policy.train()
+    ctrl = PolicyController(policy, "llllll")
+    assert ctrl._step is None
+    s, hm = states("llllll", 3, 1)
+    for a, r in zip(run(ctrl, s, hm), reference_actions(policy, "llllll", s, hm)):  # eval mode: no dropout
+        torch.testing.assert_close(a, r, atol=ATOL, rtol=0)
+    assert policy.training

@@ -8,12 +8,15 @@ from pathlib import Path
 from modbot import paths
 
 
-def run_benchmark(what: str, out: str | None = None) -> int:
+def run_benchmark(what: str, out: str | None = None, **options) -> int:
+    """``options`` go to the benchmark (``learn``: ``run_dir``)."""
     if what == "sim":
         from modbot.bench.sim import benchmark_sim as bench
+    elif what == "learn":
+        from modbot.bench.learn import benchmark_learn as bench
     else:
-        raise ValueError(f"benchmark {what!r}: unknown; available: sim")
-    figures = bench()
+        raise ValueError(f"benchmark {what!r}: unknown; available: sim, learn")
+    figures = bench(**options)
     path = Path(out) if out else paths.home() / "bench" / "results" / f"{what}.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(figures, indent=2) + "\n")

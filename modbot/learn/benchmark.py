@@ -3,7 +3,8 @@
 Measures (random networks, flat sloped stand-in terrain, no simulator):
 - one policy-optimisation step (T-step rollout through model + policy, backward, Adam) at a batch size;
 - one model minibatch (one-step loss and H-step loss);
-- policy inference for one robot (``PolicyController`` and the bare ``policy.act``).
+- policy inference for one robot (``PolicyController`` fast and plain paths, and the bare ``policy.act``).
+``modbot bench learn`` (``modbot/bench/learn.py``) gives the issue's figures as JSON.
 Numbers depend on what else runs on the machine: check ``uptime`` first.
 """
 
@@ -104,15 +105,17 @@ def main(argv: list[str] | None = None) -> None:
     torch.set_num_threads(1)
     policy.eval()
     for d in designs:
-        ctrl = PolicyController(policy, d)
+        ctrl, plain = PolicyController(policy, d), PolicyController(policy, d, fast=False)
         s, hm = standing(d, 1)[0], torch.full((21, 21), -0.2)
         ts = _time(lambda: [ctrl(s, hm) for _ in range(100)], 3)
+        tp = _time(lambda: [plain(s, hm) for _ in range(100)], 3)
         g = compile_batch([d], 1)
         obs = observe(g, g.pack_state([s[None]]), hm[None])
         h = policy.initial_hidden(None, g)
         with torch.no_grad():
             ta = _time(lambda: [policy.act(obs, h, True) for _ in range(100)], 3)
-        print(f"inference {d}, batch 1, 1 thread: controller {min(ts) * 10:.2f} ms, policy.act {min(ta) * 10:.2f} ms")
+        print(f"inference {d}, batch 1, 1 thread: controller {min(ts) * 10:.2f} ms (fast path), "
+              f"{min(tp) * 10:.2f} ms (plain), policy.act {min(ta) * 10:.2f} ms")
 
 
 if __name__ == "__main__":

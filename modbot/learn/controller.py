@@ -54,7 +54,10 @@ class PolicyController:
         self._previous: tuple[Tensor, Tensor] | None = None
         self._step = None
         if self.fast and _fast_capable(self.policy):
-            self._build_fast()
+            try:
+                self._build_fast()
+            except NotImplementedError:  # a layer the fast path has no functional form for: the plain path
+                self._step = None
 
     # --- fast path ----------------------------------------------------------------------------------------
     def _build_fast(self) -> None:
@@ -123,7 +126,7 @@ class PolicyController:
         return self.graph.unpack_action(action)[0]
 
     def __call__(self, state, heightmap) -> Tensor:
-        """state ``(B, S)`` or ``(S,)``, heightmap ``(B, 21, 21)`` or ``(21, 21)`` -> action ``(B, A)`` / ``(A,)``."""
+        """state ``(B, S)`` or ``(S,)``, heightmap ``(B, 21, 21)`` or ``(21, 21)`` -> action ``(B, A)``/``(A,)``."""
         single = (state.ndim if hasattr(state, "ndim") else np.ndim(state)) == 1
         if self._step is not None:
             with torch.inference_mode():

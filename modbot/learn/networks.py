@@ -245,7 +245,10 @@ class ModularGNN(nn.Module):
 
 
 def _functional(module: nn.Module) -> Callable[[Tensor], Tensor]:
-    """A ``Sequential`` of Linear / activation layers (nested allowed) as one plain function, same kernels."""
+    """A ``Sequential`` of Linear / activation layers (nested allowed) as one plain function, same kernels.
+
+    Raises ``NotImplementedError`` for any other layer (callers then keep the regular path).
+    """
     steps: list[Callable[[Tensor], Tensor]] = []
 
     def add(m: nn.Module) -> None:
@@ -263,8 +266,8 @@ def _functional(module: nn.Module) -> Callable[[Tensor], Tensor]:
             steps.append(torch.tanh)
         elif type(m) is nn.ELU:
             steps.append(lambda x, a=m.alpha: F.elu(x, a))
-        else:
-            steps.append(m)  # anything else runs as the module itself
+        else:  # e.g. dropout or a norm layer, whose train/eval behaviour this path does not reproduce
+            raise NotImplementedError(f"inference fast path: no functional form for {type(m).__name__}")
 
     add(module)
     if len(steps) == 1:
