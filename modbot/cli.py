@@ -82,7 +82,8 @@ def _cmd_model_report(args: argparse.Namespace) -> int:
 def _cmd_bench(args: argparse.Namespace) -> int:
     from modbot.bench import run_benchmark
 
-    return run_benchmark(args.what, args.out)
+    options = {"run_dir": args.run_dir} if args.what == "learn" and args.run_dir else {}
+    return run_benchmark(args.what, args.out, **options)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -136,6 +137,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("bench", help="benchmarks that print and save JSON figures")
     p.add_argument("what", choices=["sim", "learn"], help="which benchmark")
     p.add_argument("--out", default=None, help="JSON output (default: bench/results/WHAT.json)")
+    p.add_argument("--run-dir", help="learn: read MBRL phase times from this training run's metrics.csv")
     p.set_defaults(func=_cmd_bench)
     return parser
 
