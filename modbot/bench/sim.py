@@ -2,7 +2,7 @@
 across worker processes.
 
 Overhead is measured on the same robot in the same world replaying the same actions: the environment's step
-(velocity-limit clipping, motor commands, torque readings each sub-step, state read-out, heightmap) against a raw
+(velocity-limit clipping, motor commands, joint and torque read-out, state, heightmap) against a raw
 PyBullet loop that only sets the motor targets and calls ``stepSimulation``.
 """
 

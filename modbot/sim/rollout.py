@@ -12,8 +12,8 @@ from modbot.sim.simulator import Simulator
 
 @dataclass
 class Trajectory:
-    """One episode. ``states[t]`` is the state before ``actions[t]``; torques are the mean applied joint torques
-    (N·m) over each control period; heightmaps are the terrain heights around each state (float32)."""
+    """One episode. ``states[t]`` is the state before ``actions[t]``; ``torques[t]`` are the joint motors' torques
+    (N·m) at the end of that control period; heightmaps are the terrain heights around each state (float32)."""
 
     design: str
     terrain: str

@@ -153,13 +153,12 @@ class Simulator:
                             np.clip(velocity, (self.lower - angles) / dt, (self.upper - angles) / dt), velocity)
         pb.setJointMotorControlArray(r, self.joints, pb.VELOCITY_CONTROL, targetVelocities=list(velocity),
                                      forces=list(self.max_torque), physicsClientId=c)
-        torque_sum = np.zeros(len(self.joints))
         for _ in range(self.config.substeps):
             pb.stepSimulation(physicsClientId=c)
-            readings = pb.getJointStates(r, self.joints, physicsClientId=c)
-            torque_sum += [s[3] for s in readings]
-        self.torques = torque_sum / self.config.substeps
-        # The last sub-step's readings are the new state's joint readings: keep them for state().
+        # Joint readings once per control step (reading every sub-step cost ~5 % of the step): the motors' torques
+        # at the end of the period, as legged_gym records them, and the new state's joint angles and velocities.
+        readings = pb.getJointStates(r, self.joints, physicsClientId=c)
+        self.torques = np.array([s[3] for s in readings])
         self._joints_now = readings
         self.steps += 1
         return self.state()
