@@ -24,7 +24,8 @@ from modbot.learn import (
     compile_design,
     total_reward,
 )
-from modbot.learn.dynamics import apply_delta, state_delta
+from modbot.design.catalog import CATALOG
+from modbot.learn.dynamics import apply_delta, clamp_joint_angles, state_delta
 from modbot.learn.reward import REWARD_TERMS, nominal_joints
 from modbot.sim.layout import DesignLayout
 
@@ -240,6 +241,8 @@ def test_delta_round_trip_with_yaw_and_wrapping():
     gb = compile_batch(["lwllwl", UNSEEN], [5, 3])
     s = gb.pack_state([random_state("lwllwl", 5, gen), random_state(UNSEEN, 3, gen)])
     s2 = {t: v + 0.5 * torch.randn(v.shape, generator=gen) for t, v in s.items()}
+    for t in ("leg", "wheel"):  # next states the simulator can reach: joint angles within their limits
+        s2[t] = clamp_joint_angles(t, s2[t])
     s["body"][:, 5] = torch.tensor([3.1, -3.1, 0.5, 2.0, -1.0, 0.0, 3.0, -2.9])  # yaw near ±pi
     s2["body"][:, 5] = torch.tensor([-3.1, 3.1, 0.7, 2.2, -1.1, 0.1, -3.0, 2.9])
     d = state_delta(s, s2)
@@ -252,6 +255,24 @@ def test_delta_round_trip_with_yaw_and_wrapping():
     s2["body"][0, :3] = s["body"][0, :3] + torch.tensor([1.0, 0.0, 0.0])
     torch.testing.assert_close(state_delta(s, s2)["body"][0, :3], torch.tensor([0.0, -1.0, 0.0]), atol=1e-6,
                                rtol=0)
+
+
+def test_predicted_joint_angles_stay_within_their_limits():
+    gb = compile_batch(["lwllwl"], 2)
+    s = gb.pack_state([random_state("lwllwl", 2, torch.Generator().manual_seed(3))])
+    s["leg"][:, :3] = torch.tensor([j.nominal for j in CATALOG.leg.joints])
+    s["wheel"][:, 0] = 0.0
+    push = {t: torch.zeros_like(v) for t, v in s.items()}
+    push["leg"][0::2, :3] = 5.0
+    push["leg"][1::2, :3] = -5.0
+    push["wheel"][:, 0] = 5.0
+    push["wheel"][:, 2] = 50.0  # drive velocity has no limit here
+    out = apply_delta(s, push)
+    legs = CATALOG.leg.joints
+    assert torch.all(out["leg"][:, :3] <= torch.tensor([j.upper for j in legs]) + 1e-6)
+    assert torch.all(out["leg"][:, :3] >= torch.tensor([j.lower for j in legs]) - 1e-6)
+    assert torch.allclose(out["wheel"][:, 0], torch.full_like(out["wheel"][:, 0], CATALOG.wheel.joints[0].upper))
+    assert torch.allclose(out["wheel"][:, 2], s["wheel"][:, 2] + 50.0)
 
 
 def test_model_shapes_flat_and_packed():

@@ -24,6 +24,7 @@ import torch
 from pydantic import BaseModel, ConfigDict, Field
 from torch import Tensor, nn
 
+from modbot.design.catalog import CATALOG
 from modbot.design.design import Design
 from modbot.learn.frames import PITCH, ROLL, VX, VZ, WX, WZ, X, YAW, Z, wrap_angle, world_to_yaw, yaw_to_world
 from modbot.learn.graph import DesignGraph, GraphBatch, NodeTensors, as_batch
@@ -68,8 +69,25 @@ def state_delta(state: NodeTensors, next_state: NodeTensors) -> NodeTensors:
     return {"body": body, "leg": next_state["leg"] - state["leg"], "wheel": next_state["wheel"] - state["wheel"]}
 
 
+def _angle_limits(node_type: str) -> tuple[Tensor, Tensor]:
+    joints = [j for j in CATALOG.module(node_type).joints if not j.continuous]
+    return torch.tensor([j.lower for j in joints]), torch.tensor([j.upper for j in joints])
+
+
+ANGLE_LIMITS = {t: _angle_limits(t) for t in ("leg", "wheel")}
+
+
+def clamp_joint_angles(node_type: str, module_state: Tensor) -> Tensor:
+    """Joint angles held inside the catalog's limits, as the simulator holds them. Without this a rollout can
+    drive a joint past its stop in imagination, a gain the real robot never sees (zero gradient beyond a stop)."""
+    lower, upper = (t.to(module_state) for t in ANGLE_LIMITS[node_type])
+    n = lower.shape[0]
+    return torch.cat([torch.maximum(torch.minimum(module_state[:, :n], upper), lower), module_state[:, n:]], -1)
+
+
 def apply_delta(state: NodeTensors, delta: NodeTensors) -> NodeTensors:
-    """Inverse of :func:`state_delta`: the next state from a state and its (unnormalised) change."""
+    """Inverse of :func:`state_delta`: the next state from a state and its (unnormalised) change, with joint
+    angles clamped to their limits."""
     b, d = state["body"], delta["body"]
     yaw = b[:, YAW]
     pos = b[:, X:Z + 1] + yaw_to_world(d[:, X:Z + 1], yaw)
@@ -79,7 +97,8 @@ def apply_delta(state: NodeTensors, delta: NodeTensors) -> NodeTensors:
     vel = b[:, VX:VZ + 1] + yaw_to_world(d[:, VX:VZ + 1], yaw)
     ang = b[:, WX:WZ + 1] + d[:, WX:WZ + 1]
     return {"body": torch.cat([pos, roll, pitch, new_yaw, vel, ang], -1),
-            "leg": state["leg"] + delta["leg"], "wheel": state["wheel"] + delta["wheel"]}
+            "leg": clamp_joint_angles("leg", state["leg"] + delta["leg"]),
+            "wheel": clamp_joint_angles("wheel", state["wheel"] + delta["wheel"])}
 
 
 class ModularDynamics(nn.Module):
