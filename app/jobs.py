@@ -22,8 +22,8 @@ Interface to the trainer (the same headless backend as ``modbot-serve --train``)
   a missing, partial or malformed file is skipped (the last good reading stays).
 - When it exits with status 0 its checkpoint is the ``checkpoint`` of ``progress.json``, else the first of
   ``RUN_DIR/checkpoint-final.pt``, ``final.pt``, ``policy.pt`` (what ``modbot train`` writes), else the newest
-  ``*.pt`` there (not ``run-state.pt``); finished runs' checkpoints are offered as controllers (``finished_checkpoints``), also
-  those of earlier server runs.
+  ``*.pt`` there (not ``run-state.pt``); finished runs' checkpoints are offered as controllers
+  (``finished_checkpoints``), also those of earlier server runs.
 - Cancelling sends SIGTERM to the job's process group, then SIGKILL after a grace period.
 
 The job lives in the ``JobManager`` of the server process, so a browser reload finds it again; a second start
@@ -41,7 +41,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
+from collections.abc import Callable
 
 import yaml
 

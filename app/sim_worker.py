@@ -26,7 +26,8 @@ import time
 import traceback
 from collections import deque
 from dataclasses import dataclass, field
-from typing import Callable, Protocol
+from typing import Protocol
+from collections.abc import Callable
 
 import numpy as np
 
@@ -43,7 +44,7 @@ class Display(Protocol):
 
     def terrain_built(self, terrain) -> None: ...
 
-    def frame(self, frame: "Frame") -> None: ...
+    def frame(self, frame: Frame) -> None: ...
 
     def controller_changed(self, slot: str, spec: str) -> None: ...
 
@@ -152,7 +153,8 @@ class SimWorker(threading.Thread):
         self.fps = fps
         self.speed = speed
         self.ghost_offset_y = ghost_offset_y
-        self.sim_factory, self.controller_factory, self.terrain_factory = sim_factory, controller_factory, terrain_factory
+        self.sim_factory, self.controller_factory = sim_factory, controller_factory
+        self.terrain_factory = terrain_factory
         # Settings (what the user asked for) and what is live.
         self.design = design
         self.terrain_args = tuple(terrain)

@@ -12,7 +12,7 @@ from modbot import __version__
 def _cmd_designs(args: argparse.Namespace) -> int:
     from modbot.design.library import available, groups, resolve
 
-    for name, path in available().items():
+    for name in available():
         design = resolve(name)[0]
         print(f"{name:<12} {design.to_string()}  {design.description}")
     for group, names in groups().items():

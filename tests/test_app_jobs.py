@@ -117,7 +117,8 @@ def test_training_config_from_the_train_tab():
     assert cfg["init_checkpoint"] is None and cfg["iterations"] == 2 and cfg["seed"] == 3
     cfg = training_config(Design.from_string("wnnnnw"), "stairs", 0, "checkpoints/x.pt", "current design",
                           "current terrain", 1, True, options.train_presets()[0])
-    assert cfg["designs"] == ["wnnnnw"] and cfg["terrains"] == ["stairs"] and cfg["init_checkpoint"] == "checkpoints/x.pt"
+    assert cfg["designs"] == ["wnnnnw"] and cfg["terrains"] == ["stairs"]
+    assert cfg["init_checkpoint"] == "checkpoints/x.pt"
     with pytest.raises(ValueError, match="iterations"):
         training_config(Design.from_string("wnnnnw"), "stairs", 0, "tripod", "current design", "current terrain",
                         0, False)

@@ -63,7 +63,7 @@ class Design:
 
     # --- compact string -------------------------------------------------------------------------------------
     @classmethod
-    def from_string(cls, text: str, name: str = "") -> "Design":
+    def from_string(cls, text: str, name: str = "") -> Design:
         letters = text.strip().lower()
         if len(letters) != NUM_PORTS:
             raise DesignError(
@@ -80,7 +80,7 @@ class Design:
 
     # --- JSON -----------------------------------------------------------------------------------------------
     @classmethod
-    def from_dict(cls, data: object, source: str = "design") -> "Design":
+    def from_dict(cls, data: object, source: str = "design") -> Design:
         if not isinstance(data, dict):
             raise DesignError(f"{source}: expected a JSON object with a 'ports' field, got {type(data).__name__}")
         unknown = set(data) - {"name", "ports", "description"}
@@ -113,7 +113,7 @@ class Design:
         return cls(tuple(ports), name=str(data.get("name", "")), description=str(data.get("description", "")))
 
     @classmethod
-    def from_json(cls, text: str, source: str = "design") -> "Design":
+    def from_json(cls, text: str, source: str = "design") -> Design:
         # json.loads rejects duplicate keys silently (last wins); the hook catches duplicate ports.
         def no_duplicates(pairs: list[tuple[str, object]]) -> dict:
             keys = [k for k, _ in pairs]
@@ -140,7 +140,7 @@ class Design:
         return json.dumps(self.to_dict(), indent=2) + "\n"
 
     @classmethod
-    def load(cls, path: str | Path) -> "Design":
+    def load(cls, path: str | Path) -> Design:
         path = Path(path)
         try:
             text = path.read_text()
@@ -174,7 +174,7 @@ class Design:
     def num_joints(self) -> int:
         return sum(len(CATALOG.module(n.type).joints) for n in self.modules)
 
-    def with_port(self, port: int, kind: str | None) -> "Design":
+    def with_port(self, port: int, kind: str | None) -> Design:
         """A copy with one port changed (raises DesignError if the result is invalid)."""
         if not 1 <= port <= NUM_PORTS:
             raise DesignError(f"port {port} out of range; allowed: 1..6")
@@ -182,7 +182,7 @@ class Design:
         ports[port - 1] = kind
         return Design(tuple(ports), name="", description="")
 
-    def mirrored(self) -> "Design":
+    def mirrored(self) -> Design:
         """Left-right mirror image (port i swapped with its twin)."""
         ports = tuple(self.ports[CATALOG.body.ports[i].mirror - 1] for i in range(NUM_PORTS))
         return Design(ports)

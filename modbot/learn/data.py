@@ -8,7 +8,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 import torch
@@ -60,12 +60,12 @@ class TrajectoryData:
         """T, the number of transitions per trajectory."""
         return self.states.shape[1] - 1
 
-    def subset(self, index: Tensor | Sequence[int]) -> "TrajectoryData":
+    def subset(self, index: Tensor | Sequence[int]) -> TrajectoryData:
         index = torch.as_tensor(index, dtype=torch.long)
         return TrajectoryData(self.design, self.states[index], self.actions[index], self.heightmaps[index])
 
     def split(self, val_fraction: float, generator: torch.Generator | None = None
-              ) -> tuple["TrajectoryData", "TrajectoryData | None"]:
+              ) -> tuple[TrajectoryData, TrajectoryData | None]:
         """Split by whole trajectories; at least one stays for training. No validation part when 0."""
         n = self.num_trajectories
         n_val = min(n - 1, int(round(val_fraction * n)))
@@ -77,7 +77,7 @@ class TrajectoryData:
         return self.subset(perm[n_val:]), self.subset(perm[:n_val])
 
     @staticmethod
-    def concat(parts: Sequence["TrajectoryData"]) -> "TrajectoryData":
+    def concat(parts: Sequence[TrajectoryData]) -> TrajectoryData:
         """Join chunks of one design with the same T."""
         first = parts[0]
         if any(p.design.to_string() != first.design.to_string() or p.horizon != first.horizon for p in parts):

@@ -18,7 +18,7 @@ flat ``(B, S)`` state with ``(B, A)`` action and returns a flat next state.
 
 from __future__ import annotations
 
-from typing import Mapping
+from collections.abc import Mapping
 
 import torch
 from pydantic import BaseModel, ConfigDict, Field
@@ -158,7 +158,7 @@ class ModularDynamics(nn.Module):
         return {"kind": "modbot.dynamics", "config": self.config.model_dump(), "state_dict": self.state_dict()}
 
     @classmethod
-    def from_checkpoint(cls, data: dict) -> "ModularDynamics":
+    def from_checkpoint(cls, data: dict) -> ModularDynamics:
         if data.get("kind") != "modbot.dynamics":
             raise ValueError(f"not a dynamics checkpoint (kind={data.get('kind')!r})")
         model = cls(DynamicsConfig.model_validate(data["config"]))

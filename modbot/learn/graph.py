@@ -28,8 +28,8 @@ Any catalog design works, including ones never trained on; types absent from a b
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from functools import lru_cache
-from typing import Sequence
+from functools import lru_cache, cache
+from collections.abc import Sequence
 
 import torch
 from torch import Tensor
@@ -99,7 +99,7 @@ class DesignGraph:
     def join_action(self, parts: dict[str, Tensor]) -> Tensor:
         return _join(parts, self.action_index, self._action_inverse)
 
-    def batch(self, size: int, device: torch.device | str | None = None) -> "GraphBatch":
+    def batch(self, size: int, device: torch.device | str | None = None) -> GraphBatch:
         """This design alone with ``size`` samples."""
         return compile_batch([self.design], [size], device=device)
 
@@ -120,7 +120,7 @@ def _join(parts: dict[str, Tensor], index: dict[str, Tensor], inverse: Tensor) -
     return cat[..., inverse.to(cat.device)]
 
 
-@lru_cache(maxsize=None)
+@cache
 def _compile(ports_string: str) -> DesignGraph:
     design = Design.from_string(ports_string)
     layout = DesignLayout.of(design)
@@ -278,7 +278,7 @@ class GraphBatch:
             result.append(x)
         return result
 
-    def to(self, device: torch.device | str) -> "GraphBatch":
+    def to(self, device: torch.device | str) -> GraphBatch:
         return compile_batch(self.designs, self.sizes, device=device)
 
 

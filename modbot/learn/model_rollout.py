@@ -19,7 +19,8 @@ back-propagated to the policy parameters through states, actions and heightmap l
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Callable, Protocol, Sequence
+from typing import Protocol
+from collections.abc import Callable, Sequence
 
 import torch
 from torch import Tensor

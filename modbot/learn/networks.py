@@ -27,7 +27,8 @@ All rows of one type, across designs and samples, run as one matmul (see ``modbo
 
 from __future__ import annotations
 
-from typing import Callable, Literal, Mapping
+from typing import Literal
+from collections.abc import Callable, Mapping
 
 import torch
 from pydantic import BaseModel, ConfigDict, Field
@@ -164,7 +165,7 @@ class ModularGNN(nn.Module):
     def hidden_size(self) -> int:
         return self.config.hidden
 
-    def compile_step(self, graph: GraphBatch) -> "GNNStep":
+    def compile_step(self, graph: GraphBatch) -> GNNStep:
         """Inference-only, eval-mode :meth:`forward` specialised to ``graph`` (see :class:`GNNStep`)."""
         return GNNStep(self, graph)
 
@@ -376,7 +377,7 @@ class GNNStep:
     ``inference_mode`` or ``no_grad``.
     """
 
-    def __init__(self, net: "ModularGNN", graph: GraphBatch):
+    def __init__(self, net: ModularGNN, graph: GraphBatch):
         cfg = net.config
         self.net, self.graph, self.config = net, graph, cfg
         dev = next(net.parameters()).device

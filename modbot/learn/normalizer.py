@@ -8,7 +8,7 @@ mean/variance update), and are floored at ``min_std`` so constant features do no
 
 from __future__ import annotations
 
-from typing import Mapping
+from collections.abc import Mapping
 
 import torch
 from torch import Tensor, nn
@@ -26,7 +26,7 @@ class Normalizer(nn.Module):
         self.register_buffer("count", torch.zeros((), dtype=torch.float64))
         self.register_buffer("_m2", torch.zeros(size, dtype=torch.float64))
 
-    def set(self, mean: Tensor, std: Tensor) -> "Normalizer":
+    def set(self, mean: Tensor, std: Tensor) -> Normalizer:
         """Fixed statistics (e.g. from the catalog), not learned from data."""
         self.mean.copy_(torch.as_tensor(mean, dtype=self.mean.dtype))
         self.std.copy_(torch.as_tensor(std, dtype=self.std.dtype).clamp_min(self.min_std))
@@ -35,14 +35,14 @@ class Normalizer(nn.Module):
         return self
 
     @torch.no_grad()
-    def fit(self, x: Tensor) -> "Normalizer":
+    def fit(self, x: Tensor) -> Normalizer:
         """Replace the statistics with those of ``x`` (``(..., size)``)."""
         self.count.fill_(0)
         self._m2.zero_()
         return self.update(x)
 
     @torch.no_grad()
-    def update(self, x: Tensor) -> "Normalizer":
+    def update(self, x: Tensor) -> Normalizer:
         """Merge the statistics of a new chunk ``x`` (``(..., size)``) into the running ones."""
         x = x.reshape(-1, self.size).to(torch.float64)
         x = x[torch.isfinite(x).all(dim=1)]
@@ -95,7 +95,7 @@ class TypeNormalizers(nn.Module):
         return {t: (self.items[t].denormalize(v) if t in self.items else v) for t, v in z.items()}
 
     @torch.no_grad()
-    def fit(self, x: Mapping[str, Tensor]) -> "TypeNormalizers":
+    def fit(self, x: Mapping[str, Tensor]) -> TypeNormalizers:
         """Fit the types present in ``x`` that have at least one row; others keep their statistics."""
         for t, v in x.items():
             if t in self.items and v.numel():
@@ -103,7 +103,7 @@ class TypeNormalizers(nn.Module):
         return self
 
     @torch.no_grad()
-    def update(self, x: Mapping[str, Tensor]) -> "TypeNormalizers":
+    def update(self, x: Mapping[str, Tensor]) -> TypeNormalizers:
         for t, v in x.items():
             if t in self.items and v.numel():
                 self.items[t].update(v)

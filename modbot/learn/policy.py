@@ -182,7 +182,7 @@ class ModularPolicy(nn.Module):
             action[t] = (m + std[t] * randn_like(m, generator)).clamp(-1.0, 1.0)
         return action, h, (mean, std)
 
-    def compile_step(self, graph: GraphBatch) -> "PolicyStep":
+    def compile_step(self, graph: GraphBatch) -> PolicyStep:
         """Inference fast path for ``graph``: :meth:`act` in eval mode, minus per-call overhead (``PolicyStep``)."""
         return PolicyStep(self, graph)
 
@@ -198,7 +198,7 @@ class ModularPolicy(nn.Module):
         return {"kind": "modbot.policy", "config": self.config.model_dump(), "state_dict": self.state_dict()}
 
     @classmethod
-    def from_checkpoint(cls, data: dict) -> "ModularPolicy":
+    def from_checkpoint(cls, data: dict) -> ModularPolicy:
         if data.get("kind") != "modbot.policy":
             raise ValueError(f"not a policy checkpoint (kind={data.get('kind')!r})")
         policy = cls(PolicyConfig.model_validate(data["config"]))

@@ -8,7 +8,7 @@ terms are means over the design's joints, so designs with 16 and 18 joints are o
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import torch
 from pydantic import BaseModel, ConfigDict, Field

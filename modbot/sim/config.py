@@ -13,7 +13,8 @@ class SimConfig(BaseModel):
     # edges, at about half the throughput (~450 control steps/s/core measured); 1/240 s buys little more.
     substeps: int = Field(10, ge=1, description="physics steps per control step")
     solver_iterations: int = Field(50, ge=1, description="PyBullet constraint solver iterations")
-    spawn_clearance: float = Field(0.03, ge=0, description="gap between the lowest foot/wheel and the terrain at spawn, m")
+    spawn_clearance: float = Field(0.03, ge=0,
+                                   description="gap between the lowest foot/wheel and the terrain at spawn, m")
     settle_time: float = Field(0.5, ge=0, description="time the robot stands still after spawn before step 0, s")
     perturb_xy: float = Field(0.05, ge=0, description="uniform start position noise (±), m")
     perturb_yaw: float = Field(0.1, ge=0, description="uniform start heading noise (±), rad")
@@ -37,5 +38,5 @@ class NoiseConfig(BaseModel):
     heightmap: float = Field(0.01, ge=0, description="terrain height noise, m")
 
     @classmethod
-    def off(cls) -> "NoiseConfig":
+    def off(cls) -> NoiseConfig:
         return cls(orientation=0, angular_velocity=0, joint_angle=0, joint_velocity=0, heightmap=0)

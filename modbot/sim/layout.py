@@ -46,7 +46,7 @@ class DesignLayout:
     action_slices: tuple[slice, ...]
 
     @classmethod
-    def of(cls, design: Design) -> "DesignLayout":
+    def of(cls, design: Design) -> DesignLayout:
         states, actions = [], []
         s = a = 0
         for node in design.nodes:

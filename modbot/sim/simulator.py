@@ -205,7 +205,7 @@ class Simulator:
             pb.disconnect(self.client)
         self.client = None
 
-    def __enter__(self) -> "Simulator":
+    def __enter__(self) -> Simulator:
         return self
 
     def __exit__(self, *exc) -> None:

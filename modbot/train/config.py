@@ -28,8 +28,10 @@ class DataConfig(BaseModel):
     policy_episodes: int = Field(4, ge=0, description="deterministic policy episodes per design × terrain level")
     noisy_episodes: int = Field(4, ge=0, description="model-planned + correlated-noise episodes per design × level")
     policy_steps: int = Field(100, ge=2, description="control steps of each on-policy episode")
-    action_noise: float = Field(0.3, ge=0, description="std of the correlated noise on planned actions (fraction of max speed)")
-    start_states_per_design: int = Field(256, ge=1, description="simulated start states kept per design for policy optimisation")
+    action_noise: float = Field(0.3, ge=0,
+                                description="std of the correlated noise on planned actions (fraction of max speed)")
+    start_states_per_design: int = Field(256, ge=1,
+                                         description="simulated start states kept per design for policy optimisation")
 
 
 class CurriculumConfig(BaseModel):

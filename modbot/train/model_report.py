@@ -26,7 +26,8 @@ GROUPS = {"body position": slice(0, 3), "body orientation": slice(3, 6), "body v
 def _errors(pred: np.ndarray, truth: np.ndarray, start: np.ndarray) -> dict:
     out = {}
     for name, sl in GROUPS.items():
-        out[name] = (float(np.abs(pred[:, sl] - truth[:, sl]).mean()), float(np.abs(start[:, sl] - truth[:, sl]).mean()))
+        out[name] = (float(np.abs(pred[:, sl] - truth[:, sl]).mean()),
+                     float(np.abs(start[:, sl] - truth[:, sl]).mean()))
     out["joints"] = (float(np.abs(pred[:, 12:] - truth[:, 12:]).mean()),
                      float(np.abs(start[:, 12:] - truth[:, 12:]).mean()))
     return out
