@@ -110,15 +110,14 @@ class Trainer:
         return sorted(envs, key=lambda e: e.index)
 
     # --- data -----------------------------------------------------------------------------------------------------
-    def _jobs(self, controller: str, envs: list[Env], episodes: int, steps: int, perturb: bool = True
-              ) -> list[EpisodeJob]:
+    def _jobs(self, controller: str, envs: list[Env], episodes: int, steps: int) -> list[EpisodeJob]:
         jobs = []
         for design in self.designs:
             for env in envs:
                 for _ in range(episodes):
                     jobs.append(EpisodeJob(design=design.to_string(), terrain=env.terrain, height_cm=env.height_cm,
                                            controller=controller, seed=int(self.rng.integers(2**31)), steps=steps,
-                                           terrain_seed=self.config.seed, perturb=perturb, sim=self.config.sim))
+                                           terrain_seed=self.config.seed, sim=self.config.sim))
         return jobs
 
     def _simulate(self, jobs: list[EpisodeJob], desc: str) -> list[tuple[EpisodeJob, Trajectory]]:
