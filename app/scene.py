@@ -133,14 +133,13 @@ def set_pose(handle, position, wxyz) -> None:
 
 
 class RobotView:
-    """Frames per link under ``root``; ``offset`` shifts the whole robot (the ghost is drawn beside the robot)."""
+    """Frames per link under ``root``, posed in world coordinates straight from PyBullet."""
 
     def __init__(self, scene, root: str = "/robot", opacity: float | None = None,
-                 offset: tuple[float, float, float] = (0.0, 0.0, 0.0), tint: tuple[int, int, int] | None = None):
+                 tint: tuple[int, int, int] | None = None):
         self.scene = scene
         self.root = root
         self.opacity = opacity
-        self.offset = np.asarray(offset, dtype=float)
         self.tint = tint
         self.frames: list = []
         self.link_names: list[str] = []
@@ -157,7 +156,7 @@ class RobotView:
         if missing:
             raise ValueError(f"robot view: PyBullet links {missing} are not in the URDF of {design}")
         if self._root_handle is None:
-            self._root_handle = self.scene.add_frame(self.root, show_axes=False, position=tuple(self.offset))
+            self._root_handle = self.scene.add_frame(self.root, show_axes=False)
         old = dict(zip(self.link_names, self.frames))
         for name, frame in old.items():
             if name not in link_names:

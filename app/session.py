@@ -27,7 +27,6 @@ from app.state import DesignEditor, check_save_name, save_design
 from modbot.design.design import Design, DesignError
 from modbot.design.library import available, groups
 
-GHOST_OFFSET_Y = 1.2  # m: the comparison robot is drawn this far to the left of the robot
 
 
 def training_config(current: Design, terrain: str, seed: int, controller_spec: str, designs: str, terrains: str,
@@ -143,7 +142,9 @@ class Session:
             scene.add_light_hemisphere("/fill_light", sky_color=(255, 255, 255), ground_color=(120, 110, 100),
                                        intensity=1.2)
         self.robot_view = RobotView(scene, "/robot")
-        self.ghost_view = RobotView(scene, "/ghost", opacity=0.45, offset=(0.0, GHOST_OFFSET_Y, 0.0))
+        # The comparison robot is drawn where it is simulated, translucent over the same ground: drawing it
+        # beside the robot would show it on ground it does not walk on (staggered terrain differs across y).
+        self.ghost_view = RobotView(scene, "/ghost", opacity=0.45)
         self.markers = PortMarkers(scene, self.on_port_click)
         self.heightmap_view = HeightmapView(scene)
         client.gui.configure_theme(control_width="large", show_share_button=False)
@@ -158,7 +159,7 @@ class Session:
             pass  # the browser has not reported its camera yet; viser's default view is fine
 
         self.worker = SimWorker(self, self.editor.design, self.terrain_args, self.controller_spec,
-                                fps=cfg.fps, name=f"sim-client{client.client_id}", ghost_offset_y=GHOST_OFFSET_Y)
+                                fps=cfg.fps, name=f"sim-client{client.client_id}")
         self.worker.start()
 
     # --- lifetime ----------------------------------------------------------------------------------------------

@@ -146,13 +146,12 @@ class SimWorker(threading.Thread):
     def __init__(self, display: Display, design: Design, terrain: tuple[str, float, int] = ("stairs", 10.0, 0),
                  controller: str = TRIPOD, fps: float = 40.0, speed: float = 1.0, name: str = "sim",
                  sim_factory: Callable = default_sim_factory, controller_factory: Callable = default_controller_factory,
-                 terrain_factory: Callable = default_terrain_factory, ghost_offset_y: float = 1.2):
+                 terrain_factory: Callable = default_terrain_factory):
         super().__init__(name=name, daemon=True)
         self.display = display
         self.commands: queue.Queue = queue.Queue()
         self.fps = fps
         self.speed = speed
-        self.ghost_offset_y = ghost_offset_y
         self.sim_factory, self.controller_factory = sim_factory, controller_factory
         self.terrain_factory = terrain_factory
         # Settings (what the user asked for) and what is live.
