@@ -26,6 +26,7 @@ from modbot.learn import (
     rollout,
     route_heightmaps,
 )
+from modbot.learn.data import standing_states
 
 torch.set_num_threads(1)
 
@@ -48,16 +49,6 @@ def sloped_heightmap(slope: torch.Tensor | float):
 
 def flat(x, y, yaw, z):
     return (-z)[:, None, None].expand(-1, 21, 21)
-
-
-def standing(ports: str, n: int, seed: int = 0) -> torch.Tensor:
-    g = compile_design(ports)
-    s = torch.zeros(n, g.state_dim)
-    s[:, 2] = 0.2
-    legs = g.state_index["leg"]
-    s[:, legs[:, 0]] = math.pi / 2
-    s[:, legs[:, 2]] = math.pi / 2
-    return s + 0.01 * torch.randn(s.shape, generator=torch.Generator().manual_seed(seed))
 
 
 def tiny_policy(seed: int = 0) -> ModularPolicy:
@@ -95,7 +86,8 @@ def make_optimizer(seed: int = 0, **overrides) -> tuple[PolicyOptimizer, ToyDyna
     model = ToyDynamics()
     cfg = PolicyOptConfig(**{"batch_size": 32, "horizon": 8, "lr": 1e-2, "validate_every": 10,
                              "validation_multiplier": 2, "seed": seed, **overrides})
-    starts = [StartStates("llnlln", standing("llnlln", 16, 1)), StartStates("lwllwl", standing("lwllwl", 16, 2))]
+    starts = [StartStates("llnlln", standing_states("llnlln", 16, 1)),
+              StartStates("lwllwl", standing_states("lwllwl", 16, 2))]
     return PolicyOptimizer(tiny_policy(seed), model, starts, flat, cfg, FORWARD_ONLY), model
 
 
@@ -124,7 +116,7 @@ def test_observe_drops_unobservable_fields_and_adds_noise():
 def test_policy_act_on_every_design():
     policy = tiny_policy()
     gb = compile_batch(SHIPPED + ["lnlnwn"], 3)
-    s = gb.pack_state([standing(d, 3) for d in SHIPPED + ["lnlnwn"]])
+    s = gb.pack_state([standing_states(d, 3) for d in SHIPPED + ["lnlnwn"]])
     obs = observe(gb, s, flat(s["body"][:, 0], None, None, s["body"][:, 2]))
     h0 = policy.initial_hidden(None, gb)
     assert all(float(v.abs().sum()) == 0 for v in h0.values()) and h0["leg"].shape == (gb.rows["leg"], 16)
@@ -151,7 +143,7 @@ def test_policy_act_on_every_design():
 def test_controller_latency_and_flat_io():
     policy = tiny_policy().eval()
     ctrl = PolicyController(policy, "llllll")
-    s0, s1 = standing("llllll", 1, 0)[0], standing("llllll", 1, 1)[0]
+    s0, s1 = standing_states("llllll", 1, 0)[0], standing_states("llllll", 1, 1)[0]
     s1[3] = 0.4  # a roll the policy can notice
     hm = torch.full((21, 21), -0.2)
     a0 = ctrl(s0, hm)
@@ -179,7 +171,7 @@ def test_rollout_latency_and_mid_states():
     policy.seen = []
     model = ModularDynamics(DynamicsConfig(gnn=GNNConfig(hidden=16, cnn_channels=(2, 4)))).eval()
     gb = compile_batch(["lwllwl", "llllll"], 2)
-    s0 = gb.pack_state([standing("lwllwl", 2), standing("llllll", 2)])
+    s0 = gb.pack_state([standing_states("lwllwl", 2), standing_states("llllll", 2)])
     res = rollout(model, policy, gb, sloped_heightmap(0.1), s0, None, 6, keep_states=True)
     assert res.rewards.shape == (6, 4) and res.entropies.shape == (6, 4) and len(res.states) == 7
     torch.testing.assert_close(policy.seen[0], res.states[0]["body"][:, [3, 4, 9, 10, 11]])
@@ -197,7 +189,7 @@ def test_bptt_gradient_reaches_policy_through_model_and_heightmap():
     model = ModularDynamics(DynamicsConfig(gnn=GNNConfig(hidden=16, cnn_channels=(2, 4)))).eval()
     model.requires_grad_(False)
     gb = compile_batch(["lwllwl", "wllllw"], [3, 2])
-    s0 = gb.pack_state([standing("lwllwl", 3), standing("wllllw", 2)])
+    s0 = gb.pack_state([standing_states("lwllwl", 3), standing_states("wllllw", 2)])
     slope = torch.tensor(0.2, requires_grad=True)
     res = rollout(model, policy, gb, sloped_heightmap(slope), s0, None, 5,
                   generator=torch.Generator().manual_seed(0))

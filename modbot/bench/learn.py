@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import math
 import os
 import statistics
 import tempfile
@@ -33,21 +32,11 @@ from collections.abc import Callable
 
 import torch
 
+from modbot.learn.data import standing_states
+
 INFERENCE_CALLS = 2000
 INFERENCE_REPEATS = 5
 PHASES = ("seconds_model", "seconds_policy", "seconds_eval", "seconds_data", "seconds_total")
-
-
-def _standing(design: str, n: int, seed: int = 0) -> torch.Tensor:
-    from modbot.learn.graph import compile_design
-
-    g = compile_design(design)
-    s = torch.zeros(n, g.state_dim)
-    s[:, 2] = 0.2
-    legs = g.state_index["leg"]
-    s[:, legs[:, 0]] = math.pi / 2
-    s[:, legs[:, 2]] = math.pi / 2
-    return s + 0.01 * torch.randn(s.shape, generator=torch.Generator().manual_seed(seed))
 
 
 def _stairs():
@@ -85,7 +74,7 @@ def bench_inference(policy_config, design: str = "llllll", calls: int = INFERENC
     torch.manual_seed(0)
     policy = ModularPolicy(policy_config).eval()
     grid = _stairs()
-    states = _standing(design, 64, seed=1).double().numpy()  # float64 numpy, as the simulator hands them over
+    states = standing_states(design, 64, seed=1).double().numpy()  # float64 numpy, as the simulator hands them over
     z = torch.full((64,), 0.2)
     x = torch.linspace(-1.0, 1.0, 64)
     heightmaps = grid.sample(x, torch.zeros(64), torch.zeros(64), z).double().numpy()
@@ -128,7 +117,7 @@ def bench_model(dynamics_config, designs=("llllll", "lwllwl"), batches=(256, 1),
         per_batch = {}
         for b in batches:
             graph = compile_batch([design], b)
-            s = graph.pack_state([_standing(design, b)])
+            s = graph.pack_state([standing_states(design, b)])
             a = graph.pack_action([torch.rand(b, compile_design(design).action_dim) * 2 - 1])
             hm = grid.sample(torch.linspace(-1, 1, b), torch.zeros(b), torch.zeros(b), torch.full((b,), 0.2))
 
@@ -167,7 +156,7 @@ def bench_policy_opt(train_config, design: str = "llllll", batches=(256, 64), ho
         policy = ModularPolicy(train_config.policy)
         cfg = train_config.policy_opt.model_copy(update={"batch_size": b, "horizon": horizon,
                                                          "validate_every": 10 ** 9})
-        starts = [StartStates(design, _standing(design, max(b, 64), seed=2))]
+        starts = [StartStates(design, standing_states(design, max(b, 64), seed=2))]
         opt = PolicyOptimizer(policy, model, starts, grid.sample, cfg, train_config.reward)
         opt.step()  # warm-up (and the first validation)
         times, cpu = [], []

@@ -14,6 +14,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from modbot.design.catalog import CATALOG
 from modbot.design.design import Design
 from modbot.learn.graph import compile_design
 from modbot.learn.networks import HEIGHTMAP_POINTS
@@ -84,3 +85,15 @@ class TrajectoryData:
             raise ValueError("concat: all parts need the same design and the same T")
         return TrajectoryData(first.design, torch.cat([p.states for p in parts]),
                               torch.cat([p.actions for p in parts]), torch.cat([p.heightmaps for p in parts]))
+
+
+def standing_states(design: Design | str, n: int, seed: int = 0, noise: float = 0.01) -> Tensor:
+    """``n`` flat states of a design standing still at its nominal joints, body 0.2 m up, plus small Gaussian noise:
+    synthetic start states for tests and benchmarks that run without the simulator."""
+    graph = compile_design(design)
+    s = torch.zeros(n, graph.state_dim)
+    s[:, 2] = 0.2
+    legs = graph.state_index["leg"]
+    for k, joint in enumerate(CATALOG.leg.joints):
+        s[:, legs[:, k]] = joint.nominal
+    return s + noise * torch.randn(s.shape, generator=torch.Generator().manual_seed(seed))
