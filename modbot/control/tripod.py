@@ -44,6 +44,7 @@ class TripodController:
         self.config = config or TripodConfig()
         leg, body = CATALOG.leg, CATALOG.body
         self._shoulder_z = body.half_thickness + leg.shoulder_height
+        self._leg_speeds = np.array([j.max_speed for j in leg.joints])
         self._feet = {}  # port -> nominal foot centre in the body frame
         for node in design.modules:
             if node.type == "leg":
@@ -115,8 +116,7 @@ class TripodController:
             if node.type == "leg":
                 q = state[k:k + 3]
                 target = self._leg_ik(node.port, self._foot_target(node.port, t_next, turn))
-                speeds = np.array([j.max_speed for j in CATALOG.leg.joints])
-                out.append(cfg.tracking_gain * (target - q) / self.dt / speeds)
+                out.append(cfg.tracking_gain * (target - q) / self.dt / self._leg_speeds)
                 k += 6
             else:
                 steer_now = state[k]
