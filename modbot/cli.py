@@ -59,6 +59,27 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_compare(args: argparse.Namespace) -> int:
+    import json
+
+    from modbot.compare import compare, format_markdown
+    from modbot.design.library import resolve_all
+    from modbot.terrain import load_terrain_spec
+
+    for terrain in args.seen_terrain + args.unseen_terrain:
+        load_terrain_spec(terrain)
+    result = compare(args.controller, args.baseline, resolve_all(args.seen_design), resolve_all(args.unseen_design),
+                     args.seen_terrain, args.unseen_terrain, args.height_cm, episodes=args.episodes,
+                     steps=args.steps, seed=args.seed, workers=args.workers, progress=not args.quiet)
+    print(format_markdown(result))
+    if args.out:
+        out = Path(args.out)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(result, indent=2) + "\n")
+        print(f"wrote {out}")
+    return 0
+
+
 def _cmd_train(args: argparse.Namespace) -> int:
     from modbot.train.cli import run
 
@@ -116,6 +137,25 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_eval)
 
+    p = sub.add_parser("compare", help="the paper's Table 1: a controller vs the baseline, seen/unseen designs "
+                       "and terrains")
+    p.add_argument("--controller", required=True, help="policy checkpoint (.pt) or built-in controller")
+    p.add_argument("--baseline", default="tripod", help="controller to compare against (default: tripod)")
+    p.add_argument("--seen-design", action="append", default=None, help="training designs (default: group train)")
+    p.add_argument("--unseen-design", action="append", default=None, help="held-out designs (default: group test)")
+    p.add_argument("--seen-terrain", action="append", default=None,
+                   help="training terrains (default: stairs, curbs)")
+    p.add_argument("--unseen-terrain", action="append", default=None, help="held-out terrains (default: staggered)")
+    p.add_argument("--height-cm", action="append", type=float, default=None,
+                   help="feature heights, cm; repeatable (default: 2 and 10)")
+    p.add_argument("--episodes", type=int, default=10, help="perturbed starts per cell")
+    p.add_argument("--steps", type=int, default=200, help="control steps per episode")
+    p.add_argument("--seed", type=int, default=0, help="seed of the perturbations and terrain jitter")
+    p.add_argument("--workers", type=int, default=None, help="worker processes (default: one per core)")
+    p.add_argument("--out", help="write cells and table as JSON here")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_compare)
+
     p = sub.add_parser("train", help="train or fine-tune a policy (the paper's MBRL loop), headless and resumable")
     from modbot.train.cli import add_arguments
 
@@ -147,6 +187,12 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.command == "eval" and args.height_cm is None:
         args.height_cm = [10.0]
+    if args.command == "compare":
+        defaults = {"seen_design": ["train"], "unseen_design": ["test"], "seen_terrain": ["stairs", "curbs"],
+                    "unseen_terrain": ["staggered"], "height_cm": [2.0, 10.0]}
+        for key, value in defaults.items():
+            if getattr(args, key) is None:
+                setattr(args, key, value)
     if args.command == "model-report" and args.terrain is None:
         args.terrain = ["flat"]
     from modbot.design.design import DesignError

@@ -26,7 +26,7 @@ from modbot.learn import (
 )
 from modbot.design.catalog import CATALOG
 from modbot.learn.dynamics import apply_delta, clamp_joint_angles, state_delta
-from modbot.learn.reward import REWARD_TERMS, nominal_joints
+from modbot.learn.reward import REWARD_TERMS, SOFT_LIMIT, nominal_joints
 from modbot.sim.layout import DesignLayout
 
 torch.set_num_threads(1)
@@ -386,12 +386,35 @@ def test_reward_terms():
     torch.testing.assert_close(REWARD_TERMS["stance"](gb, s, s2, a, nominal), torch.tensor([0.0, -0.03, 0.0]))
     torch.testing.assert_close(REWARD_TERMS["effort"](gb, s, s2, a, nominal), torch.tensor([0.0, -0.25, -1.0]))
     torch.testing.assert_close(REWARD_TERMS["roll"](gb, s, s2, a, nominal), torch.tensor([0.0, -0.04, 0.0]))
+    torch.testing.assert_close(REWARD_TERMS["joint_limits"](gb, s, s2, a, nominal), torch.zeros(3))
     expected = 0.1 * 1.0
     assert float(r[0]) == pytest.approx(expected)
     assert float(r[1]) == pytest.approx(-0.05 - cfg.roll * 0.04 - cfg.stance * 0.03 - cfg.effort * 0.25)
-    only_forward = RewardConfig(roll=0, pitch=0, yaw=0, lateral=0, effort=0, stance=0)
+    only_forward = RewardConfig(roll=0, pitch=0, yaw=0, lateral=0, effort=0, stance=0, joint_limits=0)
     r2, terms2 = total_reward(gb, s, s2, a, only_forward)
     assert set(terms2) == {"forward"} and torch.allclose(r2, f)
+
+
+def test_joint_limit_term_pushes_back_into_the_range():
+    """Zero inside the soft limits; beyond them a squared excursion whose gradient points back into the range."""
+    gb = compile_batch(["lnnnnn"], [1])
+    lower, upper = CATALOG.leg.joints[2].lower, CATALOG.leg.joints[2].upper
+    middle, half = (lower + upper) / 2, (upper - lower) / 2
+    s = gb.pack_state([torch.zeros(1, 18)])
+    s["leg"][0, :3] = torch.tensor([(j.lower + j.upper) / 2 for j in CATALOG.leg.joints])
+    a = gb.pack_action([torch.zeros(1, 3)])
+    assert float(REWARD_TERMS["joint_limits"](gb, s, s, a, None)) == 0.0
+    inside = {t: v.clone() for t, v in s.items()}
+    inside["leg"][0, 2] = middle + 0.95 * SOFT_LIMIT * half
+    assert float(REWARD_TERMS["joint_limits"](gb, s, inside, a, None)) == 0.0
+    beyond = {t: v.clone() for t, v in s.items()}
+    knee = torch.tensor(upper, requires_grad=True)
+    beyond["leg"] = torch.cat([beyond["leg"][:, :2], knee.reshape(1, 1), beyond["leg"][:, 3:]], 1)
+    excess = (1 - SOFT_LIMIT) * half
+    penalty = REWARD_TERMS["joint_limits"](gb, s, beyond, a, None)
+    assert float(penalty.detach()) == pytest.approx(-excess**2 / 3)
+    penalty.sum().backward()
+    assert float(knee.grad) < 0  # raising the reward means moving the knee back down
 
 
 # --- the two phases together -------------------------------------------------------------------------------

@@ -1,10 +1,16 @@
 """The PyBullet simulator, observation function, gymnasium API, parallel runner and the tripod baseline."""
 
+import os
+import subprocess
+import sys
+import time
+
 import numpy as np
 import pybullet as pb
 import pytest
 from gymnasium.utils.env_checker import check_env
 
+from modbot.control.registry import make_controller
 from modbot.control.tripod import TripodController
 from modbot.design.design import Design
 from modbot.design.library import resolve_all
@@ -114,3 +120,49 @@ def test_tripod_walks_every_shipped_design_on_flat_ground():
     for design, traj in zip(designs, run_jobs(jobs, progress=False)):
         assert not traj.flipped
         assert traj.distance >= 4.0, f"{design}: {traj.distance:.2f} m"
+
+
+def test_controller_specs_and_their_errors():
+    design = Design.from_string("lwllwl")
+    small, default = make_controller("spline:0.1", design), make_controller("spline", design)
+    small.reset(3)
+    default.reset(3)
+    state = np.zeros(DesignLayout.of(design).state_dim)
+    assert np.abs(small.act(state)).max() < np.abs(default.act(state)).max()
+    for bad in ("spline:-1", "spline:fast"):
+        with pytest.raises(ValueError, match="scale after ':' must be a positive number"):
+            make_controller(bad, design)
+    with pytest.raises(ValueError, match="expected one of tripod, zero, spline"):
+        make_controller("walk", design)
+
+
+def test_workers_exit_when_their_parent_is_killed(tmp_path):
+    """A killed training run must not leave simulation workers behind, holding memory and cores."""
+    script = (
+        "import time\n"
+        "from modbot.sim.parallel import EpisodeJob, WorkerPool\n"
+        "if __name__ == '__main__':\n"
+        "    pool = WorkerPool(2)\n"
+        "    pool.run([EpisodeJob('lwllwl', 'flat', 0, 'zero', seed=k, steps=2) for k in range(2)], progress=False)\n"
+        "    print(' '.join(str(p) for p in pool._executor._processes), flush=True)\n"
+        "    time.sleep(60)\n")
+    path = tmp_path / "pool.py"
+    path.write_text(script)
+    proc = subprocess.Popen([sys.executable, str(path)], stdout=subprocess.PIPE, text=True)
+    workers = [int(p) for p in proc.stdout.readline().split()]
+    assert len(workers) == 2
+    proc.kill()
+    proc.wait()
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline and any(_alive(p) for p in workers):
+        time.sleep(0.2)
+    assert not any(_alive(p) for p in workers)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    with open(f"/proc/{pid}/stat") as f:
+        return f.read().split(")")[-1].split()[0] != "Z"  # a zombie has exited already

@@ -14,7 +14,8 @@ BUILTIN = ("tripod", "zero", "spline")
 
 def make_controller(spec: str, design: Design, control_dt: float = 1 / 12, terrain=None,
                     steps: int = 200) -> Controller:
-    """``spec``: ``tripod`` (the hand-made baseline), ``zero``, ``spline`` (random smooth commands), the path of a
+    """``spec``: ``tripod`` (the hand-made baseline), ``zero``, ``spline`` or ``spline:SCALE`` (random smooth
+    commands, knots of std SCALE × max speed; default 0.6), the path of a
     policy checkpoint (``.pt``: mean action), or ``planned:NOISE:PATH`` (the checkpoint's policy planned through
     its model for ``steps`` steps on ``terrain``, plus correlated noise of std NOISE; used for training data)."""
     if spec == "tripod":
@@ -23,6 +24,8 @@ def make_controller(spec: str, design: Design, control_dt: float = 1 / 12, terra
         return ZeroController(design.num_joints)
     if spec == "spline":
         return SplineController(design.num_joints)
+    if spec.startswith("spline:"):
+        return SplineController(design.num_joints, scale=_positive(spec, spec.split(":", 1)[1]))
     if spec.startswith("planned:"):
         _, noise, checkpoint = spec.split(":", 2)
         if terrain is None:
@@ -38,3 +41,13 @@ def make_controller(spec: str, design: Design, control_dt: float = 1 / 12, terra
 
         return load_policy_controller(path, design, control_dt)
     raise ValueError(f"controller {spec!r}: expected one of {', '.join(BUILTIN)} or a checkpoint path ending in .pt")
+
+
+def _positive(spec: str, text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = -1.0
+    if not value > 0:
+        raise ValueError(f"controller {spec!r}: the scale after ':' must be a positive number, got {text!r}")
+    return value

@@ -15,8 +15,12 @@ from pydantic import BaseModel, ConfigDict, Field
 from torch import Tensor
 
 from modbot.design.catalog import CATALOG
+from modbot.learn.dynamics import ANGLE_LIMITS
 from modbot.learn.frames import PITCH, ROLL, X, Y, YAW, wrap_angle
 from modbot.learn.graph import LIMB_TYPES, GraphBatch, NodeTensors
+
+SOFT_LIMIT = 0.9
+"""Share of a joint's range (about its middle) that the joint-limit term leaves free."""
 
 RewardTerm = Callable[[GraphBatch, NodeTensors, NodeTensors, NodeTensors, dict[str, Tensor]], Tensor]
 
@@ -33,6 +37,8 @@ class RewardConfig(BaseModel):
     lateral: float = Field(0.01, ge=0, description="penalty per metre of |y| (deviation from the y = 0 line)")
     effort: float = Field(0.001, ge=0, description="penalty per mean squared action (fraction of max speed)²")
     stance: float = Field(0.005, ge=0, description="penalty per mean rad² of leg joint angle from nominal")
+    joint_limits: float = Field(0.5, ge=0, description="penalty per mean rad² of joint angle beyond the inner "
+                                f"{SOFT_LIMIT:.0%} of each joint's range")
 
 
 def nominal_joints(device: torch.device | str | None = None) -> dict[str, Tensor]:
@@ -78,6 +84,20 @@ def stance_penalty(graph, state, next_state, action, nominal) -> Tensor:
     return -graph.sum_to_body("leg", dev) / count.clamp_min(1.0)
 
 
+def joint_limit_penalty(graph, state, next_state, action, nominal) -> Tensor:
+    """Minus the mean squared excursion of joint angles beyond the soft limits. A joint at its stop gives no
+    gradient through the model (angles are clamped there): this term gives one, pointing back into the range."""
+    total = None
+    for t in LIMB_TYPES:
+        lower, upper = (x.to(next_state[t]) for x in ANGLE_LIMITS[t])
+        middle, half = (upper + lower) / 2, SOFT_LIMIT * (upper - lower) / 2
+        angles = next_state[t][:, :lower.shape[0]]
+        excess = torch.relu((angles - middle).abs() - half).pow(2).sum(-1)
+        part = graph.sum_to_body(t, excess)
+        total = part if total is None else total + part
+    return -total / graph.actions_per_sample
+
+
 REWARD_TERMS: dict[str, RewardTerm] = {
     "forward": forward_progress,
     "roll": roll_penalty,
@@ -86,6 +106,7 @@ REWARD_TERMS: dict[str, RewardTerm] = {
     "lateral": lateral_penalty,
     "effort": effort_penalty,
     "stance": stance_penalty,
+    "joint_limits": joint_limit_penalty,
 }
 """Term name (= the RewardConfig field holding its weight) -> function."""
 

@@ -1,13 +1,16 @@
 """Many episodes across worker processes: each worker keeps one simulator per (design, terrain) and reuses it.
 
 PyBullet clients are per process and stepping is CPU-bound, so processes (not threads) give the parallelism;
-workers pin torch to one thread so that learned controllers don't fight each other for the cores.
+workers pin torch to one thread so that learned controllers don't fight each other for the cores. A worker
+whose parent dies (``kill -9`` of a training run included) exits within a second instead of lingering.
 """
 
 from __future__ import annotations
 
 import multiprocessing as mp
 import os
+import threading
+import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 
@@ -36,10 +39,17 @@ _SIMULATORS: dict = {}
 _CONTROLLERS: dict = {}
 
 
+def _exit_with_parent(parent: int) -> None:
+    while os.getppid() == parent:
+        time.sleep(0.5)
+    os._exit(0)
+
+
 def _init_worker() -> None:
     import torch
 
     torch.set_num_threads(1)
+    threading.Thread(target=_exit_with_parent, args=(os.getppid(),), daemon=True).start()
 
 
 def run_job(job: EpisodeJob) -> Trajectory:

@@ -13,6 +13,8 @@ from pathlib import Path
 
 from tqdm import tqdm
 
+from modbot.learn.reward import REWARD_TERMS
+
 CURVES = [("eval_distance", "eval distance (m)"), ("imagined_reward", "imagined reward / step"),
           ("validation_reward", "validation reward"), ("model_val_loss", "model val loss"),
           ("curriculum_height_cm", "curriculum height (cm)"), ("lr", "policy lr")]
@@ -62,13 +64,15 @@ class RunLog:
     # --- records --------------------------------------------------------------------------------------------------
     def policy_step(self, iteration: int, stats: dict) -> None:
         path = self.dir / "policy_steps.csv"
-        fields = ["iteration", "step", "reward", "loss", "entropy", "lr", "reverted", "skipped", "seconds"]
+        terms = {f"term_{k}": v for k, v in stats.get("terms", {}).items()}
+        fields = ["iteration", "step", "reward", "loss", "entropy", "lr", "reverted", "skipped", "seconds",
+                  *[f"term_{k}" for k in REWARD_TERMS]]
         new = not path.exists()
         with open(path, "a", newline="") as f:
             writer = csv.DictWriter(f, fields, extrasaction="ignore")
             if new:
                 writer.writeheader()
-            writer.writerow({"iteration": iteration, **stats})
+            writer.writerow({"iteration": iteration, **stats, **terms})
         if stats.get("reverted"):
             self.event(iteration, "lr_revert",
                        f"validation reward fell: policy reverted, lr now {stats['lr_after']:.2e}")

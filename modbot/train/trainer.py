@@ -145,17 +145,20 @@ class Trainer:
         """Keep simulated states (with their terrain) as policy-optimisation start states, newest first."""
         per_design = self.config.data.start_states_per_design
         for job, traj in runs:
+            if job.controller.startswith("planned:"):
+                continue  # noisy exploration is model data; the policy starts from where it really goes
             env = self.env(job.terrain, job.height_cm)
             # Random spline commands soon tumble the robot into poses no policy should start from: take only
-            # their first, near-nominal states; policy runs are sampled along their whole length.
-            span = min(len(traj.states), 6) if job.controller == "spline" else len(traj.states)
+            # their first, near-nominal states; the policy's own runs are sampled along their whole length.
+            span = min(len(traj.states), 6) if job.controller.startswith("spline") else len(traj.states)
             picks = self.rng.integers(0, span, size=min(8, span))
             self.starts[traj.design] = [(traj.states[i], env.index) for i in picks] + self.starts[traj.design]
             del self.starts[traj.design][per_design:]
 
     def collect_initial(self) -> None:
         cfg = self.config.data
-        jobs = self._jobs("spline", [self.env("flat", 0.0)], cfg.initial_episodes, cfg.initial_steps)
+        jobs = self._jobs(f"spline:{cfg.spline_scale}", [self.env("flat", 0.0)], cfg.initial_episodes,
+                          cfg.initial_steps)
         self.add_data(self._simulate(jobs, "random data"), "initial")
 
     # --- phases ---------------------------------------------------------------------------------------------------

@@ -1,0 +1,64 @@
+"""The paper's Table 1: a controller against the hand-made baseline on seen and unseen designs and terrains.
+
+Both controllers run the evaluation protocol (``modbot.evaluate``: perturbed starts, N control steps, distance
+forward) on every design of both groups × every terrain × every height; the cells are then averaged per group:
+seen designs on seen terrains, unseen designs on seen terrains, seen designs on unseen terrains, unseen on unseen.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from modbot.design.design import Design
+from modbot.evaluate import evaluate
+
+
+def compare(controller: str, baseline: str, seen_designs: Sequence[Design], unseen_designs: Sequence[Design],
+            seen_terrains: Sequence[str], unseen_terrains: Sequence[str], heights_cm: Sequence[float],
+            episodes: int = 10, steps: int = 200, seed: int = 0, workers: int | None = None,
+            progress: bool = True) -> dict:
+    """-> ``{"cells": [evaluate rows of both controllers], "table": [one row per group × height]}``."""
+    seen_names = {d.to_string() for d in seen_designs}
+    designs = list(seen_designs) + [d for d in unseen_designs if d.to_string() not in seen_names]
+    terrains = list(seen_terrains) + [t for t in unseen_terrains if t not in seen_terrains]
+    cells = []
+    for name in (controller, baseline):
+        cells += evaluate(name, designs, terrains, list(heights_cm), episodes=episodes, steps=steps, seed=seed,
+                          workers=workers, progress=progress)
+    groups = [("seen", seen_designs, "seen", seen_terrains), ("unseen", unseen_designs, "seen", seen_terrains),
+              ("seen", seen_designs, "unseen", unseen_terrains),
+              ("unseen", unseen_designs, "unseen", unseen_terrains)]
+    table = []
+    for design_kind, group_designs, terrain_kind, group_terrains in groups:
+        names = {d.to_string() for d in group_designs}
+        if not names or not group_terrains:
+            continue
+        for h in heights_cm:
+            row = {"designs": design_kind, "terrains": terrain_kind,
+                   "design_names": sorted(names), "terrain_names": list(group_terrains), "height_cm": h}
+            for key, name in (("controller", controller), ("baseline", baseline)):
+                picked = [c for c in cells if c["controller"] == name and c["design"] in names
+                          and c["terrain"] in group_terrains and c["height_cm"] == h]
+                distances = [x for c in picked for x in c["distances"]]
+                row[key] = float(np.mean(distances))
+                row[f"{key}_std"] = float(np.std(distances))
+                row[f"{key}_flipped"] = int(sum(c["flipped"] for c in picked))
+            row["ratio"] = row["controller"] / row["baseline"] if row["baseline"] > 0 else float("nan")
+            table.append(row)
+    return {"controller": controller, "baseline": baseline, "episodes": episodes, "steps": steps, "seed": seed,
+            "cells": cells, "table": table}
+
+
+def format_markdown(result: dict) -> str:
+    """The table as Markdown: one line per group × height, distances in metres (mean ± std over episodes)."""
+    ctl, base = Path(result["controller"]).name, Path(result["baseline"]).name
+    lines = [f"| designs | terrains | height | {ctl} (m) | {base} (m) | ratio |", "|---|---|---|---|---|---|"]
+    for r in result["table"]:
+        lines.append(f"| {r['designs']} ({', '.join(r['design_names'])}) | {r['terrains']} "
+                     f"({', '.join(Path(t).stem for t in r['terrain_names'])}) | {r['height_cm']:g} cm | "
+                     f"{r['controller']:.2f} ± {r['controller_std']:.2f} | {r['baseline']:.2f} ± "
+                     f"{r['baseline_std']:.2f} | {r['ratio']:.2f}× |")
+    return "\n".join(lines)
