@@ -107,6 +107,16 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return run_benchmark(args.what, args.out, **options)
 
 
+def _protocol_arguments(p: argparse.ArgumentParser, out_help: str) -> None:
+    """The evaluation protocol's options, shared by ``eval`` and ``compare``."""
+    p.add_argument("--episodes", type=int, default=10, help="perturbed starts per cell")
+    p.add_argument("--steps", type=int, default=200, help="control steps per episode (12 per second)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the perturbations and terrain jitter")
+    p.add_argument("--workers", type=int, default=None, help="worker processes (default: one per core)")
+    p.add_argument("--out", help=out_help)
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="modbot", description=__doc__)
     parser.add_argument("--version", action="version", version=f"modbot {__version__}")
@@ -129,12 +139,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--terrain", action="append", required=True, help="terrain name or spec path; repeatable")
     p.add_argument("--height-cm", action="append", type=float, default=None,
                    help="feature height, cm; repeatable (default 10)")
-    p.add_argument("--episodes", type=int, default=10, help="perturbed starts per cell")
-    p.add_argument("--steps", type=int, default=200, help="control steps per episode (12 per second)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the perturbations and terrain jitter")
-    p.add_argument("--workers", type=int, default=None, help="worker processes (default: one per core)")
-    p.add_argument("--out", help="write the rows as JSON here")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    _protocol_arguments(p, "write the rows as JSON here")
     p.set_defaults(func=_cmd_eval)
 
     p = sub.add_parser("compare", help="the paper's Table 1: a controller vs the baseline, seen/unseen designs "
@@ -148,12 +153,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--unseen-terrain", action="append", default=None, help="held-out terrains (default: staggered)")
     p.add_argument("--height-cm", action="append", type=float, default=None,
                    help="feature heights, cm; repeatable (default: 2 and 10)")
-    p.add_argument("--episodes", type=int, default=10, help="perturbed starts per cell")
-    p.add_argument("--steps", type=int, default=200, help="control steps per episode")
-    p.add_argument("--seed", type=int, default=0, help="seed of the perturbations and terrain jitter")
-    p.add_argument("--workers", type=int, default=None, help="worker processes (default: one per core)")
-    p.add_argument("--out", help="write cells and table as JSON here")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    _protocol_arguments(p, "write cells and table as JSON here")
     p.set_defaults(func=_cmd_compare)
 
     p = sub.add_parser("train", help="train or fine-tune a policy (the paper's MBRL loop), headless and resumable")
