@@ -378,7 +378,7 @@ def test_reward_terms():
     s2["leg"][6:12, 0] += 0.3  # sample 1's hips off nominal
     a = gb.pack_action([torch.zeros(2, 18), torch.ones(1, 4)])
     a["leg"][6:12] = 0.5
-    cfg = RewardConfig()
+    cfg = RewardConfig(joint_limits=1.0)  # every term on (joint_limits is off by default)
     r, terms = total_reward(gb, s, s2, a, cfg)
     assert set(terms) == set(REWARD_TERMS)
     f = REWARD_TERMS["forward"](gb, s, s2, a, nominal)

@@ -37,7 +37,7 @@ class RewardConfig(BaseModel):
     lateral: float = Field(0.01, ge=0, description="penalty per metre of |y| (deviation from the y = 0 line)")
     effort: float = Field(0.001, ge=0, description="penalty per mean squared action (fraction of max speed)²")
     stance: float = Field(0.005, ge=0, description="penalty per mean rad² of leg joint angle from nominal")
-    joint_limits: float = Field(0.5, ge=0, description="penalty per mean rad² of joint angle beyond the inner "
+    joint_limits: float = Field(0.0, ge=0, description="penalty per mean rad² of joint angle beyond the inner "
                                 f"{SOFT_LIMIT:.0%} of each joint's range")
 
 

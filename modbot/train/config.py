@@ -24,7 +24,7 @@ class DataConfig(BaseModel):
 
     initial_episodes: int = Field(16, ge=1, description="random spline episodes per design before iteration 1")
     initial_steps: int = Field(100, ge=2, description="control steps of each random episode (the paper: 100)")
-    spline_scale: float = Field(0.3, gt=0, description="std of the spline knots, fraction of max joint speed "
+    spline_scale: float = Field(0.6, gt=0, description="std of the spline knots, fraction of max joint speed "
                                 "(large values tumble the robot within a few steps)")
     policy_episodes: int = Field(4, ge=0, description="deterministic policy episodes per design × terrain level")
     noisy_episodes: int = Field(4, ge=0, description="model-planned + correlated-noise episodes per design × level")

@@ -6,13 +6,13 @@ terrains: [flat]
 iterations: 3
 model_steps_first: 400
 policy_steps: 60
-data: {initial_episodes: 24, initial_steps: 100, spline_scale: 0.6, policy_episodes: 4, noisy_episodes: 4,
+data: {initial_episodes: 24, initial_steps: 100, policy_episodes: 4, noisy_episodes: 4,
        policy_steps: 60, start_states_per_design: 128}
 model: {steps: 200, batch_size: 256, eval_every: 100}
 dynamics: {gnn: {hidden: 32, update: mlp}}
 policy: {gnn: {hidden: 32, update: gru}}
 policy_opt: {batch_size: 64, horizon: 12, lr: 3.0e-3, validate_every: 20, validation_multiplier: 4,
              validation_tolerance: 0.02}
-reward: {effort: 0.001, joint_limits: 0.0}
+reward: {effort: 0.001}
 eval_episodes: 2
 eval_steps: 100

@@ -1,19 +1,23 @@
 # The shipped checkpoint: the paper's three training designs (four legs, two symmetric wheels) on stairs and
 # curbs, trained from scratch in at most 2.5 hours on a 2-core CPU (the paper: 20 iterations, 8.5 h on a GPU).
-# Many short iterations rather than few long ones: simulated data is cheap here (~700 steps/s on 2 cores) and
-# BPTT steps are dear (~1 s), and each fresh batch of on-policy data corrects the model where the policy goes.
+# Small networks and many short iterations: simulated data is cheap here (~700 steps/s on 2 cores), BPTT steps
+# are dear, and each fresh batch of on-policy data corrects the model where the policy goes. The policy and
+# optimiser settings are those the CI learning check (preset learn-check) verifies, at three times its batch.
 # Phases never overlap with simulation, so the trainer uses both cores.
 name: paper
 designs: [train]
 terrains: [stairs, curbs]
 torch_threads: 2
-iterations: 24
-model_steps_first: 1500
-policy_steps: 100
-data: {initial_episodes: 24, initial_steps: 100, policy_episodes: 2, noisy_episodes: 4,
-       policy_steps: 100, action_noise: 0.3, start_states_per_design: 512}
-curriculum: {step_cm: 2.0, max_cm: 14.0, threshold_m: 2.5}
-model: {steps: 400, batch_size: 512, eval_every: 100}
-policy_opt: {batch_size: 192, horizon: 16, validate_every: 20, validation_tolerance: 0.02, entropy_coef: 1.0e-3}
+iterations: 40
+model_steps_first: 1000
+policy_steps: 60
+data: {initial_episodes: 24, initial_steps: 100, policy_episodes: 4, noisy_episodes: 4, policy_steps: 100,
+       action_noise: 0.3, start_states_per_design: 512}
+curriculum: {step_cm: 2.0, max_cm: 14.0, threshold_m: 2.0}
+model: {steps: 300, batch_size: 512, eval_every: 100}
+dynamics: {gnn: {hidden: 64, update: mlp}}
+policy: {gnn: {hidden: 32, update: gru}}
+policy_opt: {batch_size: 192, horizon: 12, lr: 3.0e-3, validate_every: 20, validation_multiplier: 4,
+             validation_tolerance: 0.02, entropy_coef: 1.0e-3}
 eval_episodes: 2
 eval_steps: 200
