@@ -25,7 +25,9 @@ from modbot.learn import (
     total_reward,
 )
 from modbot.design.catalog import CATALOG
+from modbot.learn.data import standing_states
 from modbot.learn.dynamics import apply_delta, clamp_joint_angles, state_delta
+from modbot.learn.frames import face_forward
 from modbot.learn.reward import REWARD_TERMS, SOFT_LIMIT, nominal_joints
 from modbot.sim.layout import DesignLayout
 
@@ -437,3 +439,15 @@ def test_policy_learns_to_walk_through_a_learned_model():
     opt.run(25)
     best = 8 * DT * 0.3 * 1.5  # T steps with every hip at full speed in the synthetic world
     assert before < 0.2 * best and opt.validate() > 0.6 * best
+
+
+def test_face_forward_turns_heading_and_velocity_only():
+    s = standing_states("lwllwl", 3, seed=2)
+    s[:, 5] = torch.tensor([1.0, -2.5, 0.0])
+    speed = torch.tensor([0.3, 0.1, 0.0])
+    s[:, 6], s[:, 7], s[:, 8] = speed * torch.cos(s[:, 5]), speed * torch.sin(s[:, 5]), 0.05
+    turned = face_forward(s)
+    assert torch.all(turned[:, 5] == 0)
+    torch.testing.assert_close(turned[:, 6:9], torch.stack([speed, torch.zeros(3), torch.full((3,), 0.05)], 1))
+    keep = [i for i in range(s.shape[1]) if i not in (5, 6, 7)]
+    assert torch.equal(turned[:, keep], s[:, keep])

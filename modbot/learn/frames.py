@@ -25,3 +25,14 @@ def yaw_to_world(vec: Tensor, yaw: Tensor) -> Tensor:
     c, s = torch.cos(yaw), torch.sin(yaw)
     x, y, z = vec.unbind(-1)
     return torch.stack([c * x - s * y, s * x + c * y, z], -1)
+
+
+def face_forward(states: Tensor) -> Tensor:
+    """Full design states ``(..., S)`` turned about the vertical through the body to heading 0 (+x): yaw set to 0
+    and the world linear velocity rotated with the body. Roll, pitch, body-frame angular velocity and joints are
+    unchanged, so on terrain that varies only along x (stairs, curbs) the turned state is as physical as the
+    original; on flat ground the dynamics are exactly the same."""
+    out = states.clone()
+    out[..., VX:VZ + 1] = world_to_yaw(states[..., VX:VZ + 1], states[..., YAW])
+    out[..., YAW] = 0.0
+    return out

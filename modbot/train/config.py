@@ -33,6 +33,8 @@ class DataConfig(BaseModel):
                                 description="std of the correlated noise on planned actions (fraction of max speed)")
     start_states_per_design: int = Field(256, ge=1,
                                          description="simulated start states kept per design for policy optimisation")
+    face_forward: bool = Field(True, description="turn start states to heading 0 (the policy does not observe "
+                               "heading: starts facing every way would cancel the forward reward's gradient)")
 
 
 class CurriculumConfig(BaseModel):

@@ -31,6 +31,7 @@ from modbot.learn import (
     StartStates,
     TrajectoryData,
 )
+from modbot.learn.frames import face_forward
 from modbot.sim.parallel import EpisodeJob, WorkerPool
 from modbot.sim.rollout import Trajectory
 from modbot.terrain import TorchHeightGrid, make_terrain
@@ -175,6 +176,8 @@ class Trainer:
         for design in self.designs:
             pool = self.starts[design.to_string()]
             states = torch.as_tensor(np.stack([s for s, _ in pool]), dtype=torch.float32)
+            if self.config.data.face_forward:
+                states = face_forward(states)
             env = torch.as_tensor([e for _, e in pool], dtype=torch.long)
             starts.append(StartStates(design, states, env))
         fns = [g.sample for g in self._grids]

@@ -6,8 +6,9 @@ terrains: [flat]
 iterations: 3
 model_steps_first: 400
 policy_steps: 60
+# Its episodes are short (60 and 100 steps), so start states keep the heading they had (face_forward off).
 data: {initial_episodes: 24, initial_steps: 100, policy_episodes: 4, noisy_episodes: 4,
-       policy_steps: 60, start_states_per_design: 128}
+       policy_steps: 60, start_states_per_design: 128, face_forward: false}
 model: {steps: 200, batch_size: 256, eval_every: 100}
 dynamics: {gnn: {hidden: 32, update: mlp}}
 policy: {gnn: {hidden: 32, update: gru}}
