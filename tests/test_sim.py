@@ -153,7 +153,7 @@ def test_workers_exit_when_their_parent_is_killed(tmp_path):
     assert len(workers) == 2
     proc.kill()
     proc.wait()
-    deadline = time.monotonic() + 10
+    deadline = time.monotonic() + 30  # a worker may still be importing torch when its parent dies
     while time.monotonic() < deadline and any(_alive(p) for p in workers):
         time.sleep(0.2)
     assert not any(_alive(p) for p in workers)

@@ -90,16 +90,9 @@ class TripodController:
         return np.array([hip, shoulder, knee])
 
     # --- wheels -----------------------------------------------------------------------------------------------
-    @staticmethod
-    def wheel_steer(port: int) -> float:
-        """Steer angle that makes the wheel roll along the body's x axis."""
-        angle = CATALOG.body.ports[port - 1].angle
-        steer = (math.pi / 2 - angle + math.pi) % math.pi  # the axle must point along ±y
-        return steer - math.pi if steer > math.pi / 2 else steer
-
     def _wheel_targets(self, port: int, turn: float) -> tuple[float, float]:
         p = CATALOG.body.ports[port - 1]
-        steer = self.wheel_steer(port)
+        steer = p.forward_steer
         ground_speed = self.config.speed - turn * p.y
         direction = math.copysign(1.0, math.sin(p.angle + steer))
         return steer, direction * ground_speed / CATALOG.wheel.radius

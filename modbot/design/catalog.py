@@ -73,6 +73,13 @@ class Port(Frozen):
     y: float = Field(description="port position on the plate, m")
     mirror: int = Field(ge=1, le=6, description="the port's left-right twin")
 
+    @property
+    def forward_steer(self) -> float:
+        """Steer angle at which a wheel on this port rolls along the body's x axis (at steer 0 its axle is radial,
+        so it rolls tangentially): 0 on the middle ports, ±π/3 on the corners."""
+        steer = (math.pi / 2 - self.angle + math.pi) % math.pi  # the axle must point along ±y
+        return steer - math.pi if steer > math.pi / 2 else steer
+
 
 class Body(Frozen):
     size: tuple[float, float, float] = Field(description="plate extent x (forward), y, z, m")
@@ -120,6 +127,13 @@ class Catalog(Frozen):
     leg: Leg
     wheel: Wheel
     ground_friction: float = Field(gt=0)
+
+    def standing_angles(self, kind: str, port: int) -> tuple[float, ...]:
+        """Joint angles of a module standing on ``port``: the joints' nominal angles, except that a wheel is
+        steered to roll along +x (``Port.forward_steer``), as a car's wheels point ahead when it is parked."""
+        if kind == "wheel":
+            return (self.body.ports[port - 1].forward_steer, self.wheel.joints[1].nominal)
+        return tuple(j.nominal for j in self.module(kind).joints)
 
     def module(self, kind: str) -> Leg | Wheel:
         if kind == "leg":

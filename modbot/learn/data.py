@@ -88,12 +88,16 @@ class TrajectoryData:
 
 
 def standing_states(design: Design | str, n: int, seed: int = 0, noise: float = 0.01) -> Tensor:
-    """``n`` flat states of a design standing still at its nominal joints, body 0.2 m up, plus small Gaussian noise:
-    synthetic start states for tests and benchmarks that run without the simulator."""
+    """``n`` flat states of a design standing still (legs at their nominal joints, wheels steered ahead), body
+    0.2 m up, plus small Gaussian noise: synthetic start states for tests and benchmarks without the simulator."""
     graph = compile_design(design)
     s = torch.zeros(n, graph.state_dim)
     s[:, 2] = 0.2
     legs = graph.state_index["leg"]
     for k, joint in enumerate(CATALOG.leg.joints):
         s[:, legs[:, k]] = joint.nominal
+    wheels = graph.state_index["wheel"]
+    ports = [node.port for node in graph.design.modules if node.type == "wheel"]
+    for row, port in enumerate(ports):
+        s[:, wheels[row, 0]] = CATALOG.body.ports[port - 1].forward_steer
     return s + noise * torch.randn(s.shape, generator=torch.Generator().manual_seed(seed))

@@ -45,11 +45,12 @@ def _exit_with_parent(parent: int) -> None:
     os._exit(0)
 
 
-def _init_worker() -> None:
+def _init_worker(parent: int) -> None:
+    """``parent`` comes from the pool's owner: a worker still starting up when its owner dies must exit too."""
     import torch
 
     torch.set_num_threads(1)
-    threading.Thread(target=_exit_with_parent, args=(os.getppid(),), daemon=True).start()
+    threading.Thread(target=_exit_with_parent, args=(parent,), daemon=True).start()
 
 
 def run_job(job: EpisodeJob) -> Trajectory:
@@ -86,7 +87,8 @@ class WorkerPool:
     def __init__(self, workers: int | None = None):
         self.workers = workers or default_workers()
         self._executor = ProcessPoolExecutor(self.workers, mp_context=mp.get_context("spawn"),
-                                             initializer=_init_worker) if self.workers > 1 else None
+                                             initializer=_init_worker, initargs=(os.getpid(),)
+                                             ) if self.workers > 1 else None
 
     def run(self, jobs: list[EpisodeJob], progress: bool = True, desc: str = "episodes") -> list[Trajectory]:
         bar = tqdm(total=len(jobs), desc=desc, disable=not progress, unit="ep", dynamic_ncols=True, leave=False)

@@ -55,7 +55,8 @@ class Simulator:
         self.max_torque = np.array([j.torque_limit for j in specs])
         self.lower = np.array([j.lower for j in specs])
         self.upper = np.array([j.upper for j in specs])
-        self.nominal = np.array([j.nominal for j in specs])
+        self.standing = np.array([a for node in design.modules
+                                  for a in CATALOG.standing_angles(node.type, node.port)])
         self._limited = np.isfinite(self.lower)
         self._module_gather = self._module_state_gather()
         self._joints_now = None  # joint readings taken at the end of the last step, while still current
@@ -99,7 +100,7 @@ class Simulator:
         def u(scale: float, n: int | None = None):
             return amount * rng.uniform(-scale, scale, n)
 
-        q0 = self.nominal + u(cfg.perturb_joints, len(self.joints))
+        q0 = self.standing + u(cfg.perturb_joints, len(self.joints))
         q0 = np.where(self._limited, np.clip(q0, self.lower, self.upper), q0)
         x, y, yaw = float(u(cfg.perturb_xy)), float(u(cfg.perturb_xy)), float(u(cfg.perturb_yaw))
         for j, q in zip(self.joints, q0):

@@ -15,8 +15,8 @@ from tqdm import tqdm
 
 from modbot.learn.reward import REWARD_TERMS
 
-CURVES = [("eval_distance", "eval distance (m)"), ("imagined_reward", "imagined reward / step"),
-          ("validation_reward", "validation reward"), ("model_val_loss", "model val loss"),
+CURVES = [("eval_distance", "eval distance (m)"), ("imagined_reward", "imagined return (T steps)"),
+          ("validation_reward", "validation return (T steps)"), ("model_val_loss", "model val loss"),
           ("curriculum_height_cm", "curriculum height (cm)"), ("lr", "policy lr")]
 
 
