@@ -19,5 +19,5 @@ dynamics: {gnn: {hidden: 64, update: mlp}}
 policy: {gnn: {hidden: 32, update: gru}}
 policy_opt: {batch_size: 192, horizon: 12, lr: 3.0e-3, validate_every: 20, validation_multiplier: 4,
              validation_tolerance: 0.02, entropy_coef: 1.0e-3}
-eval_episodes: 2
+eval_episodes: 4
 eval_steps: 200
