@@ -44,7 +44,7 @@ def _cmd_urdf(args: argparse.Namespace) -> int:
 
 def _cmd_eval(args: argparse.Namespace) -> int:
     from modbot.design.library import resolve_all
-    from modbot.evaluate import evaluate, format_table, write_rows
+    from modbot.evaluate import evaluate, format_table, write_json
     from modbot.terrain import load_terrain_spec
 
     designs = resolve_all(args.design)
@@ -54,16 +54,15 @@ def _cmd_eval(args: argparse.Namespace) -> int:
                     steps=args.steps, seed=args.seed, workers=args.workers, progress=not args.quiet)
     print(format_table(rows))
     if args.out:
-        write_rows(rows, args.out)
+        write_json(rows, args.out)
         print(f"wrote {args.out}")
     return 0
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
-    import json
-
     from modbot.compare import compare, format_markdown
     from modbot.design.library import resolve_all
+    from modbot.evaluate import write_json
     from modbot.terrain import load_terrain_spec
 
     for terrain in args.seen_terrain + args.unseen_terrain:
@@ -73,10 +72,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
                      steps=args.steps, seed=args.seed, workers=args.workers, progress=not args.quiet)
     print(format_markdown(result))
     if args.out:
-        out = Path(args.out)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(result, indent=2) + "\n")
-        print(f"wrote {out}")
+        write_json(result, args.out)
+        print(f"wrote {args.out}")
     return 0
 
 
@@ -88,14 +85,14 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
 def _cmd_model_report(args: argparse.Namespace) -> int:
     from modbot.design.library import resolve_all
-    from modbot.evaluate import write_rows
+    from modbot.evaluate import write_json
     from modbot.train.model_report import format_report, model_report
 
     rows = model_report(args.checkpoint, resolve_all(args.design), args.terrain, args.height_cm,
                         episodes=args.episodes, steps=args.steps, horizon=args.horizon, seed=args.seed)
     print(format_report(rows))
     if args.out:
-        write_rows(rows, args.out)
+        write_json(rows, args.out)
         print(f"wrote {args.out}")
     return 0
 

@@ -41,7 +41,8 @@ def format_table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def write_rows(rows: list[dict], path: str | Path) -> None:
+def write_json(data: list | dict, path: str | Path) -> None:
+    """Evaluation rows, reports and tables as indented JSON (parent folders created)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(rows, indent=2) + "\n")
+    path.write_text(json.dumps(data, indent=2) + "\n")

@@ -93,11 +93,11 @@ def standing_states(design: Design | str, n: int, seed: int = 0, noise: float = 
     graph = compile_design(design)
     s = torch.zeros(n, graph.state_dim)
     s[:, 2] = 0.2
-    legs = graph.state_index["leg"]
-    for k, joint in enumerate(CATALOG.leg.joints):
-        s[:, legs[:, k]] = joint.nominal
-    wheels = graph.state_index["wheel"]
-    ports = [node.port for node in graph.design.modules if node.type == "wheel"]
-    for row, port in enumerate(ports):
-        s[:, wheels[row, 0]] = CATALOG.body.ports[port - 1].forward_steer
+    rows = {"leg": 0, "wheel": 0}  # rows of each module type's state index follow the design's module order
+    for node in graph.design.modules:
+        columns = graph.state_index[node.type][rows[node.type]]
+        rows[node.type] += 1
+        joints = CATALOG.module(node.type).joints
+        angles = [a for a, j in zip(CATALOG.standing_angles(node.type, node.port), joints) if not j.continuous]
+        s[:, columns[:len(angles)]] = torch.tensor(angles)
     return s + noise * torch.randn(s.shape, generator=torch.Generator().manual_seed(seed))
