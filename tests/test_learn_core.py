@@ -380,7 +380,7 @@ def test_reward_terms():
     s2["leg"][6:12, 0] += 0.3  # sample 1's hips off nominal
     a = gb.pack_action([torch.zeros(2, 18), torch.ones(1, 4)])
     a["leg"][6:12] = 0.5
-    cfg = RewardConfig(joint_limits=1.0)  # every term on (joint_limits is off by default)
+    cfg = RewardConfig(joint_limits=1.0, stop_push=1.0)  # every term on (these two are off by default)
     r, terms = total_reward(gb, s, s2, a, cfg)
     assert set(terms) == set(REWARD_TERMS)
     f = REWARD_TERMS["forward"](gb, s, s2, a, nominal)
@@ -389,10 +389,12 @@ def test_reward_terms():
     torch.testing.assert_close(REWARD_TERMS["effort"](gb, s, s2, a, nominal), torch.tensor([0.0, -0.25, -1.0]))
     torch.testing.assert_close(REWARD_TERMS["roll"](gb, s, s2, a, nominal), torch.tensor([0.0, -0.04, 0.0]))
     torch.testing.assert_close(REWARD_TERMS["joint_limits"](gb, s, s2, a, nominal), torch.zeros(3))
+    torch.testing.assert_close(REWARD_TERMS["stop_push"](gb, s, s2, a, nominal), torch.zeros(3))
     expected = 0.1 * 1.0
     assert float(r[0]) == pytest.approx(expected)
     assert float(r[1]) == pytest.approx(-0.05 - cfg.roll * 0.04 - cfg.stance * 0.03 - cfg.effort * 0.25)
-    only_forward = RewardConfig(roll=0, pitch=0, yaw=0, lateral=0, effort=0, stance=0, joint_limits=0)
+    only_forward = RewardConfig(roll=0, pitch=0, yaw=0, lateral=0, effort=0, stance=0, joint_limits=0,
+                                stop_push=0)
     r2, terms2 = total_reward(gb, s, s2, a, only_forward)
     assert set(terms2) == {"forward"} and torch.allclose(r2, f)
 
@@ -417,6 +419,25 @@ def test_joint_limit_term_pushes_back_into_the_range():
     assert float(penalty.detach()) == pytest.approx(-excess**2 / 3)
     penalty.sum().backward()
     assert float(knee.grad) < 0  # raising the reward means moving the knee back down
+
+
+def test_stop_push_term_penalises_commands_into_the_stop_only():
+    """A joint at its upper stop: a command driving it further up costs its square, one easing it off costs
+    nothing, and the same command away from the stop costs nothing."""
+    gb = compile_batch(["lnnnnn"], [1])
+    s = gb.pack_state([torch.zeros(1, 18)])
+    s["leg"][0, :3] = torch.tensor([(j.lower + j.upper) / 2 for j in CATALOG.leg.joints])
+    at_stop = {t: v.clone() for t, v in s.items()}
+    at_stop["leg"][0, 2] = CATALOG.leg.joints[2].upper
+    knee = torch.tensor(0.5, requires_grad=True)
+    a = {"leg": torch.cat([torch.zeros(1, 2), knee.reshape(1, 1)], 1), "wheel": torch.zeros(0, 2)}
+    penalty = REWARD_TERMS["stop_push"](gb, at_stop, at_stop, a, None)
+    assert float(penalty.detach()) == pytest.approx(-0.25 / 3)
+    penalty.sum().backward()
+    assert float(knee.grad) < 0  # raising the reward means easing the command
+    easing = {"leg": torch.tensor([[0.0, 0.0, -0.5]]), "wheel": torch.zeros(0, 2)}
+    assert float(REWARD_TERMS["stop_push"](gb, at_stop, at_stop, easing, None)) == 0.0
+    assert float(REWARD_TERMS["stop_push"](gb, s, s, {"leg": a["leg"].detach(), "wheel": a["wheel"]}, None)) == 0.0
 
 
 # --- the two phases together -------------------------------------------------------------------------------

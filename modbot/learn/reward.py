@@ -39,6 +39,9 @@ class RewardConfig(BaseModel):
     stance: float = Field(0.005, ge=0, description="penalty per mean rad² of leg joint angle from nominal")
     joint_limits: float = Field(0.0, ge=0, description="penalty per mean rad² of joint angle beyond the inner "
                                 f"{SOFT_LIMIT:.0%} of each joint's range")
+    stop_push: float = Field(0.0, ge=0, description="penalty per mean squared command (fraction of max speed)² "
+                             "driving a joint further into the stop it is at (ramps in over the outer "
+                             f"{1 - SOFT_LIMIT:.0%} of the range)")
 
 
 def nominal_joints(device: torch.device | str | None = None) -> dict[str, Tensor]:
@@ -98,6 +101,22 @@ def joint_limit_penalty(graph, state, next_state, action, nominal) -> Tensor:
     return -total / graph.actions_per_sample
 
 
+def stop_push_penalty(graph, state, next_state, action, nominal) -> Tensor:
+    """Minus the mean squared command that drives a joint into the stop it is at. The model holds angles at their
+    stops, so a policy that pins a joint there gets no gradient through the angle; this term acts on the command
+    itself, so the gradient always says "stop pushing", and once the command eases the joint can move again."""
+    total = None
+    for t in LIMB_TYPES:
+        lower, upper = (x.to(state[t]) for x in ANGLE_LIMITS[t])
+        middle, half = (upper + lower) / 2, (upper - lower) / 2
+        offset = state[t][:, :lower.shape[0]] - middle
+        near = ((offset.abs() - SOFT_LIMIT * half) / ((1 - SOFT_LIMIT) * half)).clamp(0.0, 1.0)
+        outward = torch.relu(action[t][:, :lower.shape[0]] * torch.sign(offset))
+        part = graph.sum_to_body(t, (near * outward.pow(2)).sum(-1))
+        total = part if total is None else total + part
+    return -total / graph.actions_per_sample
+
+
 REWARD_TERMS: dict[str, RewardTerm] = {
     "forward": forward_progress,
     "roll": roll_penalty,
@@ -107,6 +126,7 @@ REWARD_TERMS: dict[str, RewardTerm] = {
     "effort": effort_penalty,
     "stance": stance_penalty,
     "joint_limits": joint_limit_penalty,
+    "stop_push": stop_push_penalty,
 }
 """Term name (= the RewardConfig field holding its weight) -> function."""
 

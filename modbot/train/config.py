@@ -60,6 +60,9 @@ class TrainConfig(BaseModel):
     init_checkpoint: str | None = Field(None, description="start from this policy/model checkpoint (fine-tuning)")
     model_steps_first: int = Field(1000, ge=0, description="model gradient steps in iteration 1 (later: model.steps)")
     policy_steps: int = Field(200, ge=1, description="policy optimisation steps per iteration")
+    restart_margin_m: float | None = Field(None, ge=0, description="if the iteration's eval distance falls this far "
+                                           "below policy-best.pt's on the same curriculum level, the next "
+                                           "iteration starts from policy-best.pt (None: always from the latest)")
     sim: SimConfig = Field(default_factory=SimConfig)
     noise: NoiseConfig = Field(default_factory=NoiseConfig, description="sensor noise in simulated policy runs")
     data: DataConfig = Field(default_factory=DataConfig)

@@ -231,6 +231,19 @@ class Trainer:
             self.best = (level, distance)
             shutil.copyfile(policy_path, self.run_dir / BEST_POLICY)
 
+    def _maybe_restart_from_best(self, level: int, distance: float) -> bool:
+        """A policy optimised through a learned model can exploit the model's errors and lose in simulation what
+        it had: then carry on from the best policy so far. The worse policy's data is kept, so the next model
+        knows where it was wrong."""
+        margin = self.config.restart_margin_m
+        if margin is None or self.best is None or self.best[0] != level or distance >= self.best[1] - margin:
+            return False
+        self.policy.load_state_dict(load_policy_file(self.run_dir / BEST_POLICY)["policy"]["state_dict"])
+        self.policy_opt_state = None  # Adam's moments belong to the abandoned policy
+        self.log.event(self.iteration, "restart_from_best",
+                       f"eval {distance:.2f} m < best {self.best[1]:.2f} m - {margin} m")
+        return True
+
     def run_iteration(self) -> dict:
         self.iteration += 1
         t0 = time.perf_counter()
@@ -249,12 +262,14 @@ class Trainer:
         self.log.phase(self.iteration, "eval")
         distances, eval_runs = self.evaluate(latest)
         level_before = self.curriculum.level
-        self._keep_if_best(latest, level_before, float(np.mean(list(distances.values()))))
+        distance = float(np.mean(list(distances.values())))
+        self._keep_if_best(latest, level_before, distance)
         rose = self.curriculum.update(distances)
         t_eval = time.perf_counter()
         self.log.phase(self.iteration, "data")
         new = self.collect_on_policy(latest)
         self.add_data(eval_runs + new, f"iter{self.iteration:03d}")
+        restarted = self._maybe_restart_from_best(level_before, distance)
         t_data = time.perf_counter()
         summary = opt.summary()
         history = opt.history
@@ -264,7 +279,7 @@ class Trainer:
             "imagined_reward": float(np.mean([h["reward"] for h in history[-20:]])) if history else float("nan"),
             "validation_reward": float(summary["validation"]) if summary["validation"] is not None else float("nan"),
             "lr": summary["lr"], "lr_reverts": summary["reverts"], "nonfinite_steps": summary["nonfinite"],
-            "eval_distance": float(np.mean(list(distances.values()))),
+            "eval_distance": distance, "restarted_from_best": restarted,
             "curriculum_level": level_before, "curriculum_height_cm": level_before * self.config.curriculum.step_cm,
             "curriculum_rose": rose, "data_transitions": sum(c.num_trajectories * c.horizon
                                                              for chunks in self.data.values() for c in chunks),
