@@ -106,3 +106,29 @@ def test_pickles_with_code_are_refused(tmp_path):
     atomic_save({"format": "something-else"}, other)
     with pytest.raises(CheckpointError, match="not a modbot policy file"):
         load_policy_file(other)
+
+
+def test_restart_from_best_only_after_a_clear_loss_on_the_same_level(tmp_path):
+    from modbot.train.trainer import BEST_POLICY, Trainer
+
+    trainer = Trainer(load_config("smoke", {"restart_margin_m": 0.3}), tmp_path / "run", progress=False)
+    trainer.export_policy(trainer.run_dir / BEST_POLICY)
+    best_params = {k: v.clone() for k, v in trainer.policy.state_dict().items()}
+    trainer.best = (1, 2.0)
+    with torch.no_grad():
+        for p in trainer.policy.parameters():
+            p.add_(0.5)
+    trainer.policy_opt_state = {"state": {}, "param_groups": []}
+
+    assert not trainer._maybe_restart_from_best(1, 1.8)  # within the margin
+    assert not trainer._maybe_restart_from_best(0, 0.1)  # another curriculum level: not comparable
+    assert trainer.policy_opt_state is not None
+    assert trainer._maybe_restart_from_best(1, 1.6)
+    for k, v in trainer.policy.state_dict().items():
+        torch.testing.assert_close(v, best_params[k])
+    assert trainer.policy_opt_state is None
+    assert [e["kind"] for e in trainer.log.events] == ["restart_from_best"]
+
+    off = Trainer(load_config("smoke"), tmp_path / "off", progress=False)
+    off.best = (0, 2.0)
+    assert not off._maybe_restart_from_best(0, 0.0)
