@@ -440,6 +440,46 @@ def test_stop_push_term_penalises_commands_into_the_stop_only():
     assert float(REWARD_TERMS["stop_push"](gb, s, s, {"leg": a["leg"].detach(), "wheel": a["wheel"]}, None)) == 0.0
 
 
+# --- model ensemble ----------------------------------------------------------------------------------------
+def test_ensemble_draws_a_member_per_step_and_repeats_its_draws_inside_fixed_draws():
+    """Two members that move the body by different amounts: a long rollout uses both; ``fixed_draws`` gives the
+    same sequence every time and leaves the running sequence where it was."""
+    from modbot.learn import DynamicsEnsemble
+
+    class Shift(ModularDynamics):
+        def __init__(self, dx):
+            super().__init__(DynamicsConfig(gnn=GNNConfig(hidden=8, cnn_channels=(2,))))
+            self.dx = dx
+
+        def predict(self, graph, state, action, heightmap):
+            out = {t: v.clone() for t, v in state.items()}
+            out["body"][:, 0] += self.dx
+            return out
+
+    ens = DynamicsEnsemble([Shift(1.0), Shift(10.0)], seed=3)
+    gb = compile_batch(["lwllwl"], [1])
+    s = gb.pack_state([torch.zeros(1, 42)])
+
+    def steps(n):
+        state, moves = s, []
+        for _ in range(n):
+            nxt = ens.predict(gb, state, None, None)
+            moves.append(float(nxt["body"][0, 0] - state["body"][0, 0]))
+            state = nxt
+        return moves
+
+    running = steps(40)
+    assert set(running) == {1.0, 10.0}
+    with ens.fixed_draws():
+        first = steps(20)
+    after = ens.generator.get_state()
+    with ens.fixed_draws():
+        second = steps(20)
+    assert first == second and set(first) == {1.0, 10.0}
+    assert torch.equal(ens.generator.get_state(), after)
+    assert len(list(ens.parameters())) == 2 * len(list(Shift(1.0).parameters()))  # frozen() reaches every member
+
+
 # --- the two phases together -------------------------------------------------------------------------------
 def test_policy_learns_to_walk_through_a_learned_model():
     """Model learning then policy optimisation (Algorithm 1 without the simulator): the policy finds, through the

@@ -73,3 +73,21 @@ def test_a_second_fresh_run_into_the_same_directory_is_refused(tmp_path):
                             text=True, timeout=120)
     assert result.returncode == 2
     assert "already holds a run; use --resume" in result.stderr
+
+
+@pytest.mark.slow
+def test_an_ensemble_run_trains_every_member_and_resumes_them(tmp_path):
+    from modbot.train.config import load_config
+    from modbot.train.trainer import Trainer
+
+    run_dir = tmp_path / "run"
+    config = load_config("smoke", {"ensemble_size": 2, "iterations": 1})
+    Trainer(config, run_dir, progress=False).run()
+    state = torch.load(run_dir / "run-state.pt", weights_only=True)
+    assert len(state["ensemble"]) == 1
+    first, second = state["model"]["state_dict"], state["ensemble"][0]["state_dict"]
+    assert any(not torch.equal(first[k], second[k]) for k in first)  # two models, not one copied
+    resumed = Trainer(config, run_dir, resume=True, progress=False)
+    assert len(resumed.models) == 2
+    for k, v in resumed.models[1].state_dict().items():
+        torch.testing.assert_close(v, second[k])

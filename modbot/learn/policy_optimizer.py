@@ -13,7 +13,8 @@ One :meth:`PolicyOptimizer.step`:
    rest fresh simulation start states with zero hidden vectors.
 
 Adaptive learning rate: a validation reward (deterministic policy, no noise, ``validation_multiplier`` × the batch
-of fixed simulation start states) is computed before the first step and every ``validate_every`` steps. If it drops
+of fixed simulation start states; through a :class:`~modbot.learn.ensemble.DynamicsEnsemble`, the same member
+draws every time) is computed before the first step and every ``validate_every`` steps. If it drops
 below the last checkpointed value (minus ``validation_tolerance``), the policy and Adam state go back to that
 checkpoint and the learning rate is multiplied by ``lr_decay``; otherwise the current policy becomes the
 checkpoint. ``reverts`` counts the reverts.
@@ -205,7 +206,8 @@ class PolicyOptimizer:
         was_training = self.policy.training
         self.policy.eval()
         try:
-            with torch.no_grad(), frozen(self.model):
+            fixed = getattr(self.model, "fixed_draws", contextlib.nullcontext)  # an ensemble: same members each time
+            with torch.no_grad(), frozen(self.model), fixed():
                 res = self._rollout(self.val_graph, self.val_buffers, deterministic=True, noise=0.0)
                 return float(self.val_graph.design_mean(res.returns()).mean())
         finally:

@@ -58,6 +58,8 @@ class TrainConfig(BaseModel):
     workers: int | None = Field(None, ge=1, description="simulation worker processes (default: one per core)")
     torch_threads: int = Field(1, ge=1, description="torch threads in the trainer (1 while simulation runs beside)")
     init_checkpoint: str | None = Field(None, description="start from this policy/model checkpoint (fine-tuning)")
+    ensemble_size: int = Field(1, ge=1, description="dynamics models trained side by side; policy rollouts draw "
+                               "one per imagined step, so the policy cannot exploit one model's errors")
     model_steps_first: int = Field(1000, ge=0, description="model gradient steps in iteration 1 (later: model.steps)")
     policy_steps: int = Field(200, ge=1, description="policy optimisation steps per iteration")
     restart_margin_m: float | None = Field(None, ge=0, description="if the iteration's eval distance falls this far "

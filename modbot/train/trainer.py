@@ -23,6 +23,7 @@ from modbot import __version__
 from modbot.design.design import Design
 from modbot.design.library import resolve_all
 from modbot.learn import (
+    DynamicsEnsemble,
     ModelTrainer,
     ModularDynamics,
     ModularPolicy,
@@ -64,9 +65,9 @@ class Trainer:
         torch.manual_seed(config.seed)  # before any network is built: the run is reproducible from its config
         self.designs: list[Design] = resolve_all(config.designs)
         self.curriculum = Curriculum(config.curriculum)
-        self.model = ModularDynamics(config.dynamics)
+        self.models = [ModularDynamics(config.dynamics) for _ in range(config.ensemble_size)]
         self.policy = ModularPolicy(config.policy)
-        self.model_trainer = ModelTrainer(self.model, config.model)
+        self._make_model_trainers()
         self.data: dict[str, list[TrajectoryData]] = {d.to_string(): [] for d in self.designs}
         self.chunks: list[str] = []
         self.starts: dict[str, list[tuple[np.ndarray, int]]] = {d.to_string(): [] for d in self.designs}
@@ -94,8 +95,19 @@ class Trainer:
             data = load_policy_file(Path(self.config.init_checkpoint))
             self.policy = ModularPolicy.from_checkpoint(data["policy"])
             if data.get("model") is not None:
-                self.model = ModularDynamics.from_checkpoint(data["model"])
-                self.model_trainer = ModelTrainer(self.model, self.config.model)
+                self.models = [ModularDynamics.from_checkpoint(data["model"]) for _ in self.models]
+                self._make_model_trainers()
+
+    def _make_model_trainers(self) -> None:
+        """One trainer per model; members differ in validation split and minibatches as well as initial weights."""
+        cfg = self.config.model
+        self.model_trainers = [ModelTrainer(m, cfg.model_copy(update={"seed": cfg.seed + k}))
+                               for k, m in enumerate(self.models)]
+
+    @property
+    def model(self) -> ModularDynamics:
+        """The first model: the one policy files carry (for fine-tuning and model reports)."""
+        return self.models[0]
 
     def env(self, terrain: str, height_cm: float) -> Env:
         """Height 0 of every terrain is the same flat ground: one shared environment."""
@@ -166,10 +178,11 @@ class Trainer:
     def fit_model(self) -> dict:
         steps = self.config.model_steps_first if self.iteration == 1 else self.config.model.steps
         datasets = [chunk for chunks in self.data.values() for chunk in chunks]
-        bar = self.log.bar(steps, f"it {self.iteration} model")
-        result = self.model_trainer.fit(datasets, steps=steps, callback=lambda s: bar.update())
+        bar = self.log.bar(steps * len(self.models), f"it {self.iteration} model")
+        results = [t.fit(datasets, steps=steps, callback=lambda s: bar.update()) for t in self.model_trainers]
         bar.close()
-        return result
+        vals = [r["best_val"] for r in results if r["best_val"] is not None]
+        return {"best_val": float(np.mean(vals)) if vals else None}
 
     def optimise_policy(self) -> PolicyOptimizer:
         starts = []
@@ -181,7 +194,9 @@ class Trainer:
             env = torch.as_tensor([e for _, e in pool], dtype=torch.long)
             starts.append(StartStates(design, states, env))
         fns = [g.sample for g in self._grids]
-        opt = PolicyOptimizer(self.policy, self.model, starts, fns, self.config.policy_opt, self.config.reward,
+        model = self.model if len(self.models) == 1 else DynamicsEnsemble(self.models, seed=self.config.seed
+                                                                           + self.iteration)
+        opt = PolicyOptimizer(self.policy, model, starts, fns, self.config.policy_opt, self.config.reward,
                               noise=self.config.policy_opt.obs_noise)
         if self.policy_opt_state is not None:
             opt.optimizer.load_state_dict(self.policy_opt_state)
@@ -314,6 +329,7 @@ class Trainer:
             "iteration": self.iteration,
             "policy": self.policy.to_checkpoint(),
             "model": self.model.to_checkpoint(),
+            "ensemble": [m.to_checkpoint() for m in self.models[1:]],
             "policy_opt": self.policy_opt_state,
             "curriculum": self.curriculum.state_dict(),
             "best": list(self.best) if self.best is not None else None,
@@ -332,8 +348,8 @@ class Trainer:
         state = safe_load(path)
         self.iteration = int(state["iteration"])
         self.policy = ModularPolicy.from_checkpoint(state["policy"])
-        self.model = ModularDynamics.from_checkpoint(state["model"])
-        self.model_trainer = ModelTrainer(self.model, self.config.model)
+        self.models = [ModularDynamics.from_checkpoint(m) for m in [state["model"], *state.get("ensemble", [])]]
+        self._make_model_trainers()
         self.policy_opt_state = state["policy_opt"]
         self.curriculum.load_state_dict(state["curriculum"])
         self.best = tuple(state["best"]) if state["best"] is not None else None

@@ -12,8 +12,9 @@ torch_threads: 2
 iterations: 40
 model_steps_first: 1000
 policy_steps: 60
-# Through a learned model the policy can lose in simulation what it had; carry on from the best so far then.
-restart_margin_m: 0.3
+# Three models, one drawn per imagined step: the policy cannot exploit one model's errors (imagined progress ran
+# at 2-3x the simulated one with a single model).
+ensemble_size: 3
 data: {initial_episodes: 24, initial_steps: 100, policy_episodes: 4, noisy_episodes: 4, policy_steps: 100,
        action_noise: 0.3, start_states_per_design: 512}
 curriculum: {step_cm: 2.0, max_cm: 14.0, threshold_m: 2.0}
