@@ -91,3 +91,21 @@ def test_an_ensemble_run_trains_every_member_and_resumes_them(tmp_path):
     assert len(resumed.models) == 2
     for k, v in resumed.models[1].state_dict().items():
         torch.testing.assert_close(v, second[k])
+
+
+@pytest.mark.slow
+def test_final_selection_reevaluates_the_front_runners_and_keeps_the_winner(tmp_path):
+    from modbot.train.config import load_config
+    from modbot.train.trainer import BEST_POLICY, Trainer
+
+    run_dir = tmp_path / "run"
+    config = load_config("smoke", {"select_top": 2, "select_episodes": 2})
+    Trainer(config, run_dir, progress=False).run()
+    selection = json.loads((run_dir / "selection.json").read_text())
+    assert [c["iteration"] for c in selection["candidates"]] and len(selection["candidates"]) == 2
+    winner = max(selection["candidates"], key=lambda c: c["distance"])
+    assert selection["winner"] == winner["iteration"]
+    kept = run_dir / "policies" / f"iter{winner['iteration']:03d}.pt"
+    assert (run_dir / BEST_POLICY).read_bytes() == kept.read_bytes()
+    events = list(csv.reader(open(run_dir / "events.csv")))
+    assert any(row[2] == "select_best" for row in events)

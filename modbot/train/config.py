@@ -77,6 +77,10 @@ class TrainConfig(BaseModel):
     eval_episodes: int = Field(4, ge=1, description="deterministic episodes per design × terrain at the top level "
                                "each iteration (curriculum test, logged distance, and on-policy data)")
     eval_steps: int = Field(200, ge=1, description="control steps of each evaluation episode")
+    select_top: int = Field(0, ge=0, description="at the end, re-evaluate the policies of this many best iterations "
+                            "(select_episodes each, same starts for all) and keep the winner as policy-best.pt "
+                            "(0: keep the iteration with the best single eval)")
+    select_episodes: int = Field(10, ge=1, description="episodes per design × terrain of that final re-evaluation")
 
     def dump(self, path: Path) -> None:
         path.write_text(yaml.safe_dump(self.model_dump(mode="json"), sort_keys=False))

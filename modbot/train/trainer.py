@@ -11,6 +11,8 @@ iteration in progress.
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import shutil
 import time
 from dataclasses import dataclass
@@ -45,6 +47,8 @@ RUN_STATE = "run-state.pt"
 LATEST_POLICY = "policy-latest.pt"
 BEST_POLICY = "policy-best.pt"
 FINAL_POLICY = "policy.pt"
+POLICY_DIR = "policies"
+SELECTION = "selection.json"
 
 
 @dataclass(frozen=True)
@@ -274,6 +278,9 @@ class Trainer:
         t_policy = time.perf_counter()
         latest = self.run_dir / LATEST_POLICY
         self.export_policy(latest)
+        if self.config.select_top:
+            (self.run_dir / POLICY_DIR).mkdir(exist_ok=True)
+            shutil.copyfile(latest, self._iteration_policy(self.iteration))
         self.log.phase(self.iteration, "eval")
         distances, eval_runs = self.evaluate(latest)
         level_before = self.curriculum.level
@@ -314,6 +321,7 @@ class Trainer:
                 self.save_state()
             while self.iteration < self.config.iterations:
                 self.run_iteration()
+            self.select_best()
         finally:
             if self._pool is not None:
                 self._pool.close()
@@ -322,6 +330,44 @@ class Trainer:
         self.export_policy(final)
         self.log.finish(final)
         return final
+
+    def _iteration_policy(self, iteration: int) -> Path:
+        return self.run_dir / POLICY_DIR / f"iter{iteration:03d}.pt"
+
+    def select_best(self) -> dict | None:
+        """Re-evaluate the ``select_top`` best iterations and keep the winner as ``policy-best.pt``.
+
+        Each iteration's eval is a few episodes of a policy whose distance varies a lot from start to start, so the
+        best single eval picks lucky policies about as often as good ones. The front-runners are run again, from the
+        same ``select_episodes`` starts each, on every training terrain at the final curriculum level.
+        """
+        k = self.config.select_top
+        if not k:
+            return None
+        ranked = sorted(self.log.rows, key=lambda r: (r["curriculum_level"], r["eval_distance"]), reverse=True)
+        candidates = [r for r in ranked if self._iteration_policy(int(r["iteration"])).exists()][:k]
+        if not candidates:
+            return None
+        top = sorted({self.env(t, self.curriculum.top_height) for t in self.config.terrains}, key=lambda e: e.index)
+        starts = self._jobs("", top, self.config.select_episodes, self.config.eval_steps)
+        results = []
+        for row in candidates:
+            path = self._iteration_policy(int(row["iteration"]))
+            jobs = [dataclasses.replace(j, controller=str(path)) for j in starts]
+            runs = self._simulate(jobs, f"select: iteration {row['iteration']}")
+            per_design = {d.to_string(): float(np.mean([t.distance for _, t in runs if t.design == d.to_string()]))
+                          for d in self.designs}
+            results.append({"iteration": int(row["iteration"]), "first_eval": float(row["eval_distance"]),
+                            "distance": float(np.mean(list(per_design.values()))), "per_design": per_design})
+        winner = max(results, key=lambda r: r["distance"])
+        shutil.copyfile(self._iteration_policy(winner["iteration"]), self.run_dir / BEST_POLICY)
+        selection = {"height_cm": self.curriculum.top_height, "episodes": self.config.select_episodes,
+                     "winner": winner["iteration"], "candidates": results}
+        (self.run_dir / SELECTION).write_text(json.dumps(selection, indent=1))
+        self.log.event(self.iteration, "select_best",
+                       f"iteration {winner['iteration']}: {winner['distance']:.2f} m over {len(starts)} episodes "
+                       f"(its first eval {winner['first_eval']:.2f} m; {len(results)} candidates)")
+        return selection
 
     # --- checkpointing --------------------------------------------------------------------------------------------
     def save_state(self) -> None:
