@@ -380,7 +380,8 @@ def test_reward_terms():
     s2["leg"][6:12, 0] += 0.3  # sample 1's hips off nominal
     a = gb.pack_action([torch.zeros(2, 18), torch.ones(1, 4)])
     a["leg"][6:12] = 0.5
-    cfg = RewardConfig(joint_limits=1.0, stop_push=1.0)  # every term on (these two are off by default)
+    s2["body"][2, 11] = 0.5  # yaw rate of sample 2
+    cfg = RewardConfig(joint_limits=1.0, stop_push=1.0, yaw_rate=1.0)  # every term on (these are off by default)
     r, terms = total_reward(gb, s, s2, a, cfg)
     assert set(terms) == set(REWARD_TERMS)
     f = REWARD_TERMS["forward"](gb, s, s2, a, nominal)
@@ -390,11 +391,13 @@ def test_reward_terms():
     torch.testing.assert_close(REWARD_TERMS["roll"](gb, s, s2, a, nominal), torch.tensor([0.0, -0.04, 0.0]))
     torch.testing.assert_close(REWARD_TERMS["joint_limits"](gb, s, s2, a, nominal), torch.zeros(3))
     torch.testing.assert_close(REWARD_TERMS["stop_push"](gb, s, s2, a, nominal), torch.zeros(3))
+    torch.testing.assert_close(REWARD_TERMS["yaw_rate"](gb, s, s2, a, nominal), torch.tensor([0.0, 0.0, -0.25]))
     expected = 0.1 * 1.0
+    assert float(r[2]) == pytest.approx(0.2 - 0.25 - cfg.effort * 1.0)
     assert float(r[0]) == pytest.approx(expected)
     assert float(r[1]) == pytest.approx(-0.05 - cfg.roll * 0.04 - cfg.stance * 0.03 - cfg.effort * 0.25)
     only_forward = RewardConfig(roll=0, pitch=0, yaw=0, lateral=0, effort=0, stance=0, joint_limits=0,
-                                stop_push=0)
+                                stop_push=0, yaw_rate=0)
     r2, terms2 = total_reward(gb, s, s2, a, only_forward)
     assert set(terms2) == {"forward"} and torch.allclose(r2, f)
 

@@ -16,7 +16,7 @@ from torch import Tensor
 
 from modbot.design.catalog import CATALOG
 from modbot.learn.dynamics import ANGLE_LIMITS
-from modbot.learn.frames import PITCH, ROLL, X, Y, YAW, wrap_angle
+from modbot.learn.frames import PITCH, ROLL, WZ, X, Y, YAW, wrap_angle
 from modbot.learn.graph import LIMB_TYPES, GraphBatch, NodeTensors
 
 SOFT_LIMIT = 0.9
@@ -34,6 +34,7 @@ class RewardConfig(BaseModel):
     roll: float = Field(0.05, ge=0, description="penalty per rad² of roll after the step")
     pitch: float = Field(0.05, ge=0, description="penalty per rad² of pitch after the step")
     yaw: float = Field(0.05, ge=0, description="penalty per rad² of heading error (yaw vs +x) after the step")
+    yaw_rate: float = Field(0.0, ge=0, description="penalty per (rad/s)² of body yaw rate after the step")
     lateral: float = Field(0.01, ge=0, description="penalty per metre of |y| (deviation from the y = 0 line)")
     effort: float = Field(0.001, ge=0, description="penalty per mean squared action (fraction of max speed)²")
     stance: float = Field(0.005, ge=0, description="penalty per mean rad² of leg joint angle from nominal")
@@ -65,6 +66,12 @@ def pitch_penalty(graph, state, next_state, action, nominal) -> Tensor:
 
 def yaw_penalty(graph, state, next_state, action, nominal) -> Tensor:
     return -wrap_angle(next_state["body"][:, YAW]).pow(2)
+
+
+def yaw_rate_penalty(graph, state, next_state, action, nominal) -> Tensor:
+    """A slow turn costs almost nothing in heading error over a T-step rollout from a start facing +x, yet over a
+    200-step episode it turns the robot away; the turn rate is visible, and penalised, at every step."""
+    return -next_state["body"][:, WZ].pow(2)
 
 
 def lateral_penalty(graph, state, next_state, action, nominal) -> Tensor:
@@ -122,6 +129,7 @@ REWARD_TERMS: dict[str, RewardTerm] = {
     "roll": roll_penalty,
     "pitch": pitch_penalty,
     "yaw": yaw_penalty,
+    "yaw_rate": yaw_rate_penalty,
     "lateral": lateral_penalty,
     "effort": effort_penalty,
     "stance": stance_penalty,
