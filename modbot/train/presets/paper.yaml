@@ -12,9 +12,6 @@ torch_threads: 2
 iterations: 40
 model_steps_first: 1000
 policy_steps: 60
-# Three models, one drawn per imagined step: the policy cannot exploit one model's errors (imagined progress ran
-# at 2-3x the simulated one with a single model).
-ensemble_size: 3
 data: {initial_episodes: 24, initial_steps: 100, policy_episodes: 4, noisy_episodes: 4, policy_steps: 100,
        action_noise: 0.3, start_states_per_design: 512}
 curriculum: {step_cm: 2.0, max_cm: 14.0, threshold_m: 2.0}
@@ -23,9 +20,5 @@ dynamics: {gnn: {hidden: 64, update: mlp}}
 policy: {gnn: {hidden: 32, update: gru}}
 policy_opt: {batch_size: 192, horizon: 12, lr: 3.0e-3, validate_every: 20, validation_multiplier: 4,
              validation_tolerance: 0.02, entropy_coef: 1.0e-3}
-# Legs pinned at a joint stop get no gradient through the model's clamped angles; stop_push penalises the
-# command into the stop itself (hexapod on flat, 5 small iterations, 2 seeds: 0.25 / 0.65 m with it, 0.01 / 0.12 m
-# without).
-reward: {stop_push: 0.05}
 eval_episodes: 4
 eval_steps: 200
