@@ -7,6 +7,10 @@
 Each phase is one small piece (``ModelTrainer``, ``PolicyOptimizer``, ``run_jobs``); this module only wires them,
 keeps the data and start states, logs, and checkpoints after every iteration so ``resume`` loses at most the
 iteration in progress.
+
+Options beyond the paper: several models side by side (``ensemble_size``; rollouts through a
+``DynamicsEnsemble``), restarting from the best policy after a clear loss (``restart_margin_m``), and a final
+re-evaluation of the best iterations that picks ``policy-best.pt`` (``select_top``).
 """
 
 from __future__ import annotations
