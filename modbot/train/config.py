@@ -79,7 +79,8 @@ class TrainConfig(BaseModel):
     eval_steps: int = Field(200, ge=1, description="control steps of each evaluation episode")
     select_top: int = Field(0, ge=0, description="at the end, re-evaluate the policies of this many best iterations "
                             "(select_episodes each, same starts for all) and keep the winner as policy-best.pt "
-                            "(0: keep the iteration with the best single eval)")
+                            "(0: keep the iteration with the best single eval); above 0, every iteration's "
+                            "policy is kept in policies/")
     select_episodes: int = Field(10, ge=1, description="episodes per design × terrain of that final re-evaluation")
 
     def dump(self, path: Path) -> None:
