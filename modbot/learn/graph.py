@@ -29,7 +29,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import lru_cache, cache
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import torch
 from torch import Tensor
@@ -203,6 +203,12 @@ class GraphBatch:
         if values.shape[0] == 0:
             return out
         return out.index_add(0, self.limb_body[node_type], values)
+
+    def mean_over_actions(self, per_row: Callable[[str], Tensor]) -> Tensor:
+        """``(N_body,)``: ``per_row(t)`` (one value per row of limb type ``t``, summed over that limb's action
+        entries) summed over each sample's limbs and divided by its number of action entries, so designs with
+        16 and 18 joints are on one scale."""
+        return sum(self.sum_to_body(t, per_row(t)) for t in LIMB_TYPES) / self.actions_per_sample
 
     def design_mean(self, per_sample: Tensor) -> Tensor:
         """``(N_body, ...)`` -> ``(num_designs, ...)`` mean over each design's samples."""

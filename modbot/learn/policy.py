@@ -188,10 +188,7 @@ class ModularPolicy(nn.Module):
 
     def entropy(self, graph: GraphBatch, std: NodeTensors) -> Tensor:
         """``(N_body,)`` mean entropy per action entry of each sample (nats)."""
-        total = graph.sum_to_body(LIMB_TYPES[0], gaussian_entropy(std[LIMB_TYPES[0]]).sum(-1))
-        for t in LIMB_TYPES[1:]:
-            total = total + graph.sum_to_body(t, gaussian_entropy(std[t]).sum(-1))
-        return total / graph.actions_per_sample
+        return graph.mean_over_actions(lambda t: gaussian_entropy(std[t]).sum(-1))
 
     # --- checkpoints --------------------------------------------------------------------------------------
     def to_checkpoint(self) -> dict:

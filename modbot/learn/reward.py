@@ -17,7 +17,7 @@ from torch import Tensor
 from modbot.design.catalog import CATALOG
 from modbot.learn.dynamics import ANGLE_LIMITS
 from modbot.learn.frames import PITCH, ROLL, WZ, X, Y, YAW, wrap_angle
-from modbot.learn.graph import LIMB_TYPES, GraphBatch, NodeTensors
+from modbot.learn.graph import GraphBatch, NodeTensors
 
 SOFT_LIMIT = 0.9
 """Share of a joint's range (about its middle) that the joint-limit term leaves free."""
@@ -78,12 +78,15 @@ def lateral_penalty(graph, state, next_state, action, nominal) -> Tensor:
     return -next_state["body"][:, Y].abs()
 
 
+def _offset_from_middle(t: str, module_state: Tensor) -> tuple[Tensor, Tensor]:
+    """-> (joint angles of limb type ``t`` minus the middle of their range, half of each range)."""
+    lower, upper = (x.to(module_state) for x in ANGLE_LIMITS[t])
+    return module_state[:, :lower.shape[0]] - (upper + lower) / 2, (upper - lower) / 2
+
+
 def effort_penalty(graph, state, next_state, action, nominal) -> Tensor:
     """Minus the mean squared action entry of each sample."""
-    total = graph.sum_to_body(LIMB_TYPES[0], action[LIMB_TYPES[0]].pow(2).sum(-1))
-    for t in LIMB_TYPES[1:]:
-        total = total + graph.sum_to_body(t, action[t].pow(2).sum(-1))
-    return -total / graph.actions_per_sample
+    return -graph.mean_over_actions(lambda t: action[t].pow(2).sum(-1))
 
 
 def stance_penalty(graph, state, next_state, action, nominal) -> Tensor:
@@ -97,31 +100,24 @@ def stance_penalty(graph, state, next_state, action, nominal) -> Tensor:
 def joint_limit_penalty(graph, state, next_state, action, nominal) -> Tensor:
     """Minus the mean squared excursion of joint angles beyond the soft limits. A joint at its stop gives no
     gradient through the model (angles are clamped there): this term gives one, pointing back into the range."""
-    total = None
-    for t in LIMB_TYPES:
-        lower, upper = (x.to(next_state[t]) for x in ANGLE_LIMITS[t])
-        middle, half = (upper + lower) / 2, SOFT_LIMIT * (upper - lower) / 2
-        angles = next_state[t][:, :lower.shape[0]]
-        excess = torch.relu((angles - middle).abs() - half).pow(2).sum(-1)
-        part = graph.sum_to_body(t, excess)
-        total = part if total is None else total + part
-    return -total / graph.actions_per_sample
+    def excess(t: str) -> Tensor:
+        offset, half = _offset_from_middle(t, next_state[t])
+        return torch.relu(offset.abs() - SOFT_LIMIT * half).pow(2).sum(-1)
+
+    return -graph.mean_over_actions(excess)
 
 
 def stop_push_penalty(graph, state, next_state, action, nominal) -> Tensor:
     """Minus the mean squared command that drives a joint into the stop it is at. The model holds angles at their
     stops, so a policy that pins a joint there gets no gradient through the angle; this term acts on the command
     itself, so the gradient always says "stop pushing", and once the command eases the joint can move again."""
-    total = None
-    for t in LIMB_TYPES:
-        lower, upper = (x.to(state[t]) for x in ANGLE_LIMITS[t])
-        middle, half = (upper + lower) / 2, (upper - lower) / 2
-        offset = state[t][:, :lower.shape[0]] - middle
+    def push(t: str) -> Tensor:
+        offset, half = _offset_from_middle(t, state[t])
         near = ((offset.abs() - SOFT_LIMIT * half) / ((1 - SOFT_LIMIT) * half)).clamp(0.0, 1.0)
-        outward = torch.relu(action[t][:, :lower.shape[0]] * torch.sign(offset))
-        part = graph.sum_to_body(t, (near * outward.pow(2)).sum(-1))
-        total = part if total is None else total + part
-    return -total / graph.actions_per_sample
+        outward = torch.relu(action[t][:, :offset.shape[1]] * torch.sign(offset))
+        return (near * outward.pow(2)).sum(-1)
+
+    return -graph.mean_over_actions(push)
 
 
 REWARD_TERMS: dict[str, RewardTerm] = {
