@@ -225,13 +225,18 @@ class Trainer:
 
     def evaluate(self, policy_path: Path) -> tuple[dict[str, float], list[tuple[EpisodeJob, Trajectory]]]:
         """Deterministic policy runs on the top curriculum level of every terrain: mean distance per design."""
-        top = [self.env(t, self.curriculum.top_height) for t in self.config.terrains]
-        top = sorted(set(top), key=lambda e: e.index)
-        jobs = self._jobs(str(policy_path), top, self.config.eval_episodes, self.config.eval_steps)
+        jobs = self._jobs(str(policy_path), self._top_envs(), self.config.eval_episodes, self.config.eval_steps)
         runs = self._simulate(jobs, f"it {self.iteration} eval")
-        distances = {d.to_string(): float(np.mean([t.distance for _, t in runs if t.design == d.to_string()]))
-                     for d in self.designs}
-        return distances, runs
+        return self._distance_per_design(runs), runs
+
+    def _top_envs(self) -> list[Env]:
+        """Every training terrain at the top curriculum level (flat ground once, at level 0)."""
+        top = {self.env(t, self.curriculum.top_height) for t in self.config.terrains}
+        return sorted(top, key=lambda e: e.index)
+
+    def _distance_per_design(self, runs: list[tuple[EpisodeJob, Trajectory]]) -> dict[str, float]:
+        return {d.to_string(): float(np.mean([t.distance for _, t in runs if t.design == d.to_string()]))
+                for d in self.designs}
 
     def collect_on_policy(self, policy_path: Path) -> list[tuple[EpisodeJob, Trajectory]]:
         cfg = self.config.data
@@ -352,15 +357,13 @@ class Trainer:
         candidates = [r for r in ranked if self._iteration_policy(int(r["iteration"])).exists()][:k]
         if not candidates:
             return None
-        top = sorted({self.env(t, self.curriculum.top_height) for t in self.config.terrains}, key=lambda e: e.index)
-        starts = self._jobs("", top, self.config.select_episodes, self.config.eval_steps)
+        starts = self._jobs("", self._top_envs(), self.config.select_episodes, self.config.eval_steps)
         results = []
         for row in candidates:
             path = self._iteration_policy(int(row["iteration"]))
             jobs = [dataclasses.replace(j, controller=str(path)) for j in starts]
             runs = self._simulate(jobs, f"select: iteration {row['iteration']}")
-            per_design = {d.to_string(): float(np.mean([t.distance for _, t in runs if t.design == d.to_string()]))
-                          for d in self.designs}
+            per_design = self._distance_per_design(runs)
             results.append({"iteration": int(row["iteration"]), "first_eval": float(row["eval_distance"]),
                             "distance": float(np.mean(list(per_design.values()))), "per_design": per_design})
         winner = max(results, key=lambda r: r["distance"])
