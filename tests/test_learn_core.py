@@ -381,7 +381,7 @@ def test_reward_terms():
     a = gb.pack_action([torch.zeros(2, 18), torch.ones(1, 4)])
     a["leg"][6:12] = 0.5
     s2["body"][2, 11] = 0.5  # yaw rate of sample 2
-    cfg = RewardConfig(joint_limits=1.0, stop_push=1.0, yaw_rate=1.0)  # every term on (these are off by default)
+    cfg = RewardConfig(joint_limits=1.0, stop_push=1.0, yaw_rate=1.0, speed_change=1.0)  # every term on
     r, terms = total_reward(gb, s, s2, a, cfg)
     assert set(terms) == set(REWARD_TERMS)
     f = REWARD_TERMS["forward"](gb, s, s2, a, nominal)
@@ -392,12 +392,16 @@ def test_reward_terms():
     torch.testing.assert_close(REWARD_TERMS["joint_limits"](gb, s, s2, a, nominal), torch.zeros(3))
     torch.testing.assert_close(REWARD_TERMS["stop_push"](gb, s, s2, a, nominal), torch.zeros(3))
     torch.testing.assert_close(REWARD_TERMS["yaw_rate"](gb, s, s2, a, nominal), torch.tensor([0.0, 0.0, -0.25]))
+    # joints at rest: the command is the whole speed change, so the term equals the effort term here
+    torch.testing.assert_close(REWARD_TERMS["speed_change"](gb, s, s2, a, nominal),
+                               REWARD_TERMS["effort"](gb, s, s2, a, nominal))
     expected = 0.1 * 1.0
-    assert float(r[2]) == pytest.approx(0.2 - 0.25 - cfg.effort * 1.0)
+    assert float(r[2]) == pytest.approx(0.2 - 0.25 - (cfg.effort + cfg.speed_change) * 1.0)
     assert float(r[0]) == pytest.approx(expected)
-    assert float(r[1]) == pytest.approx(-0.05 - cfg.roll * 0.04 - cfg.stance * 0.03 - cfg.effort * 0.25)
+    assert float(r[1]) == pytest.approx(-0.05 - cfg.roll * 0.04 - cfg.stance * 0.03
+                                        - (cfg.effort + cfg.speed_change) * 0.25)
     only_forward = RewardConfig(roll=0, pitch=0, yaw=0, lateral=0, effort=0, stance=0, joint_limits=0,
-                                stop_push=0, yaw_rate=0)
+                                stop_push=0, yaw_rate=0, speed_change=0)
     r2, terms2 = total_reward(gb, s, s2, a, only_forward)
     assert set(terms2) == {"forward"} and torch.allclose(r2, f)
 
@@ -441,6 +445,21 @@ def test_stop_push_term_penalises_commands_into_the_stop_only():
     easing = {"leg": torch.tensor([[0.0, 0.0, -0.5]]), "wheel": torch.zeros(0, 2)}
     assert float(REWARD_TERMS["stop_push"](gb, at_stop, at_stop, easing, None)) == 0.0
     assert float(REWARD_TERMS["stop_push"](gb, s, s, {"leg": a["leg"].detach(), "wheel": a["wheel"]}, None)) == 0.0
+
+
+def test_speed_change_term_is_zero_when_commands_hold_the_current_speeds():
+    """A leg and a wheel running at known speeds: commands equal to those speeds (as fractions of max speed) cost
+    nothing; a full reversal of the leg's knee costs (2)² over the design's five action entries."""
+    gb = compile_batch(["lwnnnn"], [1])
+    s = gb.pack_state([torch.zeros(1, 12 + 6 + 3)])
+    leg_max = [j.max_speed for j in CATALOG.leg.joints]
+    wheel_max = [j.max_speed for j in CATALOG.wheel.joints]
+    s["leg"][0, 3:6] = torch.tensor([0.5 * leg_max[0], -0.2 * leg_max[1], leg_max[2]])
+    s["wheel"][0, 1:3] = torch.tensor([0.0, 0.8 * wheel_max[1]])
+    holding = {"leg": torch.tensor([[0.5, -0.2, 1.0]]), "wheel": torch.tensor([[0.0, 0.8]])}
+    torch.testing.assert_close(REWARD_TERMS["speed_change"](gb, s, s, holding, None), torch.zeros(1))
+    reversing = {"leg": torch.tensor([[0.5, -0.2, -1.0]]), "wheel": holding["wheel"]}
+    torch.testing.assert_close(REWARD_TERMS["speed_change"](gb, s, s, reversing, None), torch.tensor([-4.0 / 5]))
 
 
 # --- model ensemble ----------------------------------------------------------------------------------------

@@ -43,6 +43,8 @@ class RewardConfig(BaseModel):
     stop_push: float = Field(0.0, ge=0, description="penalty per mean squared command (fraction of max speed)² "
                              "driving a joint further into the stop it is at (ramps in over the outer "
                              f"{1 - SOFT_LIMIT:.0%} of the range)")
+    speed_change: float = Field(0.0, ge=0, description="penalty per mean squared gap (fraction of max speed)² "
+                                "between each joint's command and the speed it has at the start of the step")
 
 
 def nominal_joints(device: torch.device | str | None = None) -> dict[str, Tensor]:
@@ -120,6 +122,28 @@ def stop_push_penalty(graph, state, next_state, action, nominal) -> Tensor:
     return -graph.mean_over_actions(push)
 
 
+def _joint_speeds(t: str) -> tuple[slice, Tensor]:
+    """-> (where a limb type's joint speeds sit in its state, their max speeds in rad/s), in action order."""
+    joints = CATALOG.module(t).joints
+    first = len(joints) if t == "leg" else 1  # a wheel keeps no drive angle, only its steer angle
+    return slice(first, first + len(joints)), torch.tensor([j.max_speed for j in joints])
+
+
+JOINT_SPEEDS = {t: _joint_speeds(t) for t in ("leg", "wheel")}
+
+
+def speed_change_penalty(graph, state, next_state, action, nominal) -> Tensor:
+    """Minus the mean squared gap between each command and the joint's current speed (both as fractions of max
+    speed): a penalty on commanded accelerations. The model learned from smooth spline commands and errs most on
+    full-speed reversals, which is where a policy optimised through it finds gains the simulator does not give."""
+    def gap(t: str) -> Tensor:
+        where, max_speed = JOINT_SPEEDS[t]
+        speed = state[t][:, where] / max_speed.to(state[t])
+        return (action[t] - speed).pow(2).sum(-1)
+
+    return -graph.mean_over_actions(gap)
+
+
 REWARD_TERMS: dict[str, RewardTerm] = {
     "forward": forward_progress,
     "roll": roll_penalty,
@@ -131,6 +155,7 @@ REWARD_TERMS: dict[str, RewardTerm] = {
     "stance": stance_penalty,
     "joint_limits": joint_limit_penalty,
     "stop_push": stop_push_penalty,
+    "speed_change": speed_change_penalty,
 }
 """Term name (= the RewardConfig field holding its weight) -> function."""
 
