@@ -1,8 +1,12 @@
 """End-to-end: the studio in headless Chromium, driven by Playwright like a user (3D clicks aimed by projecting
-world points through the tab's camera). Screenshots of the Design and Run views go to docs/screenshots/."""
+world points through the tab's camera). Screenshots of the Design, Run and Train views are taken on every run; they
+replace the README's pictures in docs/screenshots/ only when MODBOT_SCREENSHOTS=1, so a test run leaves the tree
+clean."""
 
 from __future__ import annotations
 
+import os
+import tempfile
 import time
 from pathlib import Path
 
@@ -10,7 +14,9 @@ import pytest
 
 from app.projection import project_for_camera
 
-SCREENSHOTS = Path(__file__).resolve().parents[2] / "docs" / "screenshots"
+REFRESH_SCREENSHOTS = os.environ.get("MODBOT_SCREENSHOTS") == "1"
+SCREENSHOTS = (Path(__file__).resolve().parents[2] / "docs" / "screenshots" if REFRESH_SCREENSHOTS
+               else Path(tempfile.mkdtemp(prefix="modbot-screenshots-")))
 
 pytestmark = pytest.mark.browser
 
