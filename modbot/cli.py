@@ -69,7 +69,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         load_terrain_spec(terrain)
     result = compare(args.controller, args.baseline, resolve_all(args.seen_design), resolve_all(args.unseen_design),
                      args.seen_terrain, args.unseen_terrain, args.height_cm, episodes=args.episodes,
-                     steps=args.steps, seed=args.seed, workers=args.workers, progress=not args.quiet)
+                     steps=args.steps, seed=args.seed, workers=args.workers, progress=not args.quiet,
+                     baseline_from=args.baseline_from)
     print(format_markdown(result))
     if args.out:
         write_json(result, args.out)
@@ -143,6 +144,9 @@ def build_parser() -> argparse.ArgumentParser:
                        "and terrains")
     p.add_argument("--controller", required=True, help="policy checkpoint (.pt) or built-in controller")
     p.add_argument("--baseline", default="tripod", help="controller to compare against (default: tripod)")
+    p.add_argument("--baseline-from", default=None, metavar="FILE.json",
+                   help="take the baseline's cells from an earlier compare --out file of the same protocol "
+                        "instead of rerunning it")
     p.add_argument("--seen-design", action="append", default=None, help="training designs (default: group train)")
     p.add_argument("--unseen-design", action="append", default=None, help="held-out designs (default: group test)")
     p.add_argument("--seen-terrain", action="append", default=None,

@@ -3,12 +3,16 @@
 Both controllers run the evaluation protocol (``modbot.evaluate``: perturbed starts, N control steps, distance
 forward) on every design of both groups × every terrain × every height; the cells are then averaged per group:
 seen designs on seen terrains, unseen designs on seen terrains, seen designs on unseen terrains, unseen on unseen.
+The baseline's cells may instead come from an earlier comparison's JSON run under the same protocol
+(``baseline_from``): the hand-made baseline is deterministic given the seed, and it is half the work.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+
+import json
 
 import numpy as np
 
@@ -19,15 +23,19 @@ from modbot.evaluate import evaluate
 def compare(controller: str, baseline: str, seen_designs: Sequence[Design], unseen_designs: Sequence[Design],
             seen_terrains: Sequence[str], unseen_terrains: Sequence[str], heights_cm: Sequence[float],
             episodes: int = 10, steps: int = 200, seed: int = 0, workers: int | None = None,
-            progress: bool = True) -> dict:
+            progress: bool = True, baseline_from: str | Path | None = None) -> dict:
     """-> ``{"cells": [evaluate rows of both controllers], "table": [one row per group × height]}``."""
     seen_names = {d.to_string() for d in seen_designs}
     designs = list(seen_designs) + [d for d in unseen_designs if d.to_string() not in seen_names]
     terrains = list(seen_terrains) + [t for t in unseen_terrains if t not in seen_terrains]
-    cells = []
-    for name in (controller, baseline):
-        cells += evaluate(name, designs, terrains, list(heights_cm), episodes=episodes, steps=steps, seed=seed,
-                          workers=workers, progress=progress)
+    # an unusable baseline file fails before the controller's episodes are spent
+    earlier = (None if baseline_from is None else
+               earlier_baseline_cells(baseline_from, baseline, designs, terrains, heights_cm, episodes, steps, seed))
+    cells = evaluate(controller, designs, terrains, list(heights_cm), episodes=episodes, steps=steps, seed=seed,
+                     workers=workers, progress=progress)
+    cells += earlier if earlier is not None else evaluate(baseline, designs, terrains, list(heights_cm),
+                                                          episodes=episodes, steps=steps, seed=seed,
+                                                          workers=workers, progress=progress)
     groups = [("seen", seen_designs, "seen", seen_terrains), ("unseen", unseen_designs, "seen", seen_terrains),
               ("seen", seen_designs, "unseen", unseen_terrains),
               ("unseen", unseen_designs, "unseen", unseen_terrains)]
@@ -50,6 +58,29 @@ def compare(controller: str, baseline: str, seen_designs: Sequence[Design], unse
             table.append(row)
     return {"controller": controller, "baseline": baseline, "episodes": episodes, "steps": steps, "seed": seed,
             "cells": cells, "table": table}
+
+
+def earlier_baseline_cells(path: str | Path, baseline: str, designs: Sequence[Design], terrains: Sequence[str],
+                           heights_cm: Sequence[float], episodes: int, steps: int, seed: int) -> list[dict]:
+    """The baseline's cells from an earlier :func:`compare` JSON; a clear error when its protocol differs or a
+    design × terrain × height this comparison needs is missing."""
+    earlier = json.loads(Path(path).read_text())
+    for key, wanted in (("baseline", baseline), ("episodes", episodes), ("steps", steps), ("seed", seed)):
+        if earlier.get(key) != wanted:
+            raise ValueError(f"--baseline-from {path}: its {key} is {earlier.get(key)!r}, this comparison's is "
+                             f"{wanted!r}; rerun without --baseline-from or match the protocol")
+    by_cell = {(c["design"], c["terrain"], float(c["height_cm"])): c for c in earlier["cells"]
+               if c["controller"] == baseline}
+    picked = []
+    for d in designs:
+        for t in terrains:
+            for h in heights_cm:
+                cell = by_cell.get((d.to_string(), t, float(h)))
+                if cell is None:
+                    raise ValueError(f"--baseline-from {path}: no {baseline} cell for design {d.to_string()}, "
+                                     f"terrain {t}, {h:g} cm; it has {len(by_cell)} cells")
+                picked.append(cell)
+    return picked
 
 
 def format_markdown(result: dict) -> str:

@@ -35,3 +35,24 @@ def test_command_writes_json_and_rejects_unknown_terrains(tmp_path, capsys):
     assert len(json.loads(out.read_text())["table"]) == 4
     assert main(["compare", "--controller", "zero", "--seen-terrain", "lava"]) == 2
     assert "lava" in capsys.readouterr().err
+
+
+def test_baseline_cells_from_an_earlier_comparison_match_a_rerun_and_a_different_protocol_is_refused(tmp_path,
+                                                                                                       capsys):
+    seen, unseen = [Design.from_string("lwllwl")], [Design.from_string("wlllwl")]
+    args = (seen, unseen, ["flat"], ["curbs"], [2.0])
+    first = compare("zero", "tripod", *args, episodes=1, steps=12, workers=1, progress=False)
+    earlier = tmp_path / "earlier.json"
+    earlier.write_text(json.dumps(first))
+    again = compare("zero", "tripod", *args, episodes=1, steps=12, workers=1, progress=False,
+                    baseline_from=earlier)
+    assert [r["baseline"] for r in again["table"]] == [r["baseline"] for r in first["table"]]
+    with pytest.raises(ValueError, match="its steps is 12, this comparison's is 24"):
+        compare("zero", "tripod", *args, episodes=1, steps=24, workers=1, progress=False, baseline_from=earlier)
+    with pytest.raises(ValueError, match="no tripod cell for design llllll"):
+        compare("zero", "tripod", [Design.from_string("llllll")], unseen, ["flat"], ["curbs"], [2.0], episodes=1,
+                steps=12, workers=1, progress=False, baseline_from=earlier)
+    assert main(["compare", "--controller", "zero", "--seen-design", "lwllwl", "--unseen-design", "wlllwl",
+                 "--seen-terrain", "flat", "--unseen-terrain", "curbs", "--height-cm", "2", "--episodes", "1",
+                 "--steps", "12", "--seed", "3", "--workers", "1", "--quiet", "--baseline-from", str(earlier)]) == 2
+    assert "its seed is 0, this comparison's is 3" in capsys.readouterr().err

@@ -111,6 +111,23 @@ def test_parallel_runner_matches_serial():
         assert a.torques.shape == (24, 16) and np.abs(a.torques).sum() > 0
 
 
+def test_jobs_run_in_this_process_use_one_torch_thread_and_restore_the_callers(monkeypatch):
+    import torch
+
+    from modbot.sim import parallel
+
+    seen = []
+    monkeypatch.setattr(parallel, "run_job", lambda job: seen.append(torch.get_num_threads()) or job.seed)
+    before = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        jobs = [EpisodeJob(design="lwllwl", terrain="flat", height_cm=0, controller="zero", seed=s) for s in range(2)]
+        assert run_jobs(jobs, workers=1, progress=False) == [0, 1]
+        assert seen == [1, 1] and torch.get_num_threads() == 2
+    finally:
+        torch.set_num_threads(before)
+
+
 @pytest.mark.slow
 def test_tripod_walks_every_shipped_design_on_flat_ground():
     """The baseline must walk: at least 4 m in 200 steps for every shipped design."""

@@ -94,11 +94,7 @@ class WorkerPool:
         bar = tqdm(total=len(jobs), desc=desc, disable=not progress, unit="ep", dynamic_ncols=True, leave=False)
         try:
             if self._executor is None:
-                out = []
-                for job in jobs:
-                    out.append(run_job(job))
-                    bar.update()
-                return out
+                return self._run_here(jobs, bar)
             results: list[Trajectory | None] = [None] * len(jobs)
             futures = {self._executor.submit(run_job, job): i for i, job in enumerate(jobs)}
             for future in as_completed(futures):
@@ -107,6 +103,24 @@ class WorkerPool:
             return results  # type: ignore[return-value]
         finally:
             bar.close()
+
+    @staticmethod
+    def _run_here(jobs: list[EpisodeJob], bar: tqdm) -> list[Trajectory]:
+        """Jobs in this process on one torch thread, as in a worker: a batch-1 policy gains nothing from a
+        second thread, and on a machine busy with other work two threads fighting for a core are several times
+        slower. The caller's thread count is restored afterwards."""
+        import torch
+
+        threads = torch.get_num_threads()
+        torch.set_num_threads(1)
+        try:
+            out = []
+            for job in jobs:
+                out.append(run_job(job))
+                bar.update()
+            return out
+        finally:
+            torch.set_num_threads(threads)
 
     def close(self) -> None:
         if self._executor is not None:
