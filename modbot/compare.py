@@ -9,10 +9,9 @@ The baseline's cells may instead come from an earlier comparison's JSON run unde
 
 from __future__ import annotations
 
+import json
 from collections.abc import Sequence
 from pathlib import Path
-
-import json
 
 import numpy as np
 
@@ -28,14 +27,14 @@ def compare(controller: str, baseline: str, seen_designs: Sequence[Design], unse
     seen_names = {d.to_string() for d in seen_designs}
     designs = list(seen_designs) + [d for d in unseen_designs if d.to_string() not in seen_names]
     terrains = list(seen_terrains) + [t for t in unseen_terrains if t not in seen_terrains]
+    def run(name: str) -> list[dict]:
+        return evaluate(name, designs, terrains, list(heights_cm), episodes=episodes, steps=steps, seed=seed,
+                        workers=workers, progress=progress)
+
     # an unusable baseline file fails before the controller's episodes are spent
     earlier = (None if baseline_from is None else
                earlier_baseline_cells(baseline_from, baseline, designs, terrains, heights_cm, episodes, steps, seed))
-    cells = evaluate(controller, designs, terrains, list(heights_cm), episodes=episodes, steps=steps, seed=seed,
-                     workers=workers, progress=progress)
-    cells += earlier if earlier is not None else evaluate(baseline, designs, terrains, list(heights_cm),
-                                                          episodes=episodes, steps=steps, seed=seed,
-                                                          workers=workers, progress=progress)
+    cells = run(controller) + (earlier if earlier is not None else run(baseline))
     groups = [("seen", seen_designs, "seen", seen_terrains), ("unseen", unseen_designs, "seen", seen_terrains),
               ("seen", seen_designs, "unseen", unseen_terrains),
               ("unseen", unseen_designs, "unseen", unseen_terrains)]

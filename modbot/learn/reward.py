@@ -18,6 +18,7 @@ from modbot.design.catalog import CATALOG
 from modbot.learn.dynamics import ANGLE_LIMITS
 from modbot.learn.frames import PITCH, ROLL, WZ, X, Y, YAW, wrap_angle
 from modbot.learn.graph import GraphBatch, NodeTensors
+from modbot.sim.layout import ACTION_FIELDS, STATE_FIELDS
 
 SOFT_LIMIT = 0.9
 """Share of a joint's range (about its middle) that the joint-limit term leaves free."""
@@ -122,11 +123,10 @@ def stop_push_penalty(graph, state, next_state, action, nominal) -> Tensor:
     return -graph.mean_over_actions(push)
 
 
-def _joint_speeds(t: str) -> tuple[slice, Tensor]:
-    """-> (where a limb type's joint speeds sit in its state, their max speeds in rad/s), in action order."""
-    joints = CATALOG.module(t).joints
-    first = len(joints) if t == "leg" else 1  # a wheel keeps no drive angle, only its steer angle
-    return slice(first, first + len(joints)), torch.tensor([j.max_speed for j in joints])
+def _joint_speeds(t: str) -> tuple[Tensor, Tensor]:
+    """-> (state indices of a limb type's joint speeds, their max speeds in rad/s), both in action order."""
+    index = [STATE_FIELDS[t].index(f"d_{name}") for name in ACTION_FIELDS[t]]
+    return torch.tensor(index), torch.tensor([j.max_speed for j in CATALOG.module(t).joints])
 
 
 JOINT_SPEEDS = {t: _joint_speeds(t) for t in ("leg", "wheel")}
