@@ -239,6 +239,28 @@ def test_policy_optimizer_learns_toy_dynamics():
     assert len(history[0]["design_rewards"]) == 2 and "forward" in history[0]["terms"]
 
 
+def test_design_weights_shape_the_loss_and_the_validation_reward():
+    opt, _ = make_optimizer(entropy_coef=0.0)
+    equal = opt.validate()
+    opt.set_design_weights([1.0, 1e-9])
+    first = opt.validate()
+    opt.set_design_weights([1e-9, 1.0])
+    second = opt.validate()
+    assert first != pytest.approx(second)  # the two designs walk differently: the test can tell them apart
+    assert equal == pytest.approx((first + second) / 2, rel=1e-4)
+
+    opt.set_design_weights([3.0, 1.0])
+    torch.testing.assert_close(opt.design_weights, torch.tensor([1.5, 0.5]))  # mean 1: lr keeps its meaning
+    stats = opt.step()
+    r = stats["design_rewards"]
+    assert stats["loss"] == pytest.approx(-(1.5 * r[0] + 0.5 * r[1]) / 2, rel=1e-5)
+    assert stats["reward"] == pytest.approx((r[0] + r[1]) / 2, rel=1e-5)  # logged unweighted
+    with pytest.raises(ValueError, match="one per design"):
+        opt.set_design_weights([1.0])
+    with pytest.raises(ValueError, match="> 0"):
+        opt.set_design_weights([1.0, 0.0])
+
+
 def test_buffer_mixes_fresh_and_imagined_states():
     opt, _ = make_optimizer()
     opt.step()

@@ -1,5 +1,6 @@
 """Training pieces without a full run: configs, the curriculum, checkpoint safety and self-description."""
 
+import math
 import pickle
 
 import pytest
@@ -132,3 +133,20 @@ def test_restart_from_best_only_after_a_clear_loss_on_the_same_level(tmp_path):
     off = Trainer(load_config("smoke"), tmp_path / "off", progress=False)
     off.best = (0, 2.0)
     assert not off._maybe_restart_from_best(0, 0.0)
+
+
+def test_design_balance_weighs_the_designs_behind_more(tmp_path):
+    from modbot.train.trainer import Trainer
+
+    designs = ["wllllw", "lwllwl"]
+    last_eval = {"eval_distance_wllllw": 3.0, "eval_distance_lwllwl": 0.5}
+    trainer = Trainer(load_config("smoke", {"designs": designs, "design_balance_m": 1.0}), tmp_path / "on",
+                      progress=False)
+    assert trainer.design_weights() == [1.0, 1.0]  # nothing evaluated yet
+    trainer.log.rows.append(last_eval)
+    ahead, behind = trainer.design_weights()
+    assert behind / ahead == pytest.approx(math.exp(2.5))
+
+    off = Trainer(load_config("smoke", {"designs": designs}), tmp_path / "off", progress=False)
+    off.log.rows.append(last_eval)
+    assert off.design_weights() == [1.0, 1.0]

@@ -51,6 +51,9 @@ def test_kill_9_then_resume_loses_at_most_the_iteration_in_progress(tmp_path):
     rows = list(csv.DictReader(open(run_dir / "metrics.csv")))
     assert [int(r["iteration"]) for r in rows] == [1, 2, 3]
     assert float(rows[0]["eval_distance"]) == pytest.approx(done_before[0]["eval_distance"])
+    assert float(rows[0]["loss_weight_lwllwl"]) == 1.0  # equal weights unless design_balance_m is set
+    steps = list(csv.DictReader(open(run_dir / "policy_steps.csv")))
+    assert float(steps[0]["reward_lwllwl"]) == pytest.approx(float(steps[0]["reward"]))  # the only design
     assert "resumed" in (run_dir / "events.csv").read_text()
     progress = json.loads((run_dir / "progress.json").read_text())
     assert progress["status"] == "done" and progress["iteration"] == 3

@@ -5,8 +5,10 @@ One :meth:`PolicyOptimizer.step`:
 2. roll the policy through the model for ``horizon`` steps (``model_rollout.rollout``: sampled actions,
    observation noise, one-step latency, heightmaps at the predicted poses);
 3. loss = -(mean over designs of the mean summed reward) - entropy_coef · mean entropy; Adam step with gradient
-   norm clipping. A NaN/inf loss or gradient never reaches the parameters: the policy is reverted to the last
-   checkpoint, the learning rate lowered, the buffer refreshed, and the event logged (too many in a row raise
+   norm clipping. The mean over designs is eq. 2 of the paper; :meth:`PolicyOptimizer.set_design_weights` can
+   weigh some designs more (the trainer uses it for designs that lag behind in simulation). A NaN/inf loss or
+   gradient never reaches the parameters: the policy is reverted to the last checkpoint, the learning rate
+   lowered, the buffer refreshed, and the event logged (too many in a row raise
    :class:`~modbot.learn.errors.NonFiniteLossError`);
 4. refill the buffer: a ``imagined_fraction`` share gets mid-rollout (step T/2) states, their previous states and
    hidden vectors from randomly chosen rollouts (truncated BPTT: those robots keep walking in imagination), the
@@ -158,6 +160,20 @@ class PolicyOptimizer:
                             for i in range(len(self.starts))]
         self.checkpoint_reward: float | None = None
         self._checkpoint: tuple[dict, dict] | None = None
+        self.design_weights = torch.ones(len(self.starts), device=self.device)
+
+    def set_design_weights(self, weights: Sequence[float]) -> None:
+        """Weights of the designs (in ``starts`` order) in the loss and the validation reward; scaled to mean 1 so
+        the learning rate keeps its meaning. Call before the first step: the validation checkpoint uses them."""
+        w = torch.as_tensor(list(weights), dtype=torch.float32, device=self.device)
+        if w.shape != (len(self.starts),):
+            raise ValueError(f"design weights: expected {len(self.starts)} (one per design), got {w.numel()}")
+        if not torch.isfinite(w).all() or (w <= 0).any():
+            raise ValueError(f"design weights must be finite and > 0, got {w.tolist()}")
+        self.design_weights = w / w.mean()
+
+    def _design_average(self, per_design: Tensor) -> Tensor:
+        return (self.design_weights * per_design).mean()
 
     # --- buffer -------------------------------------------------------------------------------------------
     def _fresh(self, d: int, n: int, generator: torch.Generator | None = None) -> _Buffer:
@@ -202,14 +218,14 @@ class PolicyOptimizer:
                        reward_config=self.reward_config, detach_heightmap_pose=self.config.detach_heightmap_pose)
 
     def validate(self) -> float:
-        """Validation reward: mean over designs of the mean summed reward, deterministic, no noise."""
+        """Validation reward: (weighted) mean over designs of the mean summed reward, deterministic, no noise."""
         was_training = self.policy.training
         self.policy.eval()
         try:
             fixed = getattr(self.model, "fixed_draws", contextlib.nullcontext)  # an ensemble: same members each time
             with torch.no_grad(), frozen(self.model), fixed():
                 res = self._rollout(self.val_graph, self.val_buffers, deterministic=True, noise=0.0)
-                return float(self.val_graph.design_mean(res.returns()).mean())
+                return float(self._design_average(self.val_graph.design_mean(res.returns())))
         finally:
             self.policy.train(was_training)
 
@@ -273,7 +289,7 @@ class PolicyOptimizer:
         per_design = self.graph.design_mean(res.returns())
         reward = per_design.mean()
         entropy = res.entropies.mean()
-        loss = -reward - cfg.entropy_coef * entropy
+        loss = -self._design_average(per_design) - cfg.entropy_coef * entropy
         stats = {"step": self.steps, "loss": loss.item(), "reward": reward.item(),
                  "design_rewards": per_design.tolist(), "entropy": entropy.item(), "lr": self.lr,
                  "terms": {k: float(v) for k, v in res.terms.items()}, "skipped": False, "reverted": False}

@@ -62,6 +62,9 @@ class TrainConfig(BaseModel):
                                "one per imagined step, so the policy cannot exploit one model's errors")
     model_steps_first: int = Field(1000, ge=0, description="model gradient steps in iteration 1 (later: model.steps)")
     policy_steps: int = Field(200, ge=1, description="policy optimisation steps per iteration")
+    design_balance_m: float | None = Field(None, gt=0, description="weigh each design's policy loss by "
+                                           "exp(-d / this) of its last eval distance d (m), scaled to mean 1, so "
+                                           "designs that lag behind pull harder (None: equal weights, eq. 2)")
     restart_margin_m: float | None = Field(None, ge=0, description="if the iteration's eval distance falls this far "
                                            "below policy-best.pt's on the same curriculum level, the next "
                                            "iteration starts from policy-best.pt (None: always from the latest)")

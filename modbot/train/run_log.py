@@ -65,8 +65,8 @@ class RunLog:
     def policy_step(self, iteration: int, stats: dict) -> None:
         path = self.dir / "policy_steps.csv"
         terms = {f"term_{k}": v for k, v in stats.get("terms", {}).items()}
-        fields = ["iteration", "step", "reward", "loss", "entropy", "lr", "reverted", "skipped", "seconds",
-                  *[f"term_{k}" for k in REWARD_TERMS]]
+        fields = ["iteration", "step", "reward", *[k for k in stats if k.startswith("reward_")], "loss", "entropy",
+                  "lr", "reverted", "skipped", "seconds", *[f"term_{k}" for k in REWARD_TERMS]]
         new = not path.exists()
         with open(path, "a", newline="") as f:
             writer = csv.DictWriter(f, fields, extrasaction="ignore")

@@ -206,14 +206,18 @@ class Trainer:
                                                                            + self.iteration)
         opt = PolicyOptimizer(self.policy, model, starts, fns, self.config.policy_opt, self.config.reward,
                               noise=self.config.policy_opt.obs_noise)
+        opt.set_design_weights(self.design_weights())
         if self.policy_opt_state is not None:
             opt.optimizer.load_state_dict(self.policy_opt_state)
             for group in opt.optimizer.param_groups:
                 group["lr"] = opt.lr
         bar = self.log.bar(self.config.policy_steps, f"it {self.iteration} policy")
 
+        names = [d.to_string() for d in self.designs]
+
         def on_step(stats: dict) -> None:
-            stats = {**stats, "lr_after": opt.lr}  # the step's own "lr" is the one it was taken with
+            stats = {**stats, "lr_after": opt.lr,  # the step's own "lr" is the one it was taken with
+                     **{f"reward_{n}": r for n, r in zip(names, stats["design_rewards"])}}
             bar.update()
             bar.set_postfix(reward=f"{stats['reward']:.3f}", lr=f"{stats['lr']:.1e}")
             self.log.policy_step(self.iteration, stats)
@@ -222,6 +226,16 @@ class Trainer:
         bar.close()
         self.policy_opt_state = opt.optimizer.state_dict()
         return opt
+
+    def design_weights(self) -> list[float]:
+        """Loss weight per design (``designs`` order): equal, or with ``design_balance_m`` set, exp(-d / τ) of each
+        design's eval distance in the last iteration, so that one set of weights does not settle for the designs
+        that are easiest to improve."""
+        tau = self.config.design_balance_m
+        if tau is None or not self.log.rows:
+            return [1.0] * len(self.designs)
+        last = self.log.rows[-1]
+        return [float(np.exp(-last[f"eval_distance_{d.to_string()}"] / tau)) for d in self.designs]
 
     def evaluate(self, policy_path: Path) -> tuple[dict[str, float], list[tuple[EpisodeJob, Trajectory]]]:
         """Deterministic policy runs on the top curriculum level of every terrain: mean distance per design."""
@@ -317,6 +331,7 @@ class Trainer:
             "seconds_model": t_model - t0, "seconds_policy": t_policy - t_model, "seconds_eval": t_eval - t_policy,
             "seconds_data": t_data - t_eval, "seconds_total": t_data - t0,
             **{f"eval_distance_{d}": v for d, v in distances.items()},
+            **{f"loss_weight_{d.to_string()}": float(w) for d, w in zip(self.designs, opt.design_weights)},
         }
         self.log.iteration(row)
         self.save_state()
