@@ -150,3 +150,16 @@ def test_design_balance_weighs_the_designs_behind_more(tmp_path):
     off = Trainer(load_config("smoke", {"designs": designs}), tmp_path / "off", progress=False)
     off.log.rows.append(last_eval)
     assert off.design_weights() == [1.0, 1.0]
+
+
+def test_a_resumed_run_may_change_only_its_length_and_selection(tmp_path):
+    from modbot.train.config import resume_config
+
+    load_config("smoke").dump(tmp_path / "config.yaml")
+    assert resume_config(tmp_path, {"iterations": 9, "select_height_cm": 2.0}).iterations == 9
+    with pytest.raises(ConfigError, match="field seed cannot change in a resumed run"):
+        resume_config(tmp_path, {"seed": 3})
+    with pytest.raises(ConfigError, match="field select_height_cm"):
+        resume_config(tmp_path, {"select_height_cm": -1})
+    with pytest.raises(FileNotFoundError, match="not a run directory"):
+        resume_config(tmp_path / "nothing")

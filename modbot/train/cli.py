@@ -17,7 +17,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--run-dir", help="where the run writes checkpoints and logs (default: runs/NAME)")
     parser.add_argument("--resume", metavar="RUN_DIR", help="continue the run in RUN_DIR from its last checkpoint")
     parser.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
-                        help="override a config field, e.g. --set iterations=3 --set policy_opt.batch_size=64")
+                        help="override a config field, e.g. --set iterations=3 --set policy_opt.batch_size=64; "
+                        "with --resume only iterations and select_* (go on longer, or pick the final policy anew)")
     parser.add_argument("--export", metavar="FILE.pt",
                         help="copy the run's best policy (policy-best.pt) here, e.g. checkpoints/NAME.pt")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
@@ -38,15 +39,12 @@ def parse_overrides(items: list[str]) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
-    from modbot.train.config import TrainConfig, load_config
+    from modbot.train.config import load_config, resume_config
     from modbot.train.trainer import BEST_POLICY, Trainer
 
     if args.resume:
         run_dir = Path(args.resume)
-        saved = run_dir / "config.yaml"
-        if not saved.exists():
-            raise FileNotFoundError(f"--resume {run_dir}: no config.yaml there (not a run directory)")
-        config = TrainConfig.model_validate(yaml.safe_load(saved.read_text()))
+        config = resume_config(run_dir, parse_overrides(args.set))
         trainer = Trainer(config, run_dir, resume=True, progress=not args.quiet)
     else:
         config = load_config(args.config, parse_overrides(args.set))

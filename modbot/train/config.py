@@ -85,6 +85,8 @@ class TrainConfig(BaseModel):
                             "(0: keep the iteration with the best single eval); above 0, every iteration's "
                             "policy is kept in policies/")
     select_episodes: int = Field(10, ge=1, description="episodes per design × terrain of that final re-evaluation")
+    select_height_cm: float | None = Field(None, ge=0, description="feature height of that re-evaluation, cm "
+                                           "(None: the final curriculum level; Table 1 is at 2 and 10)")
 
     def dump(self, path: Path) -> None:
         path.write_text(yaml.safe_dump(self.model_dump(mode="json"), sort_keys=False))
@@ -116,10 +118,33 @@ def load_config(source: str | Path, overrides: dict | None = None) -> TrainConfi
         raise ConfigError(f"config {path}: malformed YAML{where}") from None
     if not isinstance(data, dict):
         raise ConfigError(f"config {path}: expected a mapping of fields, got {type(data).__name__}")
-    data = _merge(data, overrides or {})
+    return validate_config(_merge(data, overrides or {}), str(path))
+
+
+def validate_config(data: dict, source: str) -> TrainConfig:
+    """``data`` as a :class:`TrainConfig`; a bad field raises :class:`ConfigError` naming ``source`` and the field."""
     try:
         return TrainConfig.model_validate(data)
     except ValidationError as err:
         first = err.errors()[0]
         field = ".".join(str(p) for p in first["loc"])
-        raise ConfigError(f"config {path}: field {field}: {first['msg']} (got {first.get('input')!r})") from None
+        raise ConfigError(f"config {source}: field {field}: {first['msg']} (got {first.get('input')!r})") from None
+
+
+# Fields a resumed run may change: how long it goes on and how its final policy is picked, nothing that would make
+# the iterations already done and those still to come disagree about what was trained.
+RESUME_OVERRIDES = ("iterations", "select_top", "select_episodes", "select_height_cm")
+
+
+def resume_config(run_dir: Path, overrides: dict | None = None) -> TrainConfig:
+    """The saved config of the run in ``run_dir`` with ``overrides`` (only ``RESUME_OVERRIDES``) applied."""
+    saved = Path(run_dir) / "config.yaml"
+    if not saved.exists():
+        raise FileNotFoundError(f"--resume {run_dir}: no config.yaml there (not a run directory)")
+    overrides = overrides or {}
+    refused = sorted(set(overrides) - set(RESUME_OVERRIDES))
+    if refused:
+        raise ConfigError(f"--resume {run_dir}: field {refused[0]} cannot change in a resumed run (allowed: "
+                          f"{', '.join(RESUME_OVERRIDES)}); start a new run, or fine-tune from its policy with "
+                          "init_checkpoint")
+    return validate_config(_merge(yaml.safe_load(saved.read_text()), overrides), str(saved))

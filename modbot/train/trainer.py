@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+import yaml
 
 from modbot import __version__
 from modbot.design.design import Design
@@ -245,8 +246,11 @@ class Trainer:
 
     def _top_envs(self) -> list[Env]:
         """Every training terrain at the top curriculum level (flat ground once, at level 0)."""
-        top = {self.env(t, self.curriculum.top_height) for t in self.config.terrains}
-        return sorted(top, key=lambda e: e.index)
+        return self._envs_at(self.curriculum.top_height)
+
+    def _envs_at(self, height_cm: float) -> list[Env]:
+        envs = {self.env(t, height_cm) for t in self.config.terrains}
+        return sorted(envs, key=lambda e: e.index)
 
     def _distance_per_design(self, runs: list[tuple[EpisodeJob, Trajectory]]) -> dict[str, float]:
         return {d.to_string(): float(np.mean([t.distance for _, t in runs if t.design == d.to_string()]))
@@ -363,7 +367,8 @@ class Trainer:
 
         Each iteration's eval is a few episodes of a policy whose distance varies a lot from start to start, so the
         best single eval picks lucky policies about as often as good ones. The front-runners are run again, from the
-        same ``select_episodes`` starts each, on every training terrain at the final curriculum level.
+        same ``select_episodes`` starts each, on every training terrain at the final curriculum level (or at
+        ``select_height_cm``: a policy picked on flat ground can lose half its distance on 2 cm features).
         """
         k = self.config.select_top
         if not k:
@@ -372,7 +377,8 @@ class Trainer:
         candidates = [r for r in ranked if self._iteration_policy(int(r["iteration"])).exists()][:k]
         if not candidates:
             return None
-        starts = self._jobs("", self._top_envs(), self.config.select_episodes, self.config.eval_steps)
+        height = self.curriculum.top_height if self.config.select_height_cm is None else self.config.select_height_cm
+        starts = self._jobs("", self._envs_at(height), self.config.select_episodes, self.config.eval_steps)
         results = []
         for row in candidates:
             path = self._iteration_policy(int(row["iteration"]))
@@ -383,7 +389,7 @@ class Trainer:
                             "distance": float(np.mean(list(per_design.values()))), "per_design": per_design})
         winner = max(results, key=lambda r: r["distance"])
         shutil.copyfile(self._iteration_policy(winner["iteration"]), self.run_dir / BEST_POLICY)
-        selection = {"height_cm": self.curriculum.top_height, "episodes": self.config.select_episodes,
+        selection = {"height_cm": height, "episodes": self.config.select_episodes,
                      "winner": winner["iteration"], "candidates": results}
         (self.run_dir / SELECTION).write_text(json.dumps(selection, indent=1))
         self.log.event(self.iteration, "select_best",
@@ -408,6 +414,17 @@ class Trainer:
             "rng": {"numpy": self.rng.bit_generator.state, "torch": torch.get_rng_state()},
             "log": self.log.state_dict(),
         }, self.run_dir / RUN_STATE)
+
+    def _record_resume_overrides(self) -> None:
+        """A resumed run given new ``iterations`` / ``select_*`` keeps its config.yaml true to what it now does."""
+        saved_path = self.run_dir / "config.yaml"
+        saved = yaml.safe_load(saved_path.read_text()) if saved_path.exists() else {}
+        now = self.config.model_dump(mode="json")
+        changed = [k for k in now if saved.get(k) != now[k]]
+        if changed:
+            self.config.dump(saved_path)
+            self.log.event(self.iteration, "config_changed",
+                           ", ".join(f"{k}: {saved.get(k)!r} -> {now[k]!r}" for k in changed))
 
     def _resume(self) -> None:
         path = self.run_dir / RUN_STATE
@@ -435,3 +452,4 @@ class Trainer:
         torch.set_rng_state(state["rng"]["torch"])
         self.log.load_state_dict(state["log"])
         self.log.event(self.iteration, "resumed", f"from iteration {self.iteration}")
+        self._record_resume_overrides()
