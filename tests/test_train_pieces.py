@@ -48,19 +48,35 @@ def test_config_round_trips_through_its_dump(tmp_path):
 
 
 def test_curriculum_rises_only_when_all_designs_pass_and_stays_bounded():
-    c = Curriculum(CurriculumConfig(step_cm=2, max_cm=6, threshold_m=1.0))
-    assert c.heights() == [0.0]
-    assert not c.update({"a": 2.0, "b": 0.5})
-    assert c.level == 0
-    assert c.update({"a": 2.0, "b": 1.5})
-    assert c.heights() == [0.0, 2.0]  # every level reached stays in the mix
+    c = Curriculum(CurriculumConfig(step_cm=2, max_cm=6, threshold_m=1.0), ["a", "b"])
+    assert c.heights("a") == [0.0]
+    assert c.update({"a": 2.0, "b": 0.5}) == []
+    assert c.level == 0 and c.levels == {"a": 0, "b": 0}
+    assert c.update({"a": 2.0, "b": 1.5}) == ["a", "b"]
+    assert c.heights("b") == [0.0, 2.0]  # every level reached stays in the mix
     for _ in range(10):
         c.update({"a": 5.0, "b": 5.0})
-    assert c.level == 3 and c.top_height == 6.0  # bounded by max_cm
-    assert c.heights() == [0.0, 2.0, 4.0, 6.0]
-    restored = Curriculum(c.config)
+    assert c.level == 3 and c.top_height("a") == 6.0  # bounded by max_cm
+    assert c.heights("a") == [0.0, 2.0, 4.0, 6.0] and c.progress == 6
+    restored = Curriculum(c.config, ["a", "b"])
     restored.load_state_dict(c.state_dict())
-    assert restored.level == 3 and restored.history == c.history
+    assert restored.levels == c.levels and restored.history == c.history
+    with pytest.raises(ValueError, match="no eval distance for design b"):
+        c.update({"a": 5.0})
+
+
+def test_per_design_curriculum_lets_each_design_rise_on_its_own():
+    c = Curriculum(CurriculumConfig(step_cm=2, max_cm=4, threshold_m=1.0, per_design=True), ["a", "b"])
+    assert c.update({"a": 2.0, "b": 0.5}) == ["a"]
+    assert c.levels == {"a": 1, "b": 0} and c.level == 0 and c.progress == 1
+    assert c.heights("a") == [0.0, 2.0] and c.heights("b") == [0.0]
+    for _ in range(5):
+        c.update({"a": 2.0, "b": 0.5})
+    assert c.levels == {"a": 2, "b": 0}  # a is bounded by max_cm, b still waits for its pass
+    assert c.update({"a": 0.0, "b": 1.0}) == ["b"]
+    old_format = Curriculum(c.config, ["a", "b"])  # run states saved before levels were per design
+    old_format.load_state_dict({"level": 2, "history": []})
+    assert old_format.levels == {"a": 2, "b": 2}
 
 
 def _tiny_policy_file(tmp_path, designs):
@@ -163,3 +179,16 @@ def test_a_resumed_run_may_change_only_its_length_and_selection(tmp_path):
         resume_config(tmp_path, {"select_height_cm": -1})
     with pytest.raises(FileNotFoundError, match="not a run directory"):
         resume_config(tmp_path / "nothing")
+
+
+def test_each_design_trains_and_is_evaluated_on_its_own_levels(tmp_path):
+    from modbot.train.trainer import Trainer
+
+    config = load_config("smoke", {"designs": ["wllllw", "lwllwl"], "terrains": ["stairs"],
+                                   "curriculum": {"step_cm": 2.0, "threshold_m": 1.0, "per_design": True}})
+    trainer = Trainer(config, tmp_path / "run", progress=False)
+    trainer.curriculum.update({"wllllw": 3.0, "lwllwl": 0.2})
+    data = {(j.design, j.height_cm) for j in trainer._jobs("policy.pt", trainer.current_envs, 1, 10)}
+    assert data == {("wllllw", 0.0), ("wllllw", 2.0), ("lwllwl", 0.0)}
+    evals = {(j.design, j.height_cm) for j in trainer._jobs("policy.pt", trainer._top_envs, 1, 10)}
+    assert evals == {("wllllw", 2.0), ("lwllwl", 0.0)}

@@ -63,7 +63,7 @@ def test_kill_9_then_resume_loses_at_most_the_iteration_in_progress(tmp_path):
     assert (run_dir / "curves.png").stat().st_size > 1000
     policy = load_policy_file(run_dir / "policy.pt")
     assert policy["designs"] == ["lwllwl"] and policy["iteration"] == 3
-    assert policy["curriculum"]["level"] >= 0
+    assert policy["curriculum"]["levels"]["lwllwl"] >= 0
     state = torch.load(run_dir / "run-state.pt", weights_only=True)
     assert state["iteration"] == 3 and state["policy_opt"] is not None and state["chunks"]
 
@@ -119,7 +119,7 @@ def test_final_selection_reevaluates_the_front_runners_and_keeps_the_winner(tmp_
     assert result.returncode == 0, result.stdout + result.stderr
     assert len(list(csv.DictReader(open(run_dir / "metrics.csv")))) == config.iterations + 1
     reselection = json.loads((run_dir / "selection.json").read_text())
-    assert reselection["height_cm"] == 2.0 and len(reselection["candidates"]) == 2
+    assert set(reselection["height_cm"].values()) == {2.0} and len(reselection["candidates"]) == 2
     saved = yaml.safe_load((run_dir / "config.yaml").read_text())
     assert saved["iterations"] == config.iterations + 1 and saved["select_height_cm"] == 2.0
     assert "config_changed" in (run_dir / "events.csv").read_text()

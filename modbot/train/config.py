@@ -42,8 +42,10 @@ class CurriculumConfig(BaseModel):
 
     step_cm: float = Field(2.0, gt=0, description="feature height added per level, cm (the paper: 2)")
     max_cm: float = Field(12.0, ge=0, description="highest level, cm")
-    threshold_m: float = Field(2.0, ge=0, description="mean eval distance (top level, all terrains) every design "
-                               "must reach to go up a level, m")
+    threshold_m: float = Field(2.0, ge=0, description="mean eval distance (top level, all terrains) a design must "
+                               "reach to go up a level, m")
+    per_design: bool = Field(False, description="each design goes up on its own pass (the paper's Algorithm 1); "
+                             "False: all together, once every design passes (the paper's text)")
 
 
 class TrainConfig(BaseModel):

@@ -1,5 +1,11 @@
-"""The terrain curriculum: start flat, raise feature heights by a fixed step once every design passes a distance
-threshold on the hardest level so far, and keep every level reached in the mix to prevent forgetting."""
+"""The terrain curriculum: start flat, raise feature heights by a fixed step once the designs pass a distance
+threshold on the hardest level so far, and keep every level reached in the mix to prevent forgetting.
+
+Levels are kept per design. By default all designs move together, up when every one passes (the paper's text);
+with ``per_design`` each design goes up on its own pass (the paper's Algorithm 1: "increase environment difficulty
+for designs that have met the performance threshold"), so one design that is behind does not hold the others on
+flat ground.
+"""
 
 from __future__ import annotations
 
@@ -11,34 +17,58 @@ from modbot.train.config import CurriculumConfig
 @dataclass
 class Curriculum:
     config: CurriculumConfig
-    level: int = 0  # index of the hardest level reached; level k has features of k × step_cm
+    designs: list[str]
+    levels: dict[str, int] = field(default_factory=dict)  # level k has features of k × step_cm
     history: list[dict] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        if not self.designs:
+            raise ValueError("a curriculum needs at least one design")
+        self.levels = {d: int(self.levels.get(d, 0)) for d in self.designs}
 
     @property
     def max_level(self) -> int:
         return int(self.config.max_cm // self.config.step_cm)
 
     @property
-    def top_height(self) -> float:
-        return self.level * self.config.step_cm
+    def level(self) -> int:
+        """The hardest level every design has reached."""
+        return min(self.levels.values())
 
-    def heights(self) -> list[float]:
-        """Feature heights of every level reached, flat first: each batch samples all of them."""
-        return [k * self.config.step_cm for k in range(self.level + 1)]
+    @property
+    def progress(self) -> int:
+        """Levels climbed, summed over the designs: the order in which iterations' results can be compared."""
+        return sum(self.levels.values())
 
-    def update(self, distances: dict[str, float]) -> bool:
-        """Record the top level's eval distances per design; go up one level if all pass. Returns whether it rose."""
-        passed = bool(distances) and all(d >= self.config.threshold_m for d in distances.values())
-        rose = passed and self.level < self.max_level
-        self.history.append({"level": self.level, "height_cm": self.top_height, "distances": dict(distances),
+    def top_height(self, design: str) -> float:
+        return self.levels[design] * self.config.step_cm
+
+    def heights(self, design: str) -> list[float]:
+        """Feature heights of every level ``design`` reached, flat first: each batch samples all of them."""
+        return [k * self.config.step_cm for k in range(self.levels[design] + 1)]
+
+    def update(self, distances: dict[str, float]) -> list[str]:
+        """Record each design's eval distance on its top level; raise the levels that passed. Returns the designs
+        that went up."""
+        missing = sorted(set(self.designs) - set(distances))
+        if missing:
+            raise ValueError(f"curriculum update: no eval distance for design {missing[0]}")
+        passed = [d for d in self.designs if distances[d] >= self.config.threshold_m]
+        if not self.config.per_design and len(passed) < len(self.designs):
+            passed = []
+        rose = [d for d in passed if self.levels[d] < self.max_level]
+        self.history.append({"levels": dict(self.levels), "distances": {d: distances[d] for d in self.designs},
                              "rose": rose})
-        if rose:
-            self.level += 1
+        for d in rose:
+            self.levels[d] += 1
         return rose
 
     def state_dict(self) -> dict:
-        return {"level": self.level, "history": list(self.history)}
+        return {"levels": dict(self.levels), "history": list(self.history)}
 
     def load_state_dict(self, state: dict) -> None:
-        self.level = int(state["level"])
+        if "levels" in state:
+            self.levels = {d: int(state["levels"][d]) for d in self.designs}
+        else:  # run states written before levels were per design: one level for all
+            self.levels = {d: int(state["level"]) for d in self.designs}
         self.history = list(state["history"])

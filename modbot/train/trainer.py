@@ -19,6 +19,7 @@ import dataclasses
 import json
 import shutil
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -73,7 +74,7 @@ class Trainer:
         torch.set_num_threads(config.torch_threads)
         torch.manual_seed(config.seed)  # before any network is built: the run is reproducible from its config
         self.designs: list[Design] = resolve_all(config.designs)
-        self.curriculum = Curriculum(config.curriculum)
+        self.curriculum = Curriculum(config.curriculum, [d.to_string() for d in self.designs])
         self.models = [ModularDynamics(config.dynamics) for _ in range(config.ensemble_size)]
         self.policy = ModularPolicy(config.policy)
         self._make_model_trainers()
@@ -81,7 +82,7 @@ class Trainer:
         self.chunks: list[str] = []
         self.starts: dict[str, list[tuple[np.ndarray, int]]] = {d.to_string(): [] for d in self.designs}
         self.policy_opt_state: dict | None = None
-        self.best: tuple[int, float] | None = None  # (curriculum level, eval distance) of policy-best.pt
+        self.best: tuple[int, float] | None = None  # (curriculum progress, eval distance) of policy-best.pt
         self.iteration = 0
         self.rng = np.random.default_rng(config.seed)
         self._envs: dict[tuple[str, float], Env] = {}
@@ -127,15 +128,26 @@ class Trainer:
             self._grids.append(TorchHeightGrid(t.grid))
         return self._envs[key]
 
-    def current_envs(self) -> list[Env]:
-        envs = {self.env(t, h) for t in self.config.terrains for h in self.curriculum.heights()}
+    def current_envs(self, design: str) -> list[Env]:
+        """Every training terrain at every curriculum level ``design`` has reached."""
+        envs = {self.env(t, h) for t in self.config.terrains for h in self.curriculum.heights(design)}
+        return sorted(envs, key=lambda e: e.index)
+
+    def _top_envs(self, design: str) -> list[Env]:
+        """Every training terrain at ``design``'s top curriculum level (flat ground once, at level 0)."""
+        return self._envs_at(self.curriculum.top_height(design))
+
+    def _envs_at(self, height_cm: float) -> list[Env]:
+        envs = {self.env(t, height_cm) for t in self.config.terrains}
         return sorted(envs, key=lambda e: e.index)
 
     # --- data -----------------------------------------------------------------------------------------------------
-    def _jobs(self, controller: str, envs: list[Env], episodes: int, steps: int) -> list[EpisodeJob]:
+    def _jobs(self, controller: str, envs_of: Callable[[str], list[Env]], episodes: int,
+              steps: int) -> list[EpisodeJob]:
+        """``episodes`` episodes of every design on each of its environments ``envs_of(design)``."""
         jobs = []
         for design in self.designs:
-            for env in envs:
+            for env in envs_of(design.to_string()):
                 for _ in range(episodes):
                     jobs.append(EpisodeJob(design=design.to_string(), terrain=env.terrain, height_cm=env.height_cm,
                                            controller=controller, seed=int(self.rng.integers(2**31)), steps=steps,
@@ -179,7 +191,7 @@ class Trainer:
 
     def collect_initial(self) -> None:
         cfg = self.config.data
-        jobs = self._jobs(f"spline:{cfg.spline_scale}", [self.env("flat", 0.0)], cfg.initial_episodes,
+        jobs = self._jobs(f"spline:{cfg.spline_scale}", lambda _: [self.env("flat", 0.0)], cfg.initial_episodes,
                           cfg.initial_steps)
         self.add_data(self._simulate(jobs, "random data"), "initial")
 
@@ -239,18 +251,11 @@ class Trainer:
         return [float(np.exp(-last[f"eval_distance_{d.to_string()}"] / tau)) for d in self.designs]
 
     def evaluate(self, policy_path: Path) -> tuple[dict[str, float], list[tuple[EpisodeJob, Trajectory]]]:
-        """Deterministic policy runs on the top curriculum level of every terrain: mean distance per design."""
-        jobs = self._jobs(str(policy_path), self._top_envs(), self.config.eval_episodes, self.config.eval_steps)
+        """Deterministic policy runs on each design's top curriculum level of every terrain: mean distance per
+        design."""
+        jobs = self._jobs(str(policy_path), self._top_envs, self.config.eval_episodes, self.config.eval_steps)
         runs = self._simulate(jobs, f"it {self.iteration} eval")
         return self._distance_per_design(runs), runs
-
-    def _top_envs(self) -> list[Env]:
-        """Every training terrain at the top curriculum level (flat ground once, at level 0)."""
-        return self._envs_at(self.curriculum.top_height)
-
-    def _envs_at(self, height_cm: float) -> list[Env]:
-        envs = {self.env(t, height_cm) for t in self.config.terrains}
-        return sorted(envs, key=lambda e: e.index)
 
     def _distance_per_design(self, runs: list[tuple[EpisodeJob, Trajectory]]) -> dict[str, float]:
         return {d.to_string(): float(np.mean([t.distance for _, t in runs if t.design == d.to_string()]))
@@ -258,7 +263,7 @@ class Trainer:
 
     def collect_on_policy(self, policy_path: Path) -> list[tuple[EpisodeJob, Trajectory]]:
         cfg = self.config.data
-        envs = self.current_envs()
+        envs = self.current_envs
         jobs = self._jobs(str(policy_path), envs, cfg.policy_episodes, cfg.policy_steps)
         jobs += self._jobs(f"planned:{cfg.action_noise}:{policy_path}", envs, cfg.noisy_episodes, cfg.policy_steps)
         return self._simulate(jobs, f"it {self.iteration} data") if jobs else []
@@ -270,19 +275,19 @@ class Trainer:
                                 {"iteration": self.iteration, "curriculum": self.curriculum.state_dict(),
                                  **(extra or {})}), path)
 
-    def _keep_if_best(self, policy_path: Path, level: int, distance: float) -> None:
+    def _keep_if_best(self, policy_path: Path, progress: int, distance: float) -> None:
         """BPTT through a learned model can regress from one iteration to the next: keep the policy with the best
-        eval distance on the hardest curriculum level reached as ``policy-best.pt``."""
-        if self.best is None or (level, distance) > self.best:
-            self.best = (level, distance)
+        eval distance on the hardest curriculum levels reached as ``policy-best.pt``."""
+        if self.best is None or (progress, distance) > self.best:
+            self.best = (progress, distance)
             shutil.copyfile(policy_path, self.run_dir / BEST_POLICY)
 
-    def _maybe_restart_from_best(self, level: int, distance: float) -> bool:
+    def _maybe_restart_from_best(self, progress: int, distance: float) -> bool:
         """A policy optimised through a learned model can exploit the model's errors and lose in simulation what
         it had: then carry on from the best policy so far. The worse policy's data is kept, so the next model
         knows where it was wrong."""
         margin = self.config.restart_margin_m
-        if margin is None or self.best is None or self.best[0] != level or distance >= self.best[1] - margin:
+        if margin is None or self.best is None or self.best[0] != progress or distance >= self.best[1] - margin:
             return False
         self.policy.load_state_dict(load_policy_file(self.run_dir / BEST_POLICY)["policy"]["state_dict"])
         self.policy_opt_state = None  # Adam's moments belong to the abandoned policy
@@ -310,15 +315,16 @@ class Trainer:
             shutil.copyfile(latest, self._iteration_policy(self.iteration))
         self.log.phase(self.iteration, "eval")
         distances, eval_runs = self.evaluate(latest)
-        level_before = self.curriculum.level
+        level_before, progress_before = self.curriculum.level, self.curriculum.progress
+        heights_before = {d: self.curriculum.top_height(d) for d in distances}
         distance = float(np.mean(list(distances.values())))
-        self._keep_if_best(latest, level_before, distance)
+        self._keep_if_best(latest, progress_before, distance)
         rose = self.curriculum.update(distances)
         t_eval = time.perf_counter()
         self.log.phase(self.iteration, "data")
         new = self.collect_on_policy(latest)
         self.add_data(eval_runs + new, f"iter{self.iteration:03d}")
-        restarted = self._maybe_restart_from_best(level_before, distance)
+        restarted = self._maybe_restart_from_best(progress_before, distance)
         t_data = time.perf_counter()
         summary = opt.summary()
         history = opt.history
@@ -330,11 +336,12 @@ class Trainer:
             "lr": summary["lr"], "lr_reverts": summary["reverts"], "nonfinite_steps": summary["nonfinite"],
             "eval_distance": distance, "restarted_from_best": restarted,
             "curriculum_level": level_before, "curriculum_height_cm": level_before * self.config.curriculum.step_cm,
-            "curriculum_rose": rose, "data_transitions": sum(c.num_trajectories * c.horizon
-                                                             for chunks in self.data.values() for c in chunks),
+            "curriculum_progress": progress_before, "curriculum_rose": " ".join(rose),
+            "data_transitions": sum(c.num_trajectories * c.horizon for chunks in self.data.values() for c in chunks),
             "seconds_model": t_model - t0, "seconds_policy": t_policy - t_model, "seconds_eval": t_eval - t_policy,
             "seconds_data": t_data - t_eval, "seconds_total": t_data - t0,
             **{f"eval_distance_{d}": v for d, v in distances.items()},
+            **{f"curriculum_height_cm_{d}": h for d, h in heights_before.items()},
             **{f"loss_weight_{d.to_string()}": float(w) for d, w in zip(self.designs, opt.design_weights)},
         }
         self.log.iteration(row)
@@ -373,12 +380,14 @@ class Trainer:
         k = self.config.select_top
         if not k:
             return None
-        ranked = sorted(self.log.rows, key=lambda r: (r["curriculum_level"], r["eval_distance"]), reverse=True)
+        ranked = sorted(self.log.rows, key=lambda r: (r.get("curriculum_progress", r["curriculum_level"]),
+                                                      r["eval_distance"]), reverse=True)
         candidates = [r for r in ranked if self._iteration_policy(int(r["iteration"])).exists()][:k]
         if not candidates:
             return None
-        height = self.curriculum.top_height if self.config.select_height_cm is None else self.config.select_height_cm
-        starts = self._jobs("", self._envs_at(height), self.config.select_episodes, self.config.eval_steps)
+        height = self.config.select_height_cm
+        envs_of = self._top_envs if height is None else (lambda _: self._envs_at(height))
+        starts = self._jobs("", envs_of, self.config.select_episodes, self.config.eval_steps)
         results = []
         for row in candidates:
             path = self._iteration_policy(int(row["iteration"]))
@@ -389,7 +398,9 @@ class Trainer:
                             "distance": float(np.mean(list(per_design.values()))), "per_design": per_design})
         winner = max(results, key=lambda r: r["distance"])
         shutil.copyfile(self._iteration_policy(winner["iteration"]), self.run_dir / BEST_POLICY)
-        selection = {"height_cm": height, "episodes": self.config.select_episodes,
+        heights = {d.to_string(): self.curriculum.top_height(d.to_string()) if height is None else height
+                   for d in self.designs}
+        selection = {"height_cm": heights, "episodes": self.config.select_episodes,
                      "winner": winner["iteration"], "candidates": results}
         (self.run_dir / SELECTION).write_text(json.dumps(selection, indent=1))
         self.log.event(self.iteration, "select_best",
@@ -438,6 +449,8 @@ class Trainer:
         self.policy_opt_state = state["policy_opt"]
         self.curriculum.load_state_dict(state["curriculum"])
         self.best = tuple(state["best"]) if state["best"] is not None else None
+        if self.best is not None and "levels" not in state["curriculum"]:  # saved as one level for all designs
+            self.best = (self.best[0] * len(self.designs), self.best[1])
         for terrain, height in state["envs"]:
             self.env(terrain, height)
         self.chunks = []
