@@ -74,6 +74,10 @@ def test_per_design_curriculum_lets_each_design_rise_on_its_own():
         c.update({"a": 2.0, "b": 0.5})
     assert c.levels == {"a": 2, "b": 0}  # a is bounded by max_cm, b still waits for its pass
     assert c.update({"a": 0.0, "b": 1.0}) == ["b"]
+    late = Curriculum(CurriculumConfig(step_cm=2, max_cm=6, start_cm=4), ["a"])
+    assert late.heights("a") == [0.0, 2.0, 4.0]  # starts higher, with every lower level in the mix
+    with pytest.raises(ValueError, match="start_cm"):
+        CurriculumConfig(step_cm=2, max_cm=6, start_cm=8)
     old_format = Curriculum(c.config, ["a", "b"])  # run states saved before levels were per design
     old_format.load_state_dict({"level": 2, "history": []})
     assert old_format.levels == {"a": 2, "b": 2}

@@ -7,7 +7,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from modbot.learn import DynamicsConfig, ModelTrainConfig, PolicyConfig, PolicyOptConfig, RewardConfig
 from modbot.sim.config import NoiseConfig, SimConfig
@@ -46,6 +46,14 @@ class CurriculumConfig(BaseModel):
                                "reach to go up a level, m")
     per_design: bool = Field(False, description="each design goes up on its own pass (the paper's Algorithm 1); "
                              "False: all together, once every design passes (the paper's text)")
+    start_cm: float = Field(0.0, ge=0, description="level the curriculum starts at, cm (the paper: 0, flat); every "
+                            "level below it is in the mix from the start")
+
+    @model_validator(mode="after")
+    def _start_within_range(self) -> CurriculumConfig:
+        if self.start_cm > self.max_cm:
+            raise ValueError(f"start_cm ({self.start_cm}) must not exceed max_cm ({self.max_cm})")
+        return self
 
 
 class TrainConfig(BaseModel):

@@ -1,5 +1,6 @@
-"""The terrain curriculum: start flat, raise feature heights by a fixed step once the designs pass a distance
-threshold on the hardest level so far, and keep every level reached in the mix to prevent forgetting.
+"""The terrain curriculum: start flat (or at ``start_cm``), raise feature heights by a fixed step once the designs
+pass a distance threshold on the hardest level so far, and keep every level reached in the mix to prevent
+forgetting.
 
 Levels are kept per design. By default all designs move together, up when every one passes (the paper's text);
 with ``per_design`` each design goes up on its own pass (the paper's Algorithm 1: "increase environment difficulty
@@ -24,7 +25,8 @@ class Curriculum:
     def __post_init__(self) -> None:
         if not self.designs:
             raise ValueError("a curriculum needs at least one design")
-        self.levels = {d: int(self.levels.get(d, 0)) for d in self.designs}
+        start = int(self.config.start_cm // self.config.step_cm)
+        self.levels = {d: int(self.levels.get(d, start)) for d in self.designs}
 
     @property
     def max_level(self) -> int:
