@@ -53,6 +53,8 @@ def compare(controller: str, baseline: str, seen_designs: Sequence[Design], unse
                 row[key] = float(np.mean(distances))
                 row[f"{key}_std"] = float(np.std(distances))
                 row[f"{key}_flipped"] = int(sum(c["flipped"] for c in picked))
+                yaws = [c.get("end_abs_yaw") for c in picked]  # absent from files written before it was measured
+                row[f"{key}_end_abs_yaw"] = None if None in yaws else float(np.mean(yaws))
             row["ratio"] = row["controller"] / row["baseline"] if row["baseline"] > 0 else float("nan")
             table.append(row)
     return {"controller": controller, "baseline": baseline, "episodes": episodes, "steps": steps, "seed": seed,
@@ -83,12 +85,19 @@ def earlier_baseline_cells(path: str | Path, baseline: str, designs: Sequence[De
 
 
 def format_markdown(result: dict) -> str:
-    """The table as Markdown: one line per group × height, distances in metres (mean ± std over episodes)."""
+    """The table as Markdown: one line per group × height, distances in metres (mean ± std over episodes) and
+    the mean heading error at the end of the episodes."""
     ctl, base = Path(result["controller"]).name, Path(result["baseline"]).name
-    lines = [f"| designs | terrains | height | {ctl} (m) | {base} (m) | ratio |", "|---|---|---|---|---|---|"]
+    lines = [f"| designs | terrains | height | {ctl} (m) | {base} (m) | ratio | end \\|yaw\\| {ctl} / {base} (rad) |",
+             "|---|---|---|---|---|---|---|"]
+
+    def yaw(value: float | None) -> str:
+        return "–" if value is None else f"{value:.2f}"
+
     for r in result["table"]:
         lines.append(f"| {r['designs']} ({', '.join(r['design_names'])}) | {r['terrains']} "
                      f"({', '.join(Path(t).stem for t in r['terrain_names'])}) | {r['height_cm']:g} cm | "
                      f"{r['controller']:.2f} ± {r['controller_std']:.2f} | {r['baseline']:.2f} ± "
-                     f"{r['baseline_std']:.2f} | {r['ratio']:.2f}× |")
+                     f"{r['baseline_std']:.2f} | {r['ratio']:.2f}× | {yaw(r.get('controller_end_abs_yaw'))} / "
+                     f"{yaw(r.get('baseline_end_abs_yaw'))} |")
     return "\n".join(lines)

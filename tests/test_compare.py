@@ -23,6 +23,7 @@ def test_groups_average_their_own_cells_and_rank_the_controllers():
         assert row["baseline"] == pytest.approx(sum(sum(c["distances"]) for c in cells) / (2 * len(cells)))
         assert row["baseline"] > 0.2 > abs(row["controller"])  # the tripod walks, zero action stands
         assert row["ratio"] == pytest.approx(row["controller"] / row["baseline"])
+        assert 0 <= row["baseline_end_abs_yaw"] < 0.2  # the tripod steers by its yaw
     text = format_markdown(result)
     assert text.count("\n") == 1 + len(table) and "| seen (lwllwl) | unseen (curbs) | 2 cm |" in text
 
@@ -47,6 +48,11 @@ def test_baseline_cells_from_an_earlier_comparison_match_a_rerun_and_a_different
     again = compare("zero", "tripod", *args, episodes=1, steps=12, workers=1, progress=False,
                     baseline_from=earlier)
     assert [r["baseline"] for r in again["table"]] == [r["baseline"] for r in first["table"]]
+    for cell in first["cells"]:
+        del cell["end_abs_yaw"]  # a file from before the heading error was measured still serves
+    earlier.write_text(json.dumps(first))
+    older = compare("zero", "tripod", *args, episodes=1, steps=12, workers=1, progress=False, baseline_from=earlier)
+    assert older["table"][0]["baseline_end_abs_yaw"] is None and "/ – |" in format_markdown(older)
     with pytest.raises(ValueError, match="its steps is 12, this comparison's is 24"):
         compare("zero", "tripod", *args, episodes=1, steps=24, workers=1, progress=False, baseline_from=earlier)
     with pytest.raises(ValueError, match="no tripod cell for design llllll"):

@@ -19,7 +19,7 @@ from modbot.sim.gym_env import ModbotEnv
 from modbot.sim.layout import DesignLayout
 from modbot.sim.observation import ObservationFunction, observation_size
 from modbot.sim.parallel import EpisodeJob, run_jobs
-from modbot.sim.rollout import run_episode
+from modbot.sim.rollout import Trajectory, run_episode
 from modbot.sim.simulator import Simulator
 from modbot.terrain import make_terrain
 
@@ -137,6 +137,17 @@ def test_tripod_walks_every_shipped_design_on_flat_ground():
     for design, traj in zip(designs, run_jobs(jobs, progress=False)):
         assert not traj.flipped
         assert traj.distance >= 4.0, f"{design}: {traj.distance:.2f} m"
+
+
+def test_heading_error_is_the_wrapped_yaw_at_the_end():
+    def ending_at(yaw: float) -> Trajectory:
+        states = np.zeros((3, 12))
+        states[-1, 5] = yaw
+        return Trajectory("lwllwl", "flat", 0.0, 0, states, np.zeros((2, 1)), np.zeros((2, 1)),
+                          np.zeros((3, 21, 21)), False)
+
+    assert ending_at(-0.3).heading_error == pytest.approx(0.3)
+    assert ending_at(3.5).heading_error == pytest.approx(2 * np.pi - 3.5)  # past ±π it is the shorter way back
 
 
 def test_controller_specs_and_their_errors():

@@ -31,6 +31,12 @@ class Trajectory:
         return float(self.states[-1, 0] - self.states[0, 0])
 
     @property
+    def heading_error(self) -> float:
+        """|yaw| of the body at the end, relative to +x (the direction distance is measured in), rad in [0, π]."""
+        yaw = float(self.states[-1, 5])
+        return abs(float(np.arctan2(np.sin(yaw), np.cos(yaw))))
+
+    @property
     def steps(self) -> int:
         return len(self.actions)
 
