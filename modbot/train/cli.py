@@ -18,7 +18,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--resume", metavar="RUN_DIR", help="continue the run in RUN_DIR from its last checkpoint")
     parser.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                         help="override a config field, e.g. --set iterations=3 --set policy_opt.batch_size=64; "
-                        "with --resume only iterations and select_* (go on longer, or pick the final policy anew)")
+                        "with --resume only iterations, select_*, workers and torch_threads (go on longer, pick the "
+                        "final policy anew)")
     parser.add_argument("--export", metavar="FILE.pt",
                         help="copy the run's best policy (policy-best.pt) here, e.g. checkpoints/NAME.pt")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")

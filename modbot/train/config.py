@@ -141,9 +141,10 @@ def validate_config(data: dict, source: str) -> TrainConfig:
         raise ConfigError(f"config {source}: field {field}: {first['msg']} (got {first.get('input')!r})") from None
 
 
-# Fields a resumed run may change: how long it goes on and how its final policy is picked, nothing that would make
-# the iterations already done and those still to come disagree about what was trained.
-RESUME_OVERRIDES = ("iterations", "select_top", "select_episodes", "select_height_cm")
+# Fields a resumed run may change: how long it goes on, how its final policy is picked and how many processes and
+# threads it uses, nothing that would make the iterations already done and those still to come disagree about what
+# was trained.
+RESUME_OVERRIDES = ("iterations", "select_top", "select_episodes", "select_height_cm", "workers", "torch_threads")
 
 
 def resume_config(run_dir: Path, overrides: dict | None = None) -> TrainConfig:
