@@ -295,6 +295,22 @@ def test_model_shapes_flat_and_packed():
     torch.testing.assert_close(again.predict(gb, s, a, flat_heightmap(5))["body"], out["body"])
 
 
+def test_body_field_weights_weigh_up_one_body_error_only():
+    graph = compile_batch(["lwllwl"], 4)
+    target = {"body": torch.zeros(4, 12), "leg": torch.zeros(16, 6), "wheel": torch.zeros(8, 3)}
+    yaw_off = {**target, "body": target["body"].clone()}
+    yaw_off["body"][:, 5] = 1.0  # only the yaw change is wrong
+    plain = ModularDynamics(DynamicsConfig(gnn=TINY)).weighted_error(graph, yaw_off, target)
+    weighted = ModularDynamics(DynamicsConfig(gnn=TINY, body_field_weights={"yaw": 5.0}))
+    ratio = weighted.weighted_error(graph, yaw_off, target) / plain
+    assert float(ratio) == pytest.approx(5.0 / (16 / 12))  # weights are scaled to mean 1 over the 12 fields
+    assert float(weighted.weighted_error(graph, target, target)) == 0.0
+    again = ModularDynamics.from_checkpoint(weighted.to_checkpoint())
+    assert float(again.weighted_error(graph, yaw_off, target)) == pytest.approx(float(ratio * plain))
+    with pytest.raises(ValueError, match="unknown body field 'heading'"):
+        DynamicsConfig(body_field_weights={"heading": 2.0})
+
+
 # --- model training ----------------------------------------------------------------------------------------
 DT = 1 / 12
 

@@ -21,7 +21,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 import torch
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 from torch import Tensor, nn
 
 from modbot.design.catalog import CATALOG
@@ -30,6 +30,7 @@ from modbot.learn.frames import PITCH, ROLL, VX, VZ, WX, WZ, X, YAW, Z, wrap_ang
 from modbot.learn.graph import DesignGraph, GraphBatch, NodeTensors, as_batch
 from modbot.learn.networks import GNNConfig, ModularGNN
 from modbot.learn.normalizer import TypeNormalizers
+from modbot.sim.layout import BODY_STATE
 
 MODEL_INPUT_SIZES = {"body": 11, "leg": 9, "wheel": 5}
 MODEL_OUTPUT_SIZES = {"body": 12, "leg": 6, "wheel": 3}
@@ -46,6 +47,19 @@ class DynamicsConfig(BaseModel):
     output_min_std: float = Field(1e-5, gt=0, description="floor of predicted-change std (units of the state)")
     loss_weights: dict[str, float] = Field(default_factory=lambda: {"body": 1.0, "leg": 1.0, "wheel": 1.0},
                                            description="relative weight of each node type's mean squared error")
+    body_field_weights: dict[str, float] = Field(default_factory=dict,
+                                                 description="weight of named body state changes in the body's "
+                                                 "error (e.g. {yaw: 5, wz: 5}; unnamed fields 1; scaled to mean 1)")
+
+    @field_validator("body_field_weights")
+    @classmethod
+    def _known_body_fields(cls, weights: dict[str, float]) -> dict[str, float]:
+        for name, w in weights.items():
+            if name not in BODY_STATE:
+                raise ValueError(f"unknown body field {name!r}; the body state has {', '.join(BODY_STATE)}")
+            if not w >= 0:
+                raise ValueError(f"weight of body field {name!r} must be >= 0, got {w}")
+        return weights
 
 
 def model_features(state: NodeTensors, action: NodeTensors) -> NodeTensors:
@@ -110,6 +124,11 @@ class ModularDynamics(nn.Module):
         self.net = ModularGNN(MODEL_INPUT_SIZES, MODEL_OUTPUT_SIZES, self.config.gnn)
         self.input_norm = TypeNormalizers(MODEL_INPUT_SIZES, self.config.input_min_std)
         self.output_norm = TypeNormalizers(MODEL_OUTPUT_SIZES, self.config.output_min_std)
+        weights = torch.tensor([self.config.body_field_weights.get(f, 1.0) for f in BODY_STATE])
+        if weights.sum() <= 0:
+            raise ValueError("body_field_weights: at least one body field needs a weight above 0")
+        # the model's heading error is what costs the policy its distance: it can be weighed up on its own
+        self.register_buffer("body_field_weights", weights / weights.mean(), persistent=False)
 
     # --- normalisation ------------------------------------------------------------------------------------
     @torch.no_grad()
@@ -149,7 +168,10 @@ class ModularDynamics(nn.Module):
         total, weight = pred["body"].new_zeros(()), 0.0
         for t, w in self.config.loss_weights.items():
             if graph.rows.get(t, 0) > 0 and w > 0:
-                total = total + w * (pred[t] - target[t]).pow(2).mean()
+                squared = (pred[t] - target[t]).pow(2)
+                if t == "body":
+                    squared = squared * self.body_field_weights
+                total = total + w * squared.mean()
                 weight += w
         return total / weight
 
