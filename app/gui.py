@@ -224,7 +224,8 @@ class StudioGui:
         flipped = "**yes**" if r["flipped"] else "no"
         speed = "max" if math.isinf(r["speed_factor"]) else f"{r['speed_factor']:g}×"
         text = (f"**t** {r['time']:.1f} s · **forward** {r['distance']:.2f} m · **speed** {r['speed']:.2f} m/s · "
-                f"**flipped** {flipped}<br>{'playing' if r['playing'] else 'paused'} ({speed}) · "
+                f"**heading** {r['heading_deg']:+.0f}° · **flipped** {flipped}<br>"
+                f"{'playing' if r['playing'] else 'paused'} ({speed}) · "
                 f"controller `{r['controller']}`" + (" · **blindfolded**" if r["blind"] else ""))
         if "ghost_distance" in r:
             text += (f"<br>ghost `{r['ghost_controller']}`: forward {r['ghost_distance']:.2f} m"

@@ -99,6 +99,7 @@ def test_builds_streams_and_walks_forward(worker):
     w.submit("pause")
     r = w.call(lambda w: w.readouts())
     assert r["distance"] > 0.2 and not r["flipped"] and r["controller"] == "tripod"
+    assert abs(r["heading_deg"]) < 10  # the tripod steers to face +x
     assert len(rec.frames) > 5 and rec.frames[-1].heightmap.shape == (21, 21)
     n = w.stats.steps
     w.submit("step")
