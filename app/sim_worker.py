@@ -32,6 +32,7 @@ from collections.abc import Callable
 import numpy as np
 
 from modbot.design.design import Design
+from modbot.sim.layout import heading
 
 TRIPOD = "tripod"
 
@@ -529,9 +530,8 @@ class SimWorker(threading.Thread):
 
     def readouts(self) -> dict:
         w = self.main
-        yaw = float(w.state[5])
         out = {"time": self.t, "distance": float(w.state[0] - w.x0), "speed": w.speed_ema,
-               "heading_deg": math.degrees(math.atan2(math.sin(yaw), math.cos(yaw))),
+               "heading_deg": math.degrees(heading(w.state)),
                "flipped": bool(w.sim.flipped(w.state)), "controller": w.spec, "blind": self.blind,
                "playing": self.playing, "speed_factor": self.speed}
         if self.ghost is not None:

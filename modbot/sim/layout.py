@@ -16,6 +16,7 @@ leaving roll, pitch, wx, wy, wz (5) plus the heightmap; module observations equa
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from modbot.design.design import Design
@@ -27,6 +28,12 @@ STATE_FIELDS = {"body": BODY_STATE, "leg": LEG_STATE, "wheel": WHEEL_STATE}
 ACTION_FIELDS = {"leg": ("hip", "shoulder", "knee"), "wheel": ("steer", "drive")}
 BODY_OBS = ("roll", "pitch", "wx", "wy", "wz")
 BODY_OBS_INDEX = tuple(BODY_STATE.index(f) for f in BODY_OBS)
+
+
+def heading(state) -> float:
+    """The body's yaw in a design's state vector, wrapped to [-π, π]: 0 faces +x, where distance is measured."""
+    yaw = float(state[BODY_STATE.index("yaw")])
+    return math.atan2(math.sin(yaw), math.cos(yaw))
 
 
 def state_size(node_type: str) -> int:

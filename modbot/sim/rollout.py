@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from modbot.control.base import Controller
+from modbot.sim.layout import heading
 from modbot.sim.simulator import Simulator
 
 
@@ -33,8 +34,7 @@ class Trajectory:
     @property
     def heading_error(self) -> float:
         """|yaw| of the body at the end, relative to +x (the direction distance is measured in), rad in [0, π]."""
-        yaw = float(self.states[-1, 5])
-        return abs(float(np.arctan2(np.sin(yaw), np.cos(yaw))))
+        return abs(heading(self.states[-1]))
 
     @property
     def steps(self) -> int:

@@ -133,7 +133,7 @@ class Trainer:
 
     def current_envs(self, design: str) -> list[Env]:
         """Every training terrain at every curriculum level ``design`` has reached."""
-        envs = {self.env(t, h) for t in self.config.terrains for h in self.curriculum.heights(design)}
+        envs = {e for h in self.curriculum.heights(design) for e in self._envs_at(h)}
         return sorted(envs, key=lambda e: e.index)
 
     def _top_envs(self, design: str) -> list[Env]:
