@@ -18,8 +18,9 @@ def smoke():
     return load_config("smoke")
 
 
-def test_inference_figures(smoke):
-    r = bench_inference(smoke.policy, calls=5, repeats=2)
+@pytest.mark.parametrize("mirror", [False, True])
+def test_inference_figures(smoke, mirror):
+    r = bench_inference(smoke.policy.model_copy(update={"mirror": mirror}), calls=5, repeats=2)
     assert r["design"] == "llllll" and r["batch"] == 1 and r["threads"] == 1
     assert r["fast_ms_per_step"] > 0 and r["plain_ms_per_step"] > 0 and len(r["fast_ms_rounds"]) == 2
     assert r["speedup_fast_vs_plain"] == pytest.approx(r["plain_ms_per_step"] / r["fast_ms_per_step"], rel=1e-2)

@@ -17,10 +17,10 @@ ATOL = 1e-5
 TINY = dict(hidden=16, message=8, cnn_channels=(2, 4), update="gru")
 
 
-def make_policy(seed: int = 0, **gnn) -> ModularPolicy:
+def make_policy(seed: int = 0, mirror: bool = False, **gnn) -> ModularPolicy:
     """A fresh policy with non-trivial batch-norm statistics and decoder weights (so every path matters)."""
     torch.manual_seed(seed)
-    policy = ModularPolicy(PolicyConfig(gnn=GNNConfig(**{**TINY, **gnn})))
+    policy = ModularPolicy(PolicyConfig(gnn=GNNConfig(**{**TINY, **gnn}), mirror=mirror))
     with torch.no_grad():
         for m in policy.modules():
             if isinstance(m, torch.nn.BatchNorm1d):
@@ -83,6 +83,22 @@ def test_fast_path_matches_act(design, batch):
         torch.testing.assert_close(a, r, atol=ATOL, rtol=0)
         torch.testing.assert_close(p, r, atol=ATOL, rtol=0)
     assert fast[-1].abs().max() > 1e-3  # not a trivially zero policy
+
+
+@pytest.mark.parametrize("design", ["lwllwl", "wlllwl", "lnlnwn", "lnnnnn"])
+@pytest.mark.parametrize("batch", [1, 3])
+def test_fast_path_matches_act_for_mirror_policies(design, batch):
+    policy = make_policy(4, mirror=True)
+    s, hm = states(design, 6, batch, seed=2)
+    ctrl = PolicyController(policy, design, batch=batch)
+    assert ctrl._step is not None
+    for a, r in zip(run(ctrl, s, hm), reference_actions(policy, design, s, hm)):
+        torch.testing.assert_close(a, r, atol=ATOL, rtol=0)
+    noisy = PolicyController(policy, design, batch=batch, deterministic=False, noise=0.05,
+                             generator=torch.Generator().manual_seed(3))
+    ref = reference_actions(policy, design, s, hm, deterministic=False, noise=0.05, seed=3)
+    for a, r in zip(run(noisy, s, hm), ref):
+        torch.testing.assert_close(a, r, atol=ATOL, rtol=0)
 
 
 @pytest.mark.parametrize("gnn", [

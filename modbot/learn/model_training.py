@@ -10,6 +10,9 @@ Errors are the model's weighted mean squared error of normalised state changes (
 as in ``ModularDynamics.loss``). A held-out share of whole trajectories per design gives
 the validation loss; the best-validation parameters are kept (``keep_best``). A NaN/inf loss raises
 :class:`~modbot.learn.errors.NonFiniteLossError`.
+
+``mirror_data`` adds the left-right mirror image of every trajectory (``modbot.learn.mirror``) after the split,
+to the training and to the validation part alike, so no held-out trajectory has its twin among the training ones.
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ from modbot.learn.data import TrajectoryData
 from modbot.learn.dynamics import ModularDynamics, apply_delta, state_delta
 from modbot.learn.errors import NonFiniteLossError
 from modbot.learn.graph import compile_batch
+from modbot.learn.mirror import mirror_trajectories
 
 
 class ModelTrainConfig(BaseModel):
@@ -48,6 +52,7 @@ class ModelTrainConfig(BaseModel):
     keep_best: bool = Field(True, description="end with the parameters of the best validation loss")
     refit_normalizers: bool = Field(True, description="fit the model's normalisers on the training data first")
     seed: int = Field(0, description="seed of the split and the minibatch sampling")
+    mirror_data: bool = Field(False, description="also train on each trajectory's left-right mirror image")
 
 
 class _Windows:
@@ -90,6 +95,15 @@ def _group(datasets: Sequence[TrajectoryData]) -> dict[str, list[TrajectoryData]
     for d in datasets:
         out[d.design.to_string()].append(d)
     return dict(out)
+
+
+def _with_mirror_images(groups: dict[str, list[TrajectoryData]]) -> dict[str, list[TrajectoryData]]:
+    out = {d: list(chunks) for d, chunks in groups.items()}
+    for chunks in groups.values():
+        for c in chunks:
+            twin = mirror_trajectories(c)
+            out.setdefault(twin.design.to_string(), []).append(twin)
+    return out
 
 
 class ModelTrainer:
@@ -168,6 +182,8 @@ class ModelTrainer:
             parts = [c.split(cfg.val_fraction, self.generator) for c in chunks]
             train[d] = [p[0] for p in parts]
             val[d] = [p[1] for p in parts if p[1] is not None]
+        if cfg.mirror_data:
+            train, val = _with_mirror_images(train), _with_mirror_images(val)
         designs = list(train)
         train_w = [_Windows(train[d], H) for d in designs]
         for d, w in zip(designs, train_w):

@@ -12,6 +12,12 @@ entry, a Gaussian: mean ``tanh(.)`` in [-1, 1] and a log-std (offset so a fresh 
 Inputs are scaled with fixed, catalog-derived statistics stored as buffers (joint angle minus nominal; joint
 velocities divided by the joint's max speed), so the policy is the same function whatever data it has seen.
 
+Mirror (``config.mirror``): the network also runs on the observation's left-right mirror image (the design's
+modules on their twin ports, see ``modbot.learn.mirror``), in the same call, with its own hidden vectors; the
+action is the mean of the two answers, the second mirrored back. The policy then commutes with the reflection:
+a mirrored history gives the mirrored action, so a symmetric design on symmetric ground has no preferred side.
+Its hidden vectors are the two halves side by side (``hidden_size`` = 2 × the network's).
+
 Latency: the policy does not delay anything itself; a caller that wants the paper's one-step latency feeds the
 observation of step t-1 at step t (``model_rollout`` and ``controller`` do).
 """
@@ -29,7 +35,8 @@ from torch import Tensor, nn
 from modbot.design.catalog import CATALOG
 from modbot.design.design import Design
 from modbot.learn.graph import LIMB_TYPES, DesignGraph, GraphBatch, NodeTensors, as_batch
-from modbot.learn.networks import GNNConfig, GNNStep, ModularGNN
+from modbot.learn.networks import HEIGHTMAP_POINTS, GNNConfig, GNNStep, ModularGNN
+from modbot.learn.mirror import ACTION_MAP, OBSERVATION_MAP, mirror_doubled, mirror_heightmap, mirror_values
 from modbot.learn.normalizer import TypeNormalizers
 from modbot.sim.layout import BODY_OBS_INDEX, action_size
 
@@ -47,6 +54,8 @@ class PolicyConfig(BaseModel):
     init_std: float = Field(0.3, gt=0, description="action std of a fresh policy, fraction of max joint speed")
     min_std: float = Field(0.02, gt=0, description="lower clamp of the action std, fraction of max speed")
     max_std: float = Field(1.0, gt=0, description="upper clamp of the action std, fraction of max speed")
+    mirror: bool = Field(False, description="left-right equivariant: average the network with its mirror image "
+                                            "(2× compute; symmetric designs cannot learn a turn)")
 
 
 class NoiseLike(Protocol):
@@ -145,7 +154,7 @@ class ModularPolicy(nn.Module):
 
     @property
     def hidden_size(self) -> int:
-        return self.net.hidden_size
+        return self.net.hidden_size * (2 if self.config.mirror else 1)
 
     def initial_hidden(self, batch: int | None, graph: GraphBatch | DesignGraph | Design | str) -> NodeTensors:
         """Zero hidden vectors for every node: ``{type: (rows, hidden)}``. ``batch`` may be None for a GraphBatch."""
@@ -156,15 +165,36 @@ class ModularPolicy(nn.Module):
     def distribution(self, obs: Observation, hidden: NodeTensors | None) -> tuple[NodeTensors, NodeTensors,
                                                                                   NodeTensors]:
         """-> (mean ``{limb type: (rows, A)}``, std, new hidden)."""
-        x = self.input_norm.normalize(obs.nodes)
-        out, h = self.net(obs.graph, x, obs.heightmap, hidden)
+        if self.config.mirror:
+            return self._mirrored_distribution(obs, hidden)
+        out, h = self.net(obs.graph, self.input_norm.normalize(obs.nodes), obs.heightmap, hidden)
+        mean, std = self._heads(out)
+        return mean, std, h
+
+    def _heads(self, out: NodeTensors) -> tuple[NodeTensors, NodeTensors]:
         lo, hi = self._log_std_bounds
         mean, std = {}, {}
         for t in LIMB_TYPES:
             a = action_size(t)
             mean[t] = torch.tanh(out[t][:, :a])
             std[t] = torch.exp((out[t][:, a:] + self._log_std_offset).clamp(lo, hi))
-        return mean, std, h
+        return mean, std
+
+    def _mirrored_distribution(self, obs: Observation, hidden: NodeTensors | None
+                               ) -> tuple[NodeTensors, NodeTensors, NodeTensors]:
+        graph = obs.graph
+        nodes = {t: torch.cat([x, mirror_values(x, t, "observation")]) for t, x in obs.nodes.items()}
+        hm = obs.heightmap.reshape(-1, HEIGHTMAP_POINTS, HEIGHTMAP_POINTS)
+        hm = torch.cat([hm, mirror_heightmap(hm)])
+        h_in = None if hidden is None else {t: stack_halves(h) for t, h in hidden.items()}
+        out, h = self.net(mirror_doubled(graph), self.input_norm.normalize(nodes), hm, h_in)
+        mean2, std2 = self._heads(out)
+        mean, std = {}, {}
+        for t in LIMB_TYPES:
+            n = graph.rows[t]
+            mean[t] = 0.5 * (mean2[t][:n] + mirror_values(mean2[t][n:], t, "action"))
+            std[t] = 0.5 * (std2[t][:n] + std2[t][n:])
+        return mean, std, {t: side_by_side(v) for t, v in h.items()}
 
     def act(self, obs: Observation, hidden: NodeTensors | None, deterministic: bool = False,
             generator: torch.Generator | None = None) -> tuple[NodeTensors, NodeTensors, tuple[NodeTensors,
@@ -203,46 +233,79 @@ class ModularPolicy(nn.Module):
         return policy
 
 
+def stack_halves(hidden: Tensor) -> Tensor:
+    """A mirror policy's ``(rows, 2H)`` hidden vectors -> ``(2 rows, H)``: the batch's, then its mirror's."""
+    a, b = hidden.chunk(2, dim=-1)
+    return torch.cat([a, b])
+
+
+def side_by_side(hidden: Tensor) -> Tensor:
+    """Inverse of :func:`stack_halves`."""
+    n = hidden.shape[0] // 2
+    return torch.cat([hidden[:n], hidden[n:]], dim=-1)
+
+
 class PolicyStep:
     """:meth:`ModularPolicy.act` in evaluation mode for one fixed :class:`GraphBatch`, for closed-loop inference.
 
     The same function and random draws as ``policy.eval()`` then ``act`` (to float rounding, ~1e-7; see
     :class:`modbot.learn.networks.GNNStep` for what is precomputed); it leaves the module's train/eval flag
     alone, so it is safe while another thread trains the same policy. ``std`` is only computed for stochastic
-    actions. Call under ``inference_mode`` or ``no_grad``. Rebuild after replacing the policy's modules (updating
-    their values in place, e.g. by an optimiser or ``load_state_dict``, is fine).
+    actions. A mirror policy runs its two halves as one batch of twice the rows, as in training. Call under
+    ``inference_mode`` or ``no_grad``. Rebuild after replacing the policy's modules (updating their values in
+    place, e.g. by an optimiser or ``load_state_dict``, is fine).
     """
 
     def __init__(self, policy: ModularPolicy, graph: GraphBatch):
         self.policy, self.graph = policy, graph
-        self.net = GNNStep(policy.net, graph)
+        self.mirror = policy.config.mirror
+        self.net = GNNStep(policy.net, mirror_doubled(graph) if self.mirror else graph)
         present = [t for t in POLICY_INPUT_SIZES if t == "body" or graph.rows[t] > 0]
         self.norm = [(t, policy.input_norm[t].mean, policy.input_norm[t].std) for t in present
                      if t in policy.input_norm]
-        self.heads = [(t, action_size(t)) for t in LIMB_TYPES]
+        self.heads = [(t, action_size(t), graph.rows[t]) for t in LIMB_TYPES]
         p = next(policy.parameters())
         self.empty_action = {t: p.new_zeros((0, action_size(t))) for t in LIMB_TYPES if graph.rows[t] == 0}
+        # mirror images as precomputed affine maps: the batch-1 budget has no room for building small tensors
+        self.observation_maps = {t: (p.new_tensor(OBSERVATION_MAP[t][0]), p.new_tensor(OBSERVATION_MAP[t][1]))
+                                 for t in present}
+        self.action_signs = {t: p.new_tensor(ACTION_MAP[t][0]) for t in LIMB_TYPES}
 
     def __call__(self, nodes: NodeTensors, heightmap: Tensor | None, hidden: NodeTensors | None,
                  deterministic: bool = True, generator: torch.Generator | None = None
                  ) -> tuple[NodeTensors, NodeTensors]:
         """Observed ``nodes`` (as ``Observation.nodes``) -> (action ``{limb type: (rows, A)}``, new hidden)."""
         x = dict(nodes)
+        if self.mirror:
+            for t, (sign, shift) in self.observation_maps.items():
+                x[t] = torch.cat([x[t], torch.addcmul(shift, sign, x[t])])
+            if heightmap is not None:
+                hm = heightmap.reshape(-1, HEIGHTMAP_POINTS, HEIGHTMAP_POINTS)
+                heightmap = torch.cat([hm, hm.flip(-1)])
+            if hidden is not None:
+                hidden = {t: stack_halves(h) for t, h in hidden.items()}
         for t, mean, std in self.norm:
             x[t] = (x[t] - mean) / std
         out, h = self.net(x, heightmap, hidden)
-        action = {}
-        if deterministic:
-            for t, a in self.heads:
-                if t not in self.empty_action:
-                    action[t] = torch.tanh(out[t].narrow(1, 0, a))
-            action.update(self.empty_action)
-            return action, h
+        if self.mirror:
+            h = {t: side_by_side(v) for t, v in h.items()}
         p = self.policy
         lo, hi = p._log_std_bounds
-        for t, a in self.heads:  # every type, zero rows included: the same generator draws as ``act``
+        action = {}
+        for t, a, n in self.heads:  # every type, zero rows included: the same generator draws as ``act``
+            if deterministic and t in self.empty_action:
+                continue
             o = out[t]
-            m = torch.tanh(o[:, :a])
+            m = torch.tanh(o.narrow(1, 0, a))
+            if self.mirror:
+                m = 0.5 * (m[:n] + self.action_signs[t] * m[n:])
+            if deterministic:
+                action[t] = m
+                continue
             std = torch.exp((o[:, a:] + p._log_std_offset).clamp(lo, hi))
+            if self.mirror:
+                std = 0.5 * (std[:n] + std[n:])
             action[t] = (m + std * randn_like(m, generator)).clamp(-1.0, 1.0)
+        if deterministic:
+            action.update(self.empty_action)
         return action, h
