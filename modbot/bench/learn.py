@@ -8,11 +8,13 @@ load from other processes hits both alike:
 - inference: ``PolicyController.__call__`` (observation function included, numpy float64 in, as from the
   simulator) for the hexapod at batch 1, its fast path against the plain path (``fast=False``: ``observe`` +
   ``policy.eval()`` + ``policy.act``), with their ratio and the largest action difference between them; wall
-  time and this thread's CPU time (the difference is time lost to other processes);
+  time and this thread's CPU time (the difference is time lost to other processes); the same for a
+  ``policy.mirror`` policy, with its ratio to the plain policy's fast path;
 - imagined steps: ``ModularDynamics.predict`` on packed tensors under ``inference_mode`` at batch 256 and 1,
   hexapod and lwllwl; the batch-256 throughput is also given as a ratio to batch 1;
 - policy optimisation: ``PolicyOptimizer.step`` (T-step rollout through model + policy, backward, Adam) at batch
-  256 and 64, T = 20, hidden 128, hexapod on a stairs height grid; per-sample cost relative to batch 64;
+  256 and 64, T = 20, the ``paper`` preset's networks, hexapod on a stairs height grid; per-sample cost relative
+  to batch 64;
 - MBRL iteration: the ``seconds_*`` columns of a run's ``metrics.csv`` (``--run-dir``), or of a tiny one-iteration
   run of the ``smoke`` preset made here (tiny networks: it shows the phase split, not the paper-scale cost).
 

@@ -388,6 +388,7 @@ class Trainer:
         candidates = [r for r in ranked if self._iteration_policy(int(r["iteration"])).exists()][:k]
         if not candidates:
             return None
+        self.log.phase(self.iteration, "select")
         height = self.config.select_height_cm
         envs_of = self._top_envs if height is None else (lambda _: self._envs_at(height))
         starts = self._jobs("", envs_of, self.config.select_episodes, self.config.eval_steps)
