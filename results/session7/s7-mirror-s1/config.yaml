@@ -5,9 +5,9 @@ designs:
 terrains:
 - stairs
 - curbs
-iterations: 28
-workers: 1
-torch_threads: 1
+iterations: 34
+workers: 2
+torch_threads: 2
 init_checkpoint: null
 ensemble_size: 1
 model_steps_first: 1000
