@@ -232,8 +232,9 @@ def benchmark_learn(run_dir: str | Path | None = None, inference_calls: int = IN
               f"max |action diff| {inf['max_action_difference']:.1e}")
         mirror = bench_inference(paper.policy.model_copy(update={"mirror": True}), calls=inference_calls,
                                  repeats=inference_repeats)
+        mirror["ratio_to_plain_policy"] = round(mirror["fast_ms_per_step"] / inf["fast_ms_per_step"], 3)
         print(f"inference with policy.mirror (both halves in one batch): fast {mirror['fast_ms_per_step']:.3f} ms, "
-              f"{mirror['fast_ms_per_step'] / inf['fast_ms_per_step']:.2f}x the plain policy's")
+              f"{mirror['ratio_to_plain_policy']:.2f}x the plain policy's")
         model = bench_model(paper.dynamics)
         for r in model:
             print(f"model.predict {r['design']} batch {r['batch']:>3}: {r['ms_per_predict']:.3f} ms, "
@@ -252,8 +253,7 @@ def benchmark_learn(run_dir: str | Path | None = None, inference_calls: int = IN
         "machine": {"cores": len(os.sched_getaffinity(0)), "torch": torch.__version__, "torch_threads": 1,
                     "load_average_start": round(load_start, 2), "load_average_end": round(os.getloadavg()[0], 2)},
         "inference": inf,
-        "inference_mirror": {**mirror, "ratio_to_plain_policy": round(mirror["fast_ms_per_step"]
-                                                                     / inf["fast_ms_per_step"], 3)},
+        "inference_mirror": mirror,
         "model_predict": model,
         "policy_optimisation": opt,
         "mbrl_iteration": phases,
