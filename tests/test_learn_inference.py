@@ -101,6 +101,27 @@ def test_fast_path_matches_act_for_mirror_policies(design, batch):
         torch.testing.assert_close(a, r, atol=ATOL, rtol=0)
 
 
+def test_mirror_step_carries_the_policys_hidden_vectors_stacked():
+    policy = make_policy(4, mirror=True)
+    design = "lwllwl"
+    s, hm = states(design, 3, 2, seed=5)
+    ctrl = PolicyController(policy, design, batch=2)
+    run(ctrl, s, hm)
+    step = ctrl._step
+    carried = ctrl.hidden
+    assert all(carried[t].shape[0] == 2 * ctrl.graph.rows[t] for t in carried)  # both halves, one row each
+    as_policy = step.policy_hidden(carried)
+    assert all(as_policy[t].shape == (ctrl.graph.rows[t], policy.hidden_size) for t in as_policy)
+    for t, h in step.step_hidden(as_policy).items():
+        torch.testing.assert_close(h, carried[t], atol=0, rtol=0)
+    # the policy's own act, fed the converted vectors, takes the next step exactly as the controller does
+    graph = ctrl.graph
+    policy.eval()
+    obs = observe(graph, graph.pack_state([s[2]]), hm[2])
+    expected, _, _ = policy.act(obs, as_policy, True, None)
+    torch.testing.assert_close(ctrl(s[2], hm[2]), graph.unpack_action(expected)[0], atol=ATOL, rtol=0)
+
+
 @pytest.mark.parametrize("gnn", [
     dict(port_aware=False),
     dict(port_aware=False, aggregation="mean"),

@@ -9,7 +9,8 @@ load from other processes hits both alike:
   simulator) for the hexapod at batch 1, its fast path against the plain path (``fast=False``: ``observe`` +
   ``policy.eval()`` + ``policy.act``), with their ratio and the largest action difference between them; wall
   time and this thread's CPU time (the difference is time lost to other processes); the same for a
-  ``policy.mirror`` policy, with its ratio to the plain policy's fast path;
+  ``policy.mirror`` policy, with its ratio to the plain policy's fast path; ``inference_paper_preset`` names
+  the one of the two the ``paper`` preset trains;
 - imagined steps: ``ModularDynamics.predict`` on packed tensors under ``inference_mode`` at batch 256 and 1,
   hexapod and lwllwl; the batch-256 throughput is also given as a ratio to batch 1;
 - policy optimisation: ``PolicyOptimizer.step`` (T-step rollout through model + policy, backward, Adam) at batch
@@ -225,7 +226,8 @@ def benchmark_learn(run_dir: str | Path | None = None, inference_calls: int = IN
     t_start = time.perf_counter()
     paper = load_config("paper")
     try:
-        inf = bench_inference(paper.policy, calls=inference_calls, repeats=inference_repeats)
+        inf = bench_inference(paper.policy.model_copy(update={"mirror": False}), calls=inference_calls,
+                              repeats=inference_repeats)
         print(f"inference llllll, batch 1, 1 thread: fast {inf['fast_ms_per_step']:.3f} ms "
               f"(CPU {inf['fast_cpu_ms_per_step']:.3f}), plain {inf['plain_ms_per_step']:.3f} ms "
               f"(CPU {inf['plain_cpu_ms_per_step']:.3f}), x{inf['speedup_fast_vs_plain']:.2f}, "
@@ -235,6 +237,8 @@ def benchmark_learn(run_dir: str | Path | None = None, inference_calls: int = IN
         mirror["ratio_to_plain_policy"] = round(mirror["fast_ms_per_step"] / inf["fast_ms_per_step"], 3)
         print(f"inference with policy.mirror (both halves in one batch): fast {mirror['fast_ms_per_step']:.3f} ms, "
               f"{mirror['ratio_to_plain_policy']:.2f}x the plain policy's")
+        preset_key = "inference_mirror" if paper.policy.mirror else "inference"
+        print(f"the paper preset's policy: {preset_key}")
         model = bench_model(paper.dynamics)
         for r in model:
             print(f"model.predict {r['design']} batch {r['batch']:>3}: {r['ms_per_predict']:.3f} ms, "
@@ -254,6 +258,7 @@ def benchmark_learn(run_dir: str | Path | None = None, inference_calls: int = IN
                     "load_average_start": round(load_start, 2), "load_average_end": round(os.getloadavg()[0], 2)},
         "inference": inf,
         "inference_mirror": mirror,
+        "inference_paper_preset": preset_key,
         "model_predict": model,
         "policy_optimisation": opt,
         "mbrl_iteration": phases,

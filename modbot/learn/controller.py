@@ -8,7 +8,8 @@ numpy arrays or tensors, with or without the batch dimension.
 Each call runs the policy in evaluation mode. By default (``fast=True``) it goes through a path built once per
 ``reset`` (:meth:`ModularPolicy.compile_step`): inputs are copied into preallocated buffers, the observation is
 one gather per node type from precomputed state columns, and the network runs as plain functions of its
-parameters under ``inference_mode``, without toggling the module's train/eval flag. It gives the same actions as
+parameters under ``inference_mode``, without toggling the module's train/eval flag (``hidden`` is then in the
+form that step carries, :meth:`PolicyStep.step_hidden`). It gives the same actions as
 ``observe`` + ``policy.eval()`` + ``policy.act`` (``fast=False``, also used for policies that override ``act``).
 For the hexapod at batch 1 on one thread this is well under a millisecond per control step (see
 ``modbot bench learn``).
@@ -64,7 +65,7 @@ class PolicyController:
         dev = next(self.policy.parameters()).device
         g = compile_design(self.design)
         B = self.batch
-        self._step = self.policy.compile_step(self.graph.to(dev) if dev.type != "cpu" else self.graph)
+        step = self.policy.compile_step(self.graph.to(dev) if dev.type != "cpu" else self.graph)
         cols = {"body": g.state_index["body"][0, list(BODY_OBS_INDEX)],
                 **{t: g.state_index[t].reshape(-1) for t in LIMB_TYPES}}
         self._columns = {t: (c.to(dev), POLICY_INPUT_SIZES[t]) for t, c in cols.items()}
@@ -76,6 +77,8 @@ class PolicyController:
         inverse = g._action_inverse
         self._action_types = [t for t in LIMB_TYPES if g.count(t) > 0]
         self._action_inverse = (None if torch.equal(inverse, torch.arange(inverse.numel())) else inverse.to(dev))
+        self._step = step
+        self.hidden = step.step_hidden(self.hidden)  # from here on in the form the fast path carries
 
     @staticmethod
     def _load(buffer: Tensor, value, what: str) -> None:

@@ -251,7 +251,9 @@ class PolicyStep:
     The same function and random draws as ``policy.eval()`` then ``act`` (to float rounding, ~1e-7; see
     :class:`modbot.learn.networks.GNNStep` for what is precomputed); it leaves the module's train/eval flag
     alone, so it is safe while another thread trains the same policy. ``std`` is only computed for stochastic
-    actions. A mirror policy runs its two halves as one batch of twice the rows, as in training. Call under
+    actions. A mirror policy runs its two halves as one batch of twice the rows, as in training, and carries its
+    hidden vectors between calls in that stacked form (:meth:`step_hidden` / :meth:`policy_hidden` convert from
+    and to the policy's layout), so a control step does not split and re-join them. Call under
     ``inference_mode`` or ``no_grad``. Rebuild after replacing the policy's modules (updating their values in
     place, e.g. by an optimiser or ``load_state_dict``, is fine).
     """
@@ -270,25 +272,38 @@ class PolicyStep:
         self.observation_maps = {t: (p.new_tensor(OBSERVATION_MAP[t][0]), p.new_tensor(OBSERVATION_MAP[t][1]))
                                  for t in present}
         self.action_signs = {t: p.new_tensor(ACTION_MAP[t][0]) for t in LIMB_TYPES}
+        # the heightmaps and their mirror images (columns flipped) in one gather
+        n2 = HEIGHTMAP_POINTS * HEIGHTMAP_POINTS
+        cells = torch.arange(graph.rows["body"] * n2, device=p.device).reshape(-1, HEIGHTMAP_POINTS, HEIGHTMAP_POINTS)
+        self.heightmap_index = torch.cat([cells, cells.flip(-1)]).reshape(-1)
+
+    def step_hidden(self, hidden: NodeTensors | None) -> NodeTensors | None:
+        """The policy's hidden vectors (as :meth:`ModularPolicy.act` takes them) -> the form ``__call__`` carries."""
+        if not self.mirror or hidden is None:
+            return hidden
+        return {t: stack_halves(h) for t, h in hidden.items()}
+
+    def policy_hidden(self, hidden: NodeTensors | None) -> NodeTensors | None:
+        """Inverse of :meth:`step_hidden`."""
+        if not self.mirror or hidden is None:
+            return hidden
+        return {t: side_by_side(h) for t, h in hidden.items()}
 
     def __call__(self, nodes: NodeTensors, heightmap: Tensor | None, hidden: NodeTensors | None,
                  deterministic: bool = True, generator: torch.Generator | None = None
                  ) -> tuple[NodeTensors, NodeTensors]:
-        """Observed ``nodes`` (as ``Observation.nodes``) -> (action ``{limb type: (rows, A)}``, new hidden)."""
+        """Observed ``nodes`` (as ``Observation.nodes``) and hidden vectors in this step's form (see
+        :meth:`step_hidden`; ``None`` for zeros) -> (action ``{limb type: (rows, A)}``, new hidden in that form)."""
         x = dict(nodes)
         if self.mirror:
             for t, (sign, shift) in self.observation_maps.items():
                 x[t] = torch.cat([x[t], torch.addcmul(shift, sign, x[t])])
             if heightmap is not None:
-                hm = heightmap.reshape(-1, HEIGHTMAP_POINTS, HEIGHTMAP_POINTS)
-                heightmap = torch.cat([hm, hm.flip(-1)])
-            if hidden is not None:
-                hidden = {t: stack_halves(h) for t, h in hidden.items()}
+                heightmap = heightmap.reshape(-1).index_select(0, self.heightmap_index).reshape(
+                    -1, HEIGHTMAP_POINTS, HEIGHTMAP_POINTS)
         for t, mean, std in self.norm:
             x[t] = (x[t] - mean) / std
         out, h = self.net(x, heightmap, hidden)
-        if self.mirror:
-            h = {t: side_by_side(v) for t, v in h.items()}
         p = self.policy
         lo, hi = p._log_std_bounds
         action = {}
