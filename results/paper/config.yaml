@@ -5,12 +5,15 @@ designs:
 terrains:
 - stairs
 - curbs
-iterations: 40
-workers: null
+iterations: 30
+workers: 2
 torch_threads: 2
 init_checkpoint: null
+ensemble_size: 1
 model_steps_first: 1000
 policy_steps: 60
+design_balance_m: null
+restart_margin_m: null
 sim:
   control_dt: 0.08333333333333333
   substeps: 10
@@ -41,6 +44,8 @@ curriculum:
   step_cm: 2.0
   max_cm: 14.0
   threshold_m: 2.0
+  per_design: false
+  start_cm: 0.0
 model:
   steps: 300
   batch_size: 512
@@ -55,6 +60,7 @@ model:
   keep_best: true
   refit_normalizers: true
   seed: 0
+  mirror_data: true
 dynamics:
   gnn:
     hidden: 64
@@ -79,6 +85,7 @@ dynamics:
     body: 1.0
     leg: 1.0
     wheel: 1.0
+  body_field_weights: {}
 policy:
   gnn:
     hidden: 32
@@ -100,6 +107,7 @@ policy:
   init_std: 0.3
   min_std: 0.02
   max_std: 1.0
+  mirror: true
 policy_opt:
   batch_size: 192
   horizon: 12
@@ -121,9 +129,15 @@ reward:
   roll: 0.05
   pitch: 0.05
   yaw: 0.05
+  yaw_rate: 0.0
   lateral: 0.01
   effort: 0.001
-  stance: 0.005
+  stance: 0.2
   joint_limits: 0.0
+  stop_push: 0.0
+  speed_change: 0.0
 eval_episodes: 4
 eval_steps: 200
+select_top: 8
+select_episodes: 10
+select_height_cm: 2.0

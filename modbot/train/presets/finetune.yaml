@@ -10,3 +10,4 @@ policy_steps: 150
 data: {initial_episodes: 8, policy_episodes: 2, noisy_episodes: 2}
 curriculum: {threshold_m: 2.0}
 policy_opt: {lr: 3.0e-4}
+reward: {stance: 0.2}  # the shipped policy's recipe: legs held near their nominal stance
