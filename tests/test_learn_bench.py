@@ -25,6 +25,13 @@ def test_inference_figures(smoke, mirror):
     assert r["fast_ms_per_step"] > 0 and r["plain_ms_per_step"] > 0 and len(r["fast_ms_rounds"]) == 2
     assert r["speedup_fast_vs_plain"] == pytest.approx(r["plain_ms_per_step"] / r["fast_ms_per_step"], rel=1e-2)
     assert r["max_action_difference"] < 1e-5
+    assert "mirror_ratio_to_fast" not in r
+
+
+def test_inference_ratio_of_the_mirror_policy_from_the_same_rounds(smoke):
+    r = bench_inference(smoke.policy, calls=5, repeats=2, with_mirror=True)
+    assert len(r["mirror_ms_rounds"]) == len(r["fast_ms_rounds"]) == 2
+    assert r["mirror_ratio_to_fast"] == pytest.approx(r["mirror_fast_ms_per_step"] / r["fast_ms_per_step"], rel=1e-2)
 
 
 def test_model_and_policy_opt_figures(smoke):

@@ -9,7 +9,8 @@ load from other processes hits both alike:
   simulator) for the hexapod at batch 1, its fast path against the plain path (``fast=False``: ``observe`` +
   ``policy.eval()`` + ``policy.act``), with their ratio and the largest action difference between them; wall
   time and this thread's CPU time (the difference is time lost to other processes); the same for a
-  ``policy.mirror`` policy, with its ratio to the plain policy's fast path; ``inference_paper_preset`` names
+  ``policy.mirror`` policy, and its fast path timed again inside the plain policy's rounds, interleaved, for
+  their ratio (``inference.mirror_ratio_to_fast``); ``inference_paper_preset`` names
   the one of the two the ``paper`` preset trains;
 - imagined steps: ``ModularDynamics.predict`` on packed tensors under ``inference_mode`` at batch 256 and 1,
   hexapod and lwllwl; the batch-256 throughput is also given as a ratio to batch 1;
@@ -71,7 +72,9 @@ def _timed_rounds(fns: dict[str, Callable[[], None]], calls: int, repeats: int) 
 
 
 def bench_inference(policy_config, design: str = "llllll", calls: int = INFERENCE_CALLS,
-                    repeats: int = INFERENCE_REPEATS) -> dict:
+                    repeats: int = INFERENCE_REPEATS, with_mirror: bool = False) -> dict:
+    """Fast against plain path of one policy; ``with_mirror`` times the fast path of the same networks with
+    ``policy.mirror`` in the same rounds, interleaved, for a ratio that load on the machine hits alike."""
     from modbot.learn import ModularPolicy, PolicyController
 
     torch.manual_seed(0)
@@ -88,7 +91,7 @@ def bench_inference(policy_config, design: str = "llllll", calls: int = INFERENC
     diff = 0.0
     for i in range(64):
         diff = max(diff, float((fast(states[i], heightmaps[i]) - plain(states[i], heightmaps[i])).abs().max()))
-    counter = {"fast": 0, "plain": 0}
+    counter = {"fast": 0, "plain": 0, "mirror": 0}
 
     def step(ctrl: PolicyController, key: str) -> Callable[[], None]:
         def fn() -> None:
@@ -96,9 +99,19 @@ def bench_inference(policy_config, design: str = "llllll", calls: int = INFERENC
             ctrl(states[i], heightmaps[i])
         return fn
 
-    t = _timed_rounds({"plain": step(plain, "plain"), "fast": step(fast, "fast")}, calls, repeats)
+    timed = {"plain": step(plain, "plain"), "fast": step(fast, "fast")}
+    if with_mirror:
+        torch.manual_seed(0)
+        mirrored = ModularPolicy(policy_config.model_copy(update={"mirror": True})).eval()
+        timed["mirror"] = step(PolicyController(mirrored, design), "mirror")
+    t = _timed_rounds(timed, calls, repeats)
     f, p = t["fast"], t["plain"]
-    return {"design": design, "batch": 1, "threads": torch.get_num_threads(), "hidden": policy.hidden_size,
+    extra = {}
+    if with_mirror:
+        m = t["mirror"]
+        extra = {"mirror_fast_ms_per_step": round(m["wall_ms"], 4), "mirror_ms_rounds": m["wall_ms_rounds"],
+                 "mirror_ratio_to_fast": round(m["wall_ms"] / f["wall_ms"], 3)}
+    return {**extra, "design": design, "batch": 1, "threads": torch.get_num_threads(), "hidden": policy.hidden_size,
             "calls_per_repeat": calls, "repeats": repeats,
             "fast_ms_per_step": round(f["wall_ms"], 4), "fast_cpu_ms_per_step": round(f["cpu_ms"], 4),
             "plain_ms_per_step": round(p["wall_ms"], 4), "plain_cpu_ms_per_step": round(p["cpu_ms"], 4),
@@ -227,16 +240,16 @@ def benchmark_learn(run_dir: str | Path | None = None, inference_calls: int = IN
     paper = load_config("paper")
     try:
         inf = bench_inference(paper.policy.model_copy(update={"mirror": False}), calls=inference_calls,
-                              repeats=inference_repeats)
+                              repeats=inference_repeats, with_mirror=True)
         print(f"inference llllll, batch 1, 1 thread: fast {inf['fast_ms_per_step']:.3f} ms "
               f"(CPU {inf['fast_cpu_ms_per_step']:.3f}), plain {inf['plain_ms_per_step']:.3f} ms "
               f"(CPU {inf['plain_cpu_ms_per_step']:.3f}), x{inf['speedup_fast_vs_plain']:.2f}, "
               f"max |action diff| {inf['max_action_difference']:.1e}")
         mirror = bench_inference(paper.policy.model_copy(update={"mirror": True}), calls=inference_calls,
                                  repeats=inference_repeats)
-        mirror["ratio_to_plain_policy"] = round(mirror["fast_ms_per_step"] / inf["fast_ms_per_step"], 3)
-        print(f"inference with policy.mirror (both halves in one batch): fast {mirror['fast_ms_per_step']:.3f} ms, "
-              f"{mirror['ratio_to_plain_policy']:.2f}x the plain policy's")
+        print(f"inference with policy.mirror (both halves in one batch): fast {mirror['fast_ms_per_step']:.3f} ms; "
+              f"in the rounds of the plain policy {inf['mirror_fast_ms_per_step']:.3f} ms, "
+              f"{inf['mirror_ratio_to_fast']:.2f}x its fast path")
         preset_key = "inference_mirror" if paper.policy.mirror else "inference"
         print(f"the paper preset's policy: {preset_key}")
         model = bench_model(paper.dynamics)
