@@ -272,10 +272,11 @@ class PolicyStep:
         self.observation_maps = {t: (p.new_tensor(OBSERVATION_MAP[t][0]), p.new_tensor(OBSERVATION_MAP[t][1]))
                                  for t in present}
         self.action_signs = {t: p.new_tensor(ACTION_MAP[t][0]) for t in LIMB_TYPES}
-        # the heightmaps and their mirror images (columns flipped) in one gather
-        n2 = HEIGHTMAP_POINTS * HEIGHTMAP_POINTS
-        cells = torch.arange(graph.rows["body"] * n2, device=p.device).reshape(-1, HEIGHTMAP_POINTS, HEIGHTMAP_POINTS)
-        self.heightmap_index = torch.cat([cells, cells.flip(-1)]).reshape(-1)
+        self.heightmap_index = None  # a mirror policy's heightmaps and their mirror images (columns flipped)
+        if self.mirror:
+            cells = torch.arange(graph.rows["body"] * HEIGHTMAP_POINTS ** 2, device=p.device).reshape(
+                -1, HEIGHTMAP_POINTS, HEIGHTMAP_POINTS)
+            self.heightmap_index = torch.cat([cells, cells.flip(-1)]).reshape(-1)
 
     def step_hidden(self, hidden: NodeTensors | None) -> NodeTensors | None:
         """The policy's hidden vectors (as :meth:`ModularPolicy.act` takes them) -> the form ``__call__`` carries."""

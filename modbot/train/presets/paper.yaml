@@ -1,6 +1,6 @@
 # The shipped checkpoint: the paper's three training designs (four legs, two symmetric wheels) on stairs and
-# curbs, trained from scratch in at most 2.5 hours on a 2-core CPU (about 1.6 h here; the paper: 20 iterations,
-# 8.5 h on a GPU).
+# curbs, trained from scratch in at most 2.5 hours on a 2-core CPU (about 2 h here, docs/results.md; the paper: 20
+# iterations, 8.5 h on a GPU).
 # Small networks and many short iterations: simulated data is cheap here (~700 steps/s on 2 cores), BPTT steps
 # are dear, and each fresh batch of on-policy data corrects the model where the policy goes. The policy and
 # optimiser settings are those the CI learning check (preset learn-check) verifies, at three times its batch.
