@@ -7,7 +7,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, NonNegativeFloat, ValidationError, model_validator
 
 from modbot.learn import DynamicsConfig, ModelTrainConfig, PolicyConfig, PolicyOptConfig, RewardConfig
 from modbot.sim.config import NoiseConfig, SimConfig
@@ -95,8 +95,9 @@ class TrainConfig(BaseModel):
                             "(0: keep the iteration with the best single eval); above 0, every iteration's "
                             "policy is kept in policies/")
     select_episodes: int = Field(10, ge=1, description="episodes per design × terrain of that final re-evaluation")
-    select_height_cm: float | None = Field(None, ge=0, description="feature height of that re-evaluation, cm "
-                                           "(None: the final curriculum level; Table 1 is at 2 and 10)")
+    select_height_cm: NonNegativeFloat | list[NonNegativeFloat] | None = Field(
+        None, description="feature height(s) of that re-evaluation, cm; with several, the winner has the best mean "
+                          "over all (None: the final curriculum level; Table 1 is at 2 and 10)")
 
     def dump(self, path: Path) -> None:
         path.write_text(yaml.safe_dump(self.model_dump(mode="json"), sort_keys=False))

@@ -378,7 +378,8 @@ class Trainer:
         Each iteration's eval is a few episodes of a policy whose distance varies a lot from start to start, so the
         best single eval picks lucky policies about as often as good ones. The front-runners are run again, from the
         same ``select_episodes`` starts each, on every training terrain at the final curriculum level (or at
-        ``select_height_cm``: a policy picked on flat ground can lose half its distance on 2 cm features).
+        ``select_height_cm``: a policy picked on flat ground can lose half its distance on 2 cm features; given
+        several heights, e.g. Table 1's 2 and 10 cm, the winner has the best mean over all of them).
         """
         k = self.config.select_top
         if not k:
@@ -390,7 +391,8 @@ class Trainer:
             return None
         self.log.phase(self.iteration, "select")
         height = self.config.select_height_cm
-        envs_of = self._top_envs if height is None else (lambda _: self._envs_at(height))
+        fixed = [height] if isinstance(height, float) else height
+        envs_of = self._top_envs if fixed is None else (lambda _: [e for h in fixed for e in self._envs_at(h)])
         starts = self._jobs("", envs_of, self.config.select_episodes, self.config.eval_steps)
         results = []
         for row in candidates:
@@ -398,11 +400,16 @@ class Trainer:
             jobs = [dataclasses.replace(j, controller=str(path)) for j in starts]
             runs = self._simulate(jobs, f"select: iteration {row['iteration']}")
             per_design = self._distance_per_design(runs)
-            results.append({"iteration": int(row["iteration"]), "first_eval": float(row["eval_distance"]),
-                            "distance": float(np.mean(list(per_design.values()))), "per_design": per_design})
+            result = {"iteration": int(row["iteration"]), "first_eval": float(row["eval_distance"]),
+                      "distance": float(np.mean(list(per_design.values()))), "per_design": per_design}
+            if fixed is not None and len(fixed) > 1:  # heights count alike, though flat ground is one terrain
+                result["per_height"] = {str(h): float(np.mean(list(self._distance_per_design(
+                    [(j, t) for j, t in runs if j.height_cm == h]).values()))) for h in fixed}
+                result["distance"] = float(np.mean(list(result["per_height"].values())))
+            results.append(result)
         winner = max(results, key=lambda r: r["distance"])
         shutil.copyfile(self._iteration_policy(winner["iteration"]), self.run_dir / BEST_POLICY)
-        heights = {d.to_string(): self.curriculum.top_height(d.to_string()) if height is None else height
+        heights = {d.to_string(): self.curriculum.top_height(d.to_string()) if fixed is None else height
                    for d in self.designs}
         selection = {"height_cm": heights, "episodes": self.config.select_episodes,
                      "winner": winner["iteration"], "candidates": results}
