@@ -239,6 +239,42 @@ def test_policy_optimizer_learns_toy_dynamics():
     assert len(history[0]["design_rewards"]) == 2 and "forward" in history[0]["terms"]
 
 
+class RecordingDynamics(ToyDynamics):
+    def predict(self, graph, state, action, heightmap):
+        self.received.append({k: v.detach().clone() for k, v in action.items()})
+        return super().predict(graph, state, action, heightmap)
+
+
+def test_action_gains_weaken_what_the_model_receives_in_training_rollouts_only():
+    torch.manual_seed(0)
+    policy, model = tiny_policy(), RecordingDynamics()
+    model.received = []
+    gb = compile_batch(["lwllwl"], 3)
+    s0 = gb.pack_state([standing_states("lwllwl", 3)])
+    gain = {"leg": torch.rand(gb.rows["leg"], 1), "wheel": torch.rand(gb.rows["wheel"], 1)}
+    res = rollout(model, policy, gb, flat, s0, None, 4, action_gain=gain, keep_states=True,
+                  generator=torch.Generator().manual_seed(0))
+    for given, received in zip(res.actions, model.received, strict=True):
+        for t in ("leg", "wheel"):
+            torch.testing.assert_close(received[t], given[t].detach() * gain[t])
+
+    opt, _ = make_optimizer(action_gain_spread=0.4)
+    gains = [opt._action_gains(opt.graph) for _ in range(2)]
+    for g in gains:
+        assert g["leg"].shape == (opt.graph.rows["leg"], 1) and "wheel" in g
+        assert float(g["leg"].min()) >= 0.6 and float(g["leg"].max()) <= 1.0 and g["leg"].std() > 0.05
+    assert not torch.equal(gains[0]["leg"], gains[1]["leg"])  # a new draw for every rollout
+    assert make_optimizer()[0]._action_gains(opt.graph) is None
+    # validation is the policy's own: the same value with or without gains in training
+    assert opt.validate() == make_optimizer()[0].validate()
+    passed = []
+    inner = opt._rollout
+    opt._rollout = lambda *a, **k: passed.append(k.get("action_gain")) or inner(*a, **k)
+    opt.step()  # the first step validates (without gains), then rolls out for its gradient (with)
+    assert len(passed) == 2 and passed[0] is None and passed[1]["leg"].shape == (opt.graph.rows["leg"], 1)
+    assert math.isfinite(opt.history[-1]["reward"])
+
+
 def test_design_weights_shape_the_loss_and_the_validation_reward():
     opt, _ = make_optimizer(entropy_coef=0.0)
     equal = opt.validate()

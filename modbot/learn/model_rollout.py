@@ -102,8 +102,12 @@ def rollout(model: DynamicsLike, policy: ModularPolicy, graph: GraphBatch, heigh
             prev_state: NodeTensors | None = None, noise_std: float | NoiseLike | None = 0.0,
             deterministic: bool = False, generator: torch.Generator | None = None,
             reward_config: RewardConfig | None = None, mid_step: int | None = None,
-            detach_heightmap_pose: bool = False, keep_states: bool = False) -> RolloutResult:
-    """Roll ``horizon`` steps (see the module docstring). ``mid_step`` defaults to ``horizon // 2``."""
+            detach_heightmap_pose: bool = False, keep_states: bool = False,
+            action_gain: NodeTensors | None = None) -> RolloutResult:
+    """Roll ``horizon`` steps (see the module docstring). ``mid_step`` defaults to ``horizon // 2``.
+
+    ``action_gain``: per limb type, ``(rows, 1)`` factors on the commands the model receives, as if those modules
+    were that much weaker; the policy, its hidden state and the reward see the commands it gave."""
     if horizon < 1:
         raise ValueError(f"horizon must be >= 1, got {horizon}")
     mid = horizon // 2 if mid_step is None else mid_step
@@ -127,7 +131,8 @@ def rollout(model: DynamicsLike, policy: ModularPolicy, graph: GraphBatch, heigh
             mid_state, mid_prev, mid_hidden = s, prev, h
         obs = observe(graph, prev, hm_prev, noise_std, generator)
         a, h, (_, std) = policy.act(obs, h, deterministic=deterministic, generator=generator)
-        s_next = model.predict(graph, s, a, hm)
+        applied = a if action_gain is None else {k: v * action_gain[k] for k, v in a.items()}
+        s_next = model.predict(graph, s, applied, hm)
         r, terms = total_reward(graph, s, s_next, a, reward_config, nominal)
         rewards.append(r)
         entropies.append(policy.entropy(graph, std))

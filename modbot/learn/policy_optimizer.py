@@ -3,7 +3,8 @@
 One :meth:`PolicyOptimizer.step`:
 1. take the whole buffer (``batch_size`` start states + policy hidden vectors, split evenly over the designs);
 2. roll the policy through the model for ``horizon`` steps (``model_rollout.rollout``: sampled actions,
-   observation noise, one-step latency, heightmaps at the predicted poses);
+   observation noise, one-step latency, heightmaps at the predicted poses; with ``action_gain_spread``, each
+   module's commands reach the model weakened by a gain of its own, a one-sided pull to steer against);
 3. loss = -(mean over designs of the mean summed reward) - entropy_coef · mean entropy; Adam step with gradient
    norm clipping. The mean over designs is eq. 2 of the paper; :meth:`PolicyOptimizer.set_design_weights` can
    weigh some designs more (the trainer uses it for designs that lag behind in simulation). A NaN/inf loss or
@@ -41,7 +42,7 @@ from torch import Tensor, nn
 
 from modbot.design.design import Design
 from modbot.learn.errors import NonFiniteLossError
-from modbot.learn.graph import compile_batch, compile_design
+from modbot.learn.graph import LIMB_TYPES, compile_batch, compile_design
 from modbot.learn.model_rollout import DynamicsLike, HeightmapFn, RolloutResult, rollout, route_heightmaps
 from modbot.learn.policy import ModularPolicy, NoiseLike
 from modbot.learn.reward import RewardConfig
@@ -67,6 +68,10 @@ class PolicyOptConfig(BaseModel):
     validation_tolerance: float = Field(0.0, ge=0, description="allowed validation-reward drop before a revert")
     obs_noise: float = Field(0.0, ge=0, description="std of observation noise in training rollouts (rad, rad/s, m)")
     detach_heightmap_pose: bool = Field(False, description="no gradient through the heightmap lookup's pose (faster)")
+    action_gain_spread: float = Field(0.0, ge=0, lt=1, description="training rollouts scale each module's "
+                                      "commands by its own gain, uniform in [1 - spread, 1] and fixed over the "
+                                      "rollout, so left-right symmetric designs also meet the one-sided pull that "
+                                      "asymmetric ones have (0: off; validation rollouts never)")
     max_nonfinite: int = Field(5, ge=1, description="consecutive NaN/inf steps tolerated before raising")
     seed: int = Field(0, description="seed of the buffer sampling, action and observation noise")
 
@@ -210,12 +215,21 @@ class PolicyOptimizer:
                                       torch.cat([fresh.env, buf.env[candidates]]))
 
     # --- rollouts -----------------------------------------------------------------------------------------
-    def _rollout(self, graph, buffers, deterministic: bool, noise) -> RolloutResult:
+    def _rollout(self, graph, buffers, deterministic: bool, noise, action_gain=None) -> RolloutResult:
         state, prev, hidden, env = self._pack(graph, buffers)
         hm_fn = route_heightmaps(self.heightmap_fns, env)
         return rollout(self.model, self.policy, graph, hm_fn, state, hidden, self.config.horizon,
                        prev_state=prev, noise_std=noise, deterministic=deterministic, generator=self.generator,
-                       reward_config=self.reward_config, detach_heightmap_pose=self.config.detach_heightmap_pose)
+                       reward_config=self.reward_config, detach_heightmap_pose=self.config.detach_heightmap_pose,
+                       action_gain=action_gain)
+
+    def _action_gains(self, graph) -> dict[str, Tensor] | None:
+        """One gain per limb of every sample for one training rollout (``action_gain_spread``)."""
+        spread = self.config.action_gain_spread
+        if not spread:
+            return None
+        return {t: 1.0 - spread * torch.rand((graph.rows[t], 1), generator=self.generator).to(self.device)
+                for t in LIMB_TYPES if graph.present(t)}
 
     def validate(self) -> float:
         """Validation reward: (weighted) mean over designs of the mean summed reward, deterministic, no noise."""
@@ -285,7 +299,8 @@ class PolicyOptimizer:
         cfg = self.config
         self.policy.train()
         with frozen(self.model):
-            res = self._rollout(self.graph, self.buffers, deterministic=False, noise=self.noise)
+            res = self._rollout(self.graph, self.buffers, deterministic=False, noise=self.noise,
+                                action_gain=self._action_gains(self.graph))
         per_design = self.graph.design_mean(res.returns())
         reward = per_design.mean()
         entropy = res.entropies.mean()
