@@ -122,6 +122,7 @@ policy_opt:
   validation_tolerance: 0.02
   obs_noise: 0.0
   detach_heightmap_pose: false
+  action_gain_spread: 0.0
   max_nonfinite: 5
   seed: 0
 reward:
@@ -140,4 +141,6 @@ eval_episodes: 4
 eval_steps: 200
 select_top: 8
 select_episodes: 10
-select_height_cm: 2.0
+select_height_cm:
+- 2.0
+- 10.0

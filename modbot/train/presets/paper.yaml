@@ -1,5 +1,5 @@
 # The shipped checkpoint: the paper's three training designs (four legs, two symmetric wheels) on stairs and
-# curbs, trained from scratch in at most 2.5 hours on a 2-core CPU (about 2 h here, docs/results.md; the paper: 20
+# curbs, trained from scratch in at most 2.5 hours on a 2-core CPU (about 2.1 h here, docs/results.md; the paper: 20
 # iterations, 8.5 h on a GPU).
 # Small networks and many short iterations: simulated data is cheap here (~700 steps/s on 2 cores), BPTT steps
 # are dear, and each fresh batch of on-policy data corrects the model where the policy goes. The policy and
@@ -9,7 +9,8 @@
 # sledging on folded legs 0.15): without it the policy folds its legs to their stops and stalls at 2 cm edges.
 # The policy is left-right equivariant and the model sees every trajectory mirrored too (all three training designs
 # are symmetric), so a straight course is the default. The 8 front-runners (highest curriculum level first) are re-run
-# on 2 cm features and the best becomes policy-best.pt.
+# on 2 cm and on 10 cm features, Table 1's heights, and the best mean becomes policy-best.pt (picked on 2 cm alone,
+# the shipped run's winner climbed 10 cm risers 40 % less far and kept its heading worse on the held-out designs).
 name: paper
 designs: [train]
 terrains: [stairs, curbs]
@@ -29,4 +30,4 @@ eval_episodes: 4
 eval_steps: 200
 reward: {stance: 0.2}
 select_top: 8
-select_height_cm: 2.0
+select_height_cm: [2.0, 10.0]
