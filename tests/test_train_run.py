@@ -122,7 +122,7 @@ def test_final_selection_reevaluates_the_front_runners_and_keeps_the_winner(tmp_
     assert len(list(csv.DictReader(open(run_dir / "metrics.csv")))) == config.iterations + 1
     reselection = json.loads((run_dir / "selection.json").read_text())
     assert all(h == [0.0, 2.0] for h in reselection["height_cm"].values()) and len(reselection["candidates"]) == 2
-    for candidate in reselection["candidates"]:  # the score is the mean of the two heights' equal episode counts
+    for candidate in reselection["candidates"]:  # the score weighs the heights alike (flat: 1 terrain, 2 cm: 2)
         assert set(candidate["per_height"]) == {"0.0", "2.0"}
         assert candidate["distance"] == pytest.approx(np.mean(list(candidate["per_height"].values())))
     saved = yaml.safe_load((run_dir / "config.yaml").read_text())

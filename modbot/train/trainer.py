@@ -400,13 +400,14 @@ class Trainer:
             jobs = [dataclasses.replace(j, controller=str(path)) for j in starts]
             runs = self._simulate(jobs, f"select: iteration {row['iteration']}")
             per_design = self._distance_per_design(runs)
-            result = {"iteration": int(row["iteration"]), "first_eval": float(row["eval_distance"]),
-                      "distance": float(np.mean(list(per_design.values()))), "per_design": per_design}
+            result = {"iteration": int(row["iteration"]), "first_eval": float(row["eval_distance"])}
             if fixed is not None and len(fixed) > 1:  # heights count alike, though flat ground is one terrain
-                result["per_height"] = {str(h): float(np.mean(list(self._distance_per_design(
+                per_height = {str(h): float(np.mean(list(self._distance_per_design(
                     [(j, t) for j, t in runs if j.height_cm == h]).values()))) for h in fixed}
-                result["distance"] = float(np.mean(list(result["per_height"].values())))
-            results.append(result)
+                result.update(distance=float(np.mean(list(per_height.values()))), per_height=per_height)
+            else:
+                result["distance"] = float(np.mean(list(per_design.values())))
+            results.append({**result, "per_design": per_design})
         winner = max(results, key=lambda r: r["distance"])
         shutil.copyfile(self._iteration_policy(winner["iteration"]), self.run_dir / BEST_POLICY)
         heights = {d.to_string(): self.curriculum.top_height(d.to_string()) if fixed is None else height
