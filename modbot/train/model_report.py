@@ -5,6 +5,10 @@ spline commands, on the given terrains. For each design it reports the mean abso
 one-step prediction and of an open-loop H-step prediction (the model fed its own outputs, heightmaps sampled at
 its predicted poses, as in policy optimisation), next to the error of predicting "no change" — a model worth
 having beats that baseline by a wide margin.
+
+It also reports the forward (+x) progress over each open-loop window, model against simulator, overall and over the
+windows in which the simulated robot stalls (moves less than ``STALL_M``): a model that predicts progress where the
+robot is stuck, e.g. at a riser taller than any in its data, hands the policy optimiser a gradient toward pushing on.
 """
 
 from __future__ import annotations
@@ -20,7 +24,20 @@ from modbot.sim.parallel import EpisodeJob, run_jobs
 from modbot.terrain import TorchHeightGrid, make_terrain
 from modbot.train.checkpoint import load_policy_file
 
+STALL_M = 0.02
+"""A window of ``horizon`` steps in which the simulated body gains less than this in x (m) counts as stalled."""
+
 GROUPS = {"body position": slice(0, 3), "body orientation": slice(3, 6), "body velocity": slice(6, 12)}
+
+
+def _progress(pred: np.ndarray, truth: np.ndarray, start: np.ndarray) -> dict:
+    """Mean forward progress (m) over the windows, model vs simulator, overall and where the simulator stalls."""
+    model, simulator = pred[:, 0] - start[:, 0], truth[:, 0] - start[:, 0]
+    stalled = simulator < STALL_M
+    return {"model": float(model.mean()), "simulator": float(simulator.mean()),
+            "stalled_windows": int(stalled.sum()), "windows": int(stalled.size),
+            "model_when_stalled": float(model[stalled].mean()) if stalled.any() else None,
+            "simulator_when_stalled": float(simulator[stalled].mean()) if stalled.any() else None}
 
 
 def _errors(pred: np.ndarray, truth: np.ndarray, start: np.ndarray) -> dict:
@@ -68,11 +85,13 @@ def model_report(checkpoint: str | Path, designs: list[Design], terrains: list[s
             h_true.append(traj.states[(starts + horizon).numpy()])
             h_start.append(traj.states[starts.numpy()])
         one = _errors(np.concatenate(one_pred), np.concatenate(one_true), np.concatenate(one_start))
-        multi = _errors(np.concatenate(h_pred), np.concatenate(h_true), np.concatenate(h_start))
+        h_pred, h_true, h_start = np.concatenate(h_pred), np.concatenate(h_true), np.concatenate(h_start)
+        multi = _errors(h_pred, h_true, h_start)
         rows.append({"design": name, "seen_in_training": name in trained, "terrains": terrains,
                      "height_cm": height_cm, "horizon": horizon,
                      "one_step": {k: {"model": m, "zero_change": z} for k, (m, z) in one.items()},
-                     f"{horizon}_step": {k: {"model": m, "zero_change": z} for k, (m, z) in multi.items()}})
+                     f"{horizon}_step": {k: {"model": m, "zero_change": z} for k, (m, z) in multi.items()},
+                     f"{horizon}_step_progress": _progress(h_pred, h_true, h_start)})
     return rows
 
 
@@ -85,4 +104,10 @@ def format_report(rows: list[dict]) -> str:
         for key in ("one_step", f"{r['horizon']}_step"):
             parts = [f"{name} {v['model']:.4f} vs {v['zero_change']:.4f}" for name, v in r[key].items()]
             lines.append(f"  {key:>8}: " + "; ".join(parts))
+        p = r[f"{r['horizon']}_step_progress"]
+        line = f"  {r['horizon']}-step forward progress, model vs simulator: {p['model']:.3f} vs {p['simulator']:.3f} m"
+        if p["stalled_windows"]:
+            line += (f"; in the {p['stalled_windows']} of {p['windows']} windows where the robot stalls: "
+                     f"{p['model_when_stalled']:.3f} vs {p['simulator_when_stalled']:.3f} m")
+        lines.append(line)
     return "\n".join(lines)

@@ -1,0 +1,42 @@
+"""The model accuracy report: errors against the zero-change baseline and forward progress, model vs simulator."""
+
+import numpy as np
+import pytest
+
+from modbot.design.library import resolve_all
+from modbot.paths import checkpoints_dir
+from modbot.train.model_report import STALL_M, _progress, format_report, model_report
+
+
+def _states(x: list[float]) -> np.ndarray:
+    s = np.zeros((len(x), 20))
+    s[:, 0] = x
+    return s
+
+
+def test_progress_separates_the_windows_where_the_simulated_robot_stalls():
+    start = _states([0.0, 1.0, 2.0, 3.0])
+    truth = _states([0.3, 1.0 + STALL_M / 2, 2.2, 3.0 - 0.01])  # windows 1 and 3 stall
+    pred = _states([0.25, 1.2, 2.2, 3.1])
+    p = _progress(pred, truth, start)
+    assert p["windows"] == 4 and p["stalled_windows"] == 2
+    assert p["model"] == pytest.approx(np.mean([0.25, 0.2, 0.2, 0.1]))
+    assert p["simulator"] == pytest.approx(np.mean([0.3, STALL_M / 2, 0.2, -0.01]))
+    assert p["model_when_stalled"] == pytest.approx(0.15)  # the model has the stuck robot moving on
+    assert p["simulator_when_stalled"] == pytest.approx((STALL_M / 2 - 0.01) / 2)
+    none_stalled = _progress(pred[[0, 2]], truth[[0, 2]], start[[0, 2]])
+    assert none_stalled["stalled_windows"] == 0 and none_stalled["model_when_stalled"] is None
+
+
+@pytest.mark.slow
+def test_the_shipped_model_beats_zero_change_and_tracks_progress_on_flat_ground():
+    rows = model_report(checkpoints_dir() / "modbot-paper.pt", resolve_all(["wllllw"]), ["flat"], 0.0,
+                        episodes=1, steps=31, horizon=5, workers=1)
+    (row,) = rows
+    assert row["design"] == "wllllw" and row["seen_in_training"]
+    for key in ("one_step", "5_step"):
+        assert row[key]["joints"]["model"] < 0.5 * row[key]["joints"]["zero_change"]
+    progress = row["5_step_progress"]
+    assert progress["windows"] == 2 * 6  # policy and spline episodes, windows starting at steps 0, 5, ..., 25
+    assert abs(progress["model"] - progress["simulator"]) < 0.05
+    assert "5-step forward progress, model vs simulator" in format_report(rows)
