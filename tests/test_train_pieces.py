@@ -185,6 +185,19 @@ def test_a_resumed_run_may_change_only_its_length_and_selection(tmp_path):
         resume_config(tmp_path / "nothing")
 
 
+@pytest.mark.parametrize("design, why", [("wllllw", "a training design"), ("lwlwll", "a test design"),
+                                         ("lwlllw", "the mirror image of test design wlllwl")])
+def test_validation_designs_keep_out_of_training_and_test_designs(tmp_path, design, why):
+    from modbot.train.trainer import Trainer
+
+    config = load_config("smoke", {"designs": ["wllllw"], "select_designs": ["val", design], "select_height_cm": 2.0})
+    with pytest.raises(ConfigError, match=f"field select_designs: {design} is {why}; allowed"):
+        Trainer(config, tmp_path / "run", progress=False)
+    with pytest.raises(ConfigError, match="field select_designs: needs select_height_cm"):
+        Trainer(load_config("smoke", {"select_designs": ["val"]}), tmp_path / "run", progress=False)
+    assert not (tmp_path / "run").exists()
+
+
 def test_each_design_trains_and_is_evaluated_on_its_own_levels(tmp_path):
     from modbot.train.trainer import Trainer
 

@@ -114,16 +114,19 @@ def test_final_selection_reevaluates_the_front_runners_and_keeps_the_winner(tmp_
     events = list(csv.reader(open(run_dir / "events.csv")))
     assert any(row[2] == "select_best" for row in events)
 
-    # A finished run goes on for one more iteration and picks its policy anew, on flat ground and 2 cm features.
+    # A finished run goes on for one more iteration and picks its policy anew, on flat ground and 2 cm features,
+    # with a validation design beside the training design.
     result = subprocess.run(_train_cmd("--resume", str(run_dir), "--set", f"iterations={config.iterations + 1}",
-                                       "--set", "select_height_cm=[0, 2]"), capture_output=True, text=True,
-                            timeout=300)
+                                       "--set", "select_height_cm=[0, 2]", "--set", "select_designs=[wwllll]"),
+                            capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stdout + result.stderr
     assert len(list(csv.DictReader(open(run_dir / "metrics.csv")))) == config.iterations + 1
     reselection = json.loads((run_dir / "selection.json").read_text())
     assert all(h == [0.0, 2.0] for h in reselection["height_cm"].values()) and len(reselection["candidates"]) == 2
+    assert reselection["validation_designs"] == ["wwllll"]
     for candidate in reselection["candidates"]:  # the score weighs the heights alike (flat: 1 terrain, 2 cm: 2)
         assert set(candidate["per_height"]) == {"0.0", "2.0"}
+        assert set(candidate["per_design"]) == {*config.designs, "wwllll"}
         assert candidate["distance"] == pytest.approx(np.mean(list(candidate["per_height"].values())))
     saved = yaml.safe_load((run_dir / "config.yaml").read_text())
     assert saved["iterations"] == config.iterations + 1 and saved["select_height_cm"] == [0.0, 2.0]

@@ -95,6 +95,10 @@ class TrainConfig(BaseModel):
                             "(0: keep the iteration with the best single eval); above 0, every iteration's "
                             "policy is kept in policies/")
     select_episodes: int = Field(10, ge=1, description="episodes per design × terrain of that final re-evaluation")
+    select_designs: list[str] = Field(default_factory=list, description="validation designs (names, groups or "
+                                      "port strings) that final re-evaluation scores beside the training designs, "
+                                      "all alike; never trained on, and neither a test design nor a mirror image "
+                                      "of one (needs select_height_cm)")
     select_height_cm: NonNegativeFloat | list[NonNegativeFloat] | None = Field(
         None, description="feature height(s) of that re-evaluation, cm; with several, the winner has the best mean "
                           "over all (None: the final curriculum level; Table 1 is at 2 and 10)")
@@ -145,7 +149,8 @@ def validate_config(data: dict, source: str) -> TrainConfig:
 # Fields a resumed run may change: how long it goes on, how its final policy is picked and how many processes and
 # threads it uses, nothing that would make the iterations already done and those still to come disagree about what
 # was trained.
-RESUME_OVERRIDES = ("iterations", "select_top", "select_episodes", "select_height_cm", "workers", "torch_threads")
+RESUME_OVERRIDES = ("iterations", "select_top", "select_episodes", "select_designs", "select_height_cm", "workers",
+                    "torch_threads")
 
 
 def resume_config(run_dir: Path, overrides: dict | None = None) -> TrainConfig:

@@ -32,7 +32,7 @@ import yaml
 
 from modbot import __version__
 from modbot.design.design import Design
-from modbot.design.library import resolve_all
+from modbot.design.library import groups as design_groups, resolve_all
 from modbot.learn import (
     DynamicsEnsemble,
     ModelTrainer,
@@ -48,7 +48,7 @@ from modbot.sim.parallel import EpisodeJob, WorkerPool
 from modbot.sim.rollout import Trajectory
 from modbot.terrain import TorchHeightGrid, make_terrain
 from modbot.train.checkpoint import atomic_save, load_policy_file, policy_file, safe_load
-from modbot.train.config import TrainConfig
+from modbot.train.config import ConfigError, TrainConfig
 from modbot.train.curriculum import Curriculum
 from modbot.train.run_log import RunLog
 
@@ -77,6 +77,7 @@ class Trainer:
         torch.set_num_threads(config.torch_threads)
         torch.manual_seed(config.seed)  # before any network is built: the run is reproducible from its config
         self.designs: list[Design] = resolve_all(config.designs)
+        self.select_designs = self._validation_designs()
         self.curriculum = Curriculum(config.curriculum, [d.to_string() for d in self.designs])
         self.models = [ModularDynamics(config.dynamics) for _ in range(config.ensemble_size)]
         self.policy = ModularPolicy(config.policy)
@@ -98,6 +99,25 @@ class Trainer:
             self._start_fresh()
 
     # --- set-up -------------------------------------------------------------------------------------------------
+    def _validation_designs(self) -> list[Design]:
+        """``select_designs``, checked: none trained on, none a test design or a test design's mirror image (Table 1's
+        held-out designs stay unseen, and a mirror-symmetric policy does on a mirror image what it does on the design).
+        """
+        chosen = resolve_all(self.config.select_designs)
+        if chosen and self.config.select_height_cm is None:
+            raise ConfigError("field select_designs: needs select_height_cm (a design never trained on has no "
+                              "curriculum level to be judged at)")
+        test = resolve_all(design_groups().get("test", []))
+        refused = {d.to_string(): "a training design" for d in self.designs}
+        refused.update({d.to_string(): "a test design" for d in test})
+        refused.update({d.mirrored().to_string(): f"the mirror image of test design {d.to_string()}" for d in test})
+        for design in chosen:
+            if design.to_string() in refused:
+                raise ConfigError(f"field select_designs: {design.to_string()} is {refused[design.to_string()]}; "
+                                  "allowed: designs neither trained on, nor in the test group, nor a mirror image "
+                                  "of a test design")
+        return chosen
+
     def _start_fresh(self) -> None:
         if (self.run_dir / RUN_STATE).exists():
             raise FileExistsError(f"{self.run_dir} already holds a run; use --resume {self.run_dir} to continue it")
@@ -145,11 +165,11 @@ class Trainer:
         return sorted(envs, key=lambda e: e.index)
 
     # --- data -----------------------------------------------------------------------------------------------------
-    def _jobs(self, controller: str, envs_of: Callable[[str], list[Env]], episodes: int,
-              steps: int) -> list[EpisodeJob]:
-        """``episodes`` episodes of every design on each of its environments ``envs_of(design)``."""
+    def _jobs(self, controller: str, envs_of: Callable[[str], list[Env]], episodes: int, steps: int,
+              designs: list[Design] | None = None) -> list[EpisodeJob]:
+        """``episodes`` episodes of every design (default: the training designs) on each of its ``envs_of(design)``."""
         jobs = []
-        for design in self.designs:
+        for design in self.designs if designs is None else designs:
             for env in envs_of(design.to_string()):
                 for _ in range(episodes):
                     jobs.append(EpisodeJob(design=design.to_string(), terrain=env.terrain, height_cm=env.height_cm,
@@ -260,9 +280,10 @@ class Trainer:
         runs = self._simulate(jobs, f"it {self.iteration} eval")
         return self._distance_per_design(runs), runs
 
-    def _distance_per_design(self, runs: list[tuple[EpisodeJob, Trajectory]]) -> dict[str, float]:
+    def _distance_per_design(self, runs: list[tuple[EpisodeJob, Trajectory]],
+                             designs: list[Design] | None = None) -> dict[str, float]:
         return {d.to_string(): float(np.mean([t.distance for _, t in runs if t.design == d.to_string()]))
-                for d in self.designs}
+                for d in (self.designs if designs is None else designs)}
 
     def collect_on_policy(self, policy_path: Path) -> list[tuple[EpisodeJob, Trajectory]]:
         cfg = self.config.data
@@ -379,7 +400,9 @@ class Trainer:
         best single eval picks lucky policies about as often as good ones. The front-runners are run again, from the
         same ``select_episodes`` starts each, on every training terrain at the final curriculum level (or at
         ``select_height_cm``: a policy picked on flat ground can lose half its distance on 2 cm features; given
-        several heights, e.g. Table 1's 2 and 10 cm, the winner has the best mean over all of them).
+        several heights, e.g. Table 1's 2 and 10 cm, the winner has the best mean over all of them). The
+        ``select_designs`` run beside the training designs and count alike: a validation set of designs, so that the
+        pick also rewards what the training designs cannot show, e.g. holding the heading of a lopsided design.
         """
         k = self.config.select_top
         if not k:
@@ -393,17 +416,19 @@ class Trainer:
         height = self.config.select_height_cm
         fixed = [height] if isinstance(height, float) else height
         envs_of = self._top_envs if fixed is None else (lambda _: [e for h in fixed for e in self._envs_at(h)])
+        designs = self.designs + self.select_designs
         starts = self._jobs("", envs_of, self.config.select_episodes, self.config.eval_steps)
+        starts += self._jobs("", envs_of, self.config.select_episodes, self.config.eval_steps, self.select_designs)
         results = []
         for row in candidates:
             path = self._iteration_policy(int(row["iteration"]))
             jobs = [dataclasses.replace(j, controller=str(path)) for j in starts]
             runs = self._simulate(jobs, f"select: iteration {row['iteration']}")
-            per_design = self._distance_per_design(runs)
+            per_design = self._distance_per_design(runs, designs)
             result = {"iteration": int(row["iteration"]), "first_eval": float(row["eval_distance"])}
             if fixed is not None and len(fixed) > 1:  # heights count alike, though flat ground is one terrain
                 per_height = {str(h): float(np.mean(list(self._distance_per_design(
-                    [(j, t) for j, t in runs if j.height_cm == h]).values()))) for h in fixed}
+                    [(j, t) for j, t in runs if j.height_cm == h], designs).values()))) for h in fixed}
                 result.update(distance=float(np.mean(list(per_height.values()))), per_height=per_height)
             else:
                 result["distance"] = float(np.mean(list(per_design.values())))
@@ -413,6 +438,7 @@ class Trainer:
         heights = {d.to_string(): self.curriculum.top_height(d.to_string()) if fixed is None else height
                    for d in self.designs}
         selection = {"height_cm": heights, "episodes": self.config.select_episodes,
+                     "validation_designs": [d.to_string() for d in self.select_designs],
                      "winner": winner["iteration"], "candidates": results}
         (self.run_dir / SELECTION).write_text(json.dumps(selection, indent=1))
         self.log.event(self.iteration, "select_best",
