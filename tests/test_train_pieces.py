@@ -186,11 +186,13 @@ def test_a_resumed_run_may_change_only_its_length_and_selection(tmp_path):
 
 
 @pytest.mark.parametrize("design, why", [("wllllw", "a training design"), ("lwlwll", "a test design"),
-                                         ("lwlllw", "the mirror image of test design wlllwl")])
+                                         ("lwlllw", "the mirror image of test design wlllwl"),
+                                         ("lllllw", "the mirror image of training design wlllll")])
 def test_validation_designs_keep_out_of_training_and_test_designs(tmp_path, design, why):
     from modbot.train.trainer import Trainer
 
-    config = load_config("smoke", {"designs": ["wllllw"], "select_designs": ["val", design], "select_height_cm": 2.0})
+    config = load_config("smoke", {"designs": ["wllllw", "wlllll"], "select_designs": ["val", design],
+                                   "select_height_cm": 2.0})
     with pytest.raises(ConfigError, match=f"field select_designs: {design} is {why}; allowed"):
         Trainer(config, tmp_path / "run", progress=False)
     with pytest.raises(ConfigError, match="field select_designs: needs select_height_cm"):

@@ -96,9 +96,9 @@ class TrainConfig(BaseModel):
                             "policy is kept in policies/")
     select_episodes: int = Field(10, ge=1, description="episodes per design × terrain of that final re-evaluation")
     select_designs: list[str] = Field(default_factory=list, description="validation designs (names, groups or "
-                                      "port strings) that final re-evaluation scores beside the training designs, "
-                                      "all alike; never trained on, and neither a test design nor a mirror image "
-                                      "of one (needs select_height_cm)")
+                                      "port strings) that the final re-evaluation scores beside the training "
+                                      "designs, all alike; neither a training nor a test design nor the mirror "
+                                      "image of one (needs select_height_cm)")
     select_height_cm: NonNegativeFloat | list[NonNegativeFloat] | None = Field(
         None, description="feature height(s) of that re-evaluation, cm; with several, the winner has the best mean "
                           "over all (None: the final curriculum level; Table 1 is at 2 and 10)")

@@ -100,22 +100,24 @@ class Trainer:
 
     # --- set-up -------------------------------------------------------------------------------------------------
     def _validation_designs(self) -> list[Design]:
-        """``select_designs``, checked: none trained on, none a test design or a test design's mirror image (Table 1's
-        held-out designs stay unseen, and a mirror-symmetric policy does on a mirror image what it does on the design).
+        """``select_designs``, checked: none a training or test design or the mirror image of one (Table 1's held-out
+        designs stay unseen, and a mirror-symmetric policy does on a mirror image what it does on the design).
         """
         chosen = resolve_all(self.config.select_designs)
         if chosen and self.config.select_height_cm is None:
             raise ConfigError("field select_designs: needs select_height_cm (a design never trained on has no "
                               "curriculum level to be judged at)")
-        test = resolve_all(design_groups().get("test", []))
-        refused = {d.to_string(): "a training design" for d in self.designs}
-        refused.update({d.to_string(): "a test design" for d in test})
-        refused.update({d.mirrored().to_string(): f"the mirror image of test design {d.to_string()}" for d in test})
+        refused: dict[str, str] = {}
+        for kind, designs in (("training", self.designs), ("test", resolve_all(design_groups().get("test", [])))):
+            for d in designs:
+                refused.setdefault(d.to_string(), f"a {kind} design")
+            for d in designs:
+                refused.setdefault(d.mirrored().to_string(), f"the mirror image of {kind} design {d.to_string()}")
         for design in chosen:
             if design.to_string() in refused:
                 raise ConfigError(f"field select_designs: {design.to_string()} is {refused[design.to_string()]}; "
-                                  "allowed: designs neither trained on, nor in the test group, nor a mirror image "
-                                  "of a test design")
+                                  "allowed: designs that are neither a training nor a test design nor the mirror "
+                                  "image of one")
         return chosen
 
     def _start_fresh(self) -> None:
