@@ -419,8 +419,7 @@ class Trainer:
         fixed = [height] if isinstance(height, float) else height
         envs_of = self._top_envs if fixed is None else (lambda _: [e for h in fixed for e in self._envs_at(h)])
         designs = self.designs + self.select_designs
-        starts = self._jobs("", envs_of, self.config.select_episodes, self.config.eval_steps)
-        starts += self._jobs("", envs_of, self.config.select_episodes, self.config.eval_steps, self.select_designs)
+        starts = self._jobs("", envs_of, self.config.select_episodes, self.config.eval_steps, designs)
         results = []
         for row in candidates:
             path = self._iteration_policy(int(row["iteration"]))
