@@ -19,7 +19,7 @@ def main() -> None:
     keys = [row_key(r) for r in next(iter(tables.values()))]
     print("| file | mean (m) | rows ahead | " + " | ".join(keys) + " |")
     print("|---" * (len(keys) + 3) + "|")
-    tripod = json.loads((here / "table1.json").read_text())["table"]
+    tripod = tables[here / "table1.json"]
     print(f"| tripod (`table1.json`) | {sum(r['baseline'] for r in tripod) / len(tripod):.2f} | – | "
           + " | ".join(f"{r['baseline']:.2f}" for r in tripod) + " |")
     for path, rows in tables.items():
