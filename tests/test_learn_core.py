@@ -27,7 +27,7 @@ from modbot.learn import (
 from modbot.design.catalog import CATALOG
 from modbot.learn.data import standing_states
 from modbot.learn.dynamics import apply_delta, clamp_joint_angles, state_delta
-from modbot.learn.frames import face_forward
+from modbot.learn.frames import face_forward, turn_to_heading
 from modbot.learn.reward import REWARD_TERMS, SOFT_LIMIT, nominal_joints
 from modbot.sim.layout import DesignLayout
 
@@ -548,5 +548,18 @@ def test_face_forward_turns_heading_and_velocity_only():
     turned = face_forward(s)
     assert torch.all(turned[:, 5] == 0)
     torch.testing.assert_close(turned[:, 6:9], torch.stack([speed, torch.zeros(3), torch.full((3,), 0.05)], 1))
+    keep = [i for i in range(s.shape[1]) if i not in (5, 6, 7)]
+    assert torch.equal(turned[:, keep], s[:, keep])
+
+
+def test_turn_to_heading_keeps_speed_and_undoes_with_face_forward():
+    s = standing_states("lwllwl", 3, seed=2)
+    s[:, 5] = torch.tensor([0.4, -1.0, 3.0])
+    s[:, 6], s[:, 7], s[:, 8] = torch.tensor([0.3, -0.2, 0.0]), torch.tensor([0.1, 0.4, -0.3]), 0.05
+    heading = torch.tensor([-0.3, 0.2, 1.4])
+    turned = turn_to_heading(s, heading)
+    assert torch.equal(turned[:, 5], heading)
+    torch.testing.assert_close(turned[:, 6:9].norm(dim=1), s[:, 6:9].norm(dim=1))
+    torch.testing.assert_close(face_forward(turned), face_forward(s))
     keep = [i for i in range(s.shape[1]) if i not in (5, 6, 7)]
     assert torch.equal(turned[:, keep], s[:, keep])

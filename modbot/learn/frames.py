@@ -32,7 +32,14 @@ def face_forward(states: Tensor) -> Tensor:
     and the world linear velocity rotated with the body. Roll, pitch, body-frame angular velocity and joints are
     unchanged, so on terrain that varies only along x (stairs, curbs) the turned state is as physical as the
     original; on flat ground the dynamics are exactly the same."""
+    return turn_to_heading(states, torch.zeros_like(states[..., YAW]))
+
+
+def turn_to_heading(states: Tensor, heading: Tensor) -> Tensor:
+    """:func:`face_forward` to any heading: ``states`` turned so their yaw is ``heading`` (rad, shaped like the
+    batch), the world linear velocity turned with the body."""
     out = states.clone()
-    out[..., VX:VZ + 1] = world_to_yaw(states[..., VX:VZ + 1], states[..., YAW])
-    out[..., YAW] = 0.0
+    body_frame_velocity = world_to_yaw(states[..., VX:VZ + 1], states[..., YAW])
+    out[..., VX:VZ + 1] = yaw_to_world(body_frame_velocity, heading)
+    out[..., YAW] = heading
     return out

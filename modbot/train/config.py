@@ -35,6 +35,9 @@ class DataConfig(BaseModel):
                                          description="simulated start states kept per design for policy optimisation")
     face_forward: bool = Field(True, description="turn start states to heading 0 (the policy does not observe "
                                "heading: starts facing every way would cancel the forward reward's gradient)")
+    start_yaw_spread: float = Field(0.0, ge=0, le=1.5, description="turn each start state (after face_forward) by "
+                                    "a fresh uniform angle in ± this each iteration, rad: on features the heightmap "
+                                    "shows the turn, and the forward and yaw rewards pay for steering back")
 
 
 class CurriculumConfig(BaseModel):

@@ -43,7 +43,7 @@ from modbot.learn import (
     StartStates,
     TrajectoryData,
 )
-from modbot.learn.frames import face_forward
+from modbot.learn.frames import YAW, face_forward, turn_to_heading
 from modbot.sim.parallel import EpisodeJob, WorkerPool
 from modbot.sim.rollout import Trajectory
 from modbot.terrain import TorchHeightGrid, make_terrain
@@ -237,6 +237,10 @@ class Trainer:
             states = torch.as_tensor(np.stack([s for s, _ in pool]), dtype=torch.float32)
             if self.config.data.face_forward:
                 states = face_forward(states)
+            if self.config.data.start_yaw_spread > 0:
+                spread = self.config.data.start_yaw_spread
+                heading = self.rng.uniform(-spread, spread, size=len(states))
+                states = turn_to_heading(states, torch.as_tensor(heading, dtype=states.dtype) + states[:, YAW])
             env = torch.as_tensor([e for _, e in pool], dtype=torch.long)
             starts.append(StartStates(design, states, env))
         fns = [g.sample for g in self._grids]
