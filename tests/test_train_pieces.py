@@ -172,6 +172,26 @@ def test_design_balance_weighs_the_designs_behind_more(tmp_path):
     assert off.design_weights() == [1.0, 1.0]
 
 
+def test_start_states_turn_by_at_most_the_yaw_spread(tmp_path):
+    from modbot.learn.frames import YAW
+    from modbot.learn.data import standing_states
+    from modbot.train.trainer import Trainer
+
+    def trainer(name, **data):
+        t = Trainer(load_config("smoke", {"designs": ["lwllwl"], "data": data}), tmp_path / name, progress=False)
+        states = standing_states("lwllwl", 64, seed=0)
+        states[:, YAW] = 0.8
+        t.starts["lwllwl"] = [(s.numpy(), 0) for s in states]
+        return t
+
+    plain = trainer("plain").policy_start_states()[0].states
+    assert torch.all(plain[:, YAW] == 0)
+    turned = trainer("turned", start_yaw_spread=0.3).policy_start_states()[0].states
+    assert turned[:, YAW].abs().max() <= 0.3 and turned[:, YAW].std() > 0.1
+    kept = trainer("kept", face_forward=False, start_yaw_spread=0.3).policy_start_states()[0].states
+    assert torch.all((kept[:, YAW] - 0.8).abs() <= 0.3)
+
+
 def test_a_resumed_run_may_change_only_its_length_and_selection(tmp_path):
     from modbot.train.config import resume_config
 

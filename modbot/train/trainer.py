@@ -230,7 +230,8 @@ class Trainer:
         vals = [r["best_val"] for r in results if r["best_val"] is not None]
         return {"best_val": float(np.mean(vals)) if vals else None}
 
-    def optimise_policy(self) -> PolicyOptimizer:
+    def policy_start_states(self) -> list[StartStates]:
+        """Each design's pool of simulated start states, turned as ``config.data`` asks, for policy optimisation."""
         starts = []
         for design in self.designs:
             pool = self.starts[design.to_string()]
@@ -239,10 +240,14 @@ class Trainer:
                 states = face_forward(states)
             if self.config.data.start_yaw_spread > 0:
                 spread = self.config.data.start_yaw_spread
-                heading = self.rng.uniform(-spread, spread, size=len(states))
-                states = turn_to_heading(states, torch.as_tensor(heading, dtype=states.dtype) + states[:, YAW])
+                turn = torch.as_tensor(self.rng.uniform(-spread, spread, size=len(states)), dtype=states.dtype)
+                states = turn_to_heading(states, states[:, YAW] + turn)
             env = torch.as_tensor([e for _, e in pool], dtype=torch.long)
             starts.append(StartStates(design, states, env))
+        return starts
+
+    def optimise_policy(self) -> PolicyOptimizer:
+        starts = self.policy_start_states()
         fns = [g.sample for g in self._grids]
         model = self.model if len(self.models) == 1 else DynamicsEnsemble(self.models, seed=self.config.seed
                                                                            + self.iteration)
