@@ -95,12 +95,14 @@ def test_builds_streams_and_walks_forward(worker):
     assert len(rec.built[0][2]) == 1 + 16  # base + 4 legs x 3 + 2 wheels x 2
     w.submit("speed", math.inf)
     w.submit("play")
-    assert wait_until(lambda: w.t > 3.0)
+    # frames stream at a wall-clock rate, the simulation as fast as it can: on a fast machine 3 s of it may be over
+    # before the sixth frame
+    assert wait_until(lambda: w.t > 3.0 and len(rec.frames) > 5)
     w.submit("pause")
     r = w.call(lambda w: w.readouts())
     assert r["distance"] > 0.2 and not r["flipped"] and r["controller"] == "tripod"
     assert abs(r["heading_deg"]) < 10  # the tripod steers to face +x
-    assert len(rec.frames) > 5 and rec.frames[-1].heightmap.shape == (21, 21)
+    assert rec.frames[-1].heightmap.shape == (21, 21)
     n = w.stats.steps
     w.submit("step")
     assert w.call(lambda w: w.stats.steps) == n + 1
