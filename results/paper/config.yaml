@@ -1,12 +1,12 @@
 name: paper
-seed: 0
+seed: 3
 designs:
 - train
 terrains:
 - stairs
 - curbs
 iterations: 30
-workers: 2
+workers: null
 torch_threads: 2
 init_checkpoint: null
 ensemble_size: 1
@@ -40,6 +40,7 @@ data:
   action_noise: 0.3
   start_states_per_design: 512
   face_forward: true
+  start_yaw_spread: 0.35
 curriculum:
   step_cm: 2.0
   max_cm: 14.0
@@ -59,7 +60,7 @@ model:
   max_val_windows: 2048
   keep_best: true
   refit_normalizers: true
-  seed: 0
+  seed: 3
   mirror_data: true
 dynamics:
   gnn:
@@ -124,7 +125,7 @@ policy_opt:
   detach_heightmap_pose: false
   action_gain_spread: 0.0
   max_nonfinite: 5
-  seed: 0
+  seed: 3
 reward:
   forward: 1.0
   roll: 0.05
@@ -141,6 +142,7 @@ eval_episodes: 4
 eval_steps: 200
 select_top: 8
 select_episodes: 10
+select_designs: []
 select_height_cm:
 - 2.0
 - 10.0
