@@ -12,8 +12,8 @@
 # on 2 cm and on 10 cm features, Table 1's heights, and the best mean becomes policy-best.pt (picked on 2 cm alone,
 # the Session-8 run's winner climbed 10 cm risers 40 % less far and kept its heading worse on the held-out designs).
 # Each start state of policy optimisation is turned up to 0.35 rad off +x, so the policy learns to steer back (the
-# held-out designs, all left-right asymmetric, pull to one side). Seed 3 is the shipped run; over seeds 0-3 this recipe
-# gave Table 1 means of 3.30 / 2.52 / 4.05 / 4.76 m, without the turn (seeds 0-2) 4.21 / 1.86 / 2.60 m.
+# held-out designs, all left-right asymmetric, pull to one side). Seed 3 is the shipped run; over seeds 0-4 this recipe
+# gave Table 1 means of 3.30 / 2.52 / 4.05 / 4.76 / 3.04 m, without the turn (seeds 0-2) 4.21 / 1.86 / 2.60 m.
 name: paper
 seed: 3
 designs: [train]
