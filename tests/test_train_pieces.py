@@ -231,3 +231,32 @@ def test_each_design_trains_and_is_evaluated_on_its_own_levels(tmp_path):
     assert data == {("wllllw", 0.0), ("wllllw", 2.0), ("lwllwl", 0.0)}
     evals = {(j.design, j.height_cm) for j in trainer._jobs("policy.pt", trainer._top_envs, 1, 10)}
     assert evals == {("wllllw", 2.0), ("lwllwl", 0.0)}
+
+
+def test_tripod_episodes_are_model_data_on_every_level_but_no_start_states(tmp_path):
+    import numpy as np
+
+    from modbot.learn.data import standing_states
+    from modbot.sim.rollout import Trajectory
+    from modbot.train.trainer import Trainer
+
+    config = load_config("smoke", {"designs": ["wllllw"], "terrains": ["stairs"], "curriculum": {"threshold_m": 1.0},
+                                   "data": {"tripod_episodes": 2, "policy_episodes": 1, "noisy_episodes": 0}})
+    trainer = Trainer(config, tmp_path / "run", progress=False)
+    trainer.curriculum.update({"wllllw": 3.0})
+    trainer._simulate = lambda jobs, desc: [(j, None) for j in jobs]
+    jobs = [j for j, _ in trainer.collect_on_policy(tmp_path / "policy.pt")]
+    tripod = sorted(j.height_cm for j in jobs if j.controller == "tripod")
+    assert tripod == [0.0, 0.0, 2.0, 2.0]  # flat ground and the new level, two episodes each
+    assert len(jobs) == 6
+
+    states = standing_states("wllllw", 11, seed=0).numpy()
+
+    def run(job):
+        return job, Trajectory("wllllw", "stairs", job.height_cm, 0, states, np.zeros((10, 18)), np.zeros((10, 18)),
+                               np.zeros((11, 21, 21), dtype=np.float32), False)
+    before = len(trainer.starts["wllllw"])
+    trainer._add_starts([run(j) for j in jobs if j.controller == "tripod"])
+    assert len(trainer.starts["wllllw"]) == before
+    trainer._add_starts([run(j) for j in jobs if j.controller != "tripod"])
+    assert len(trainer.starts["wllllw"]) > before

@@ -28,6 +28,9 @@ class DataConfig(BaseModel):
                                 "(large values tumble the robot within a few steps)")
     policy_episodes: int = Field(4, ge=0, description="deterministic policy episodes per design × terrain level")
     noisy_episodes: int = Field(4, ge=0, description="model-planned + correlated-noise episodes per design × level")
+    tripod_episodes: int = Field(0, ge=0, description="hand-made tripod/differential-drive episodes per design × "
+                                 "level each iteration, model data only: the model sees feet and wheels get over "
+                                 "features the policy does not yet climb")
     policy_steps: int = Field(100, ge=2, description="control steps of each on-policy episode")
     action_noise: float = Field(0.3, ge=0,
                                 description="std of the correlated noise on planned actions (fraction of max speed)")
