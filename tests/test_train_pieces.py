@@ -251,10 +251,12 @@ def test_tripod_episodes_are_model_data_on_every_level_but_no_start_states(tmp_p
     assert len(jobs) == 6
 
     states = standing_states("wllllw", 11, seed=0).numpy()
+    joints = Design.from_string("wllllw").num_joints
 
     def run(job):
-        return job, Trajectory("wllllw", "stairs", job.height_cm, 0, states, np.zeros((10, 18)), np.zeros((10, 18)),
-                               np.zeros((11, 21, 21), dtype=np.float32), False)
+        return job, Trajectory("wllllw", "stairs", job.height_cm, 0, states, np.zeros((10, joints)),
+                               np.zeros((10, joints)), np.zeros((11, 21, 21), dtype=np.float32), False)
+
     before = len(trainer.starts["wllllw"])
     trainer._add_starts([run(j) for j in jobs if j.controller == "tripod"])
     assert len(trainer.starts["wllllw"]) == before
