@@ -233,7 +233,7 @@ def test_each_design_trains_and_is_evaluated_on_its_own_levels(tmp_path):
     assert evals == {("wllllw", 2.0), ("lwllwl", 0.0)}
 
 
-def test_tripod_episodes_are_model_data_on_every_level_but_no_start_states(tmp_path):
+def test_tripod_episodes_are_model_data_on_every_level_and_start_states_only_when_asked(tmp_path):
     import numpy as np
 
     from modbot.learn.data import standing_states
@@ -262,3 +262,8 @@ def test_tripod_episodes_are_model_data_on_every_level_but_no_start_states(tmp_p
     assert len(trainer.starts["wllllw"]) == before
     trainer._add_starts([run(j) for j in jobs if j.controller != "tripod"])
     assert len(trainer.starts["wllllw"]) > before
+
+    trainer.config.data.tripod_start_states = True
+    before = len(trainer.starts["wllllw"])
+    trainer._add_starts([run(j) for j in jobs if j.controller == "tripod"])
+    assert len(trainer.starts["wllllw"]) == before + 4 * 8  # four tripod episodes, eight states picked from each

@@ -204,8 +204,10 @@ class Trainer:
         """Keep simulated states (with their terrain) as policy-optimisation start states, newest first."""
         per_design = self.config.data.start_states_per_design
         for job, traj in runs:
-            if job.controller.startswith("planned:") or job.controller == "tripod":
-                continue  # exploration and the baseline are model data; the policy starts from where it really goes
+            if job.controller.startswith("planned:"):
+                continue  # exploration is model data; the policy starts from where it really goes
+            if job.controller == "tripod" and not self.config.data.tripod_start_states:
+                continue
             env = self.env(job.terrain, job.height_cm)
             # Random spline commands soon tumble the robot into poses no policy should start from: take only
             # their first, near-nominal states; the policy's own runs are sampled along their whole length.
