@@ -29,8 +29,8 @@ class DataConfig(BaseModel):
     policy_episodes: int = Field(4, ge=0, description="deterministic policy episodes per design × terrain level")
     noisy_episodes: int = Field(4, ge=0, description="model-planned + correlated-noise episodes per design × level")
     tripod_episodes: int = Field(0, ge=0, description="hand-made tripod/differential-drive episodes per design × "
-                                 "level each iteration, model data only: the model sees feet and wheels get over "
-                                 "features the policy does not yet climb")
+                                 "level each iteration, model data (start states only with tripod_start_states): the "
+                                 "model sees feet and wheels get over features the policy does not yet climb")
     tripod_start_states: bool = Field(False, description="keep states of the tripod episodes as policy start "
                                       "states too: BPTT also starts part-way up the steps the tripod climbed")
     policy_steps: int = Field(100, ge=2, description="control steps of each on-policy episode")
