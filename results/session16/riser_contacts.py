@@ -42,6 +42,7 @@ def main() -> None:
     state = sim.reset(seed=args.seed)
     controller.reset(args.seed)
     for step in range(args.steps + 1):
+        heightmap = sim.heightmap(state)
         if step % 10 == 0:
             pos, orn = pb.getBasePositionAndOrientation(sim.robot, physicsClientId=sim.client)
             pitch = pb.getEulerFromQuaternion(orn)[1]
@@ -50,12 +51,12 @@ def main() -> None:
                 for c in pb.getContactPoints(sim.robot, tid, physicsClientId=sim.client):
                     force[names[c[3]]] += c[9]
             touching = ", ".join(f"{k}:{v:.0f}N" for k, v in sorted(force.items()))
-            below = sim.heightmap(state)[10, 10]  # terrain under the body centre, relative to the body
+            below = heightmap[10, 10]  # terrain under the body centre, relative to the body
             print(f"step {step:3d} x {pos[0]:5.2f} z {pos[2]:5.2f} (ground {below:+.2f}) pitch {pitch:+.2f} "
                   f"| {touching}")
         if step == args.steps:
             break
-        state = sim.step(controller.act(state, sim.heightmap(state)))
+        state = sim.step(controller.act(state, heightmap))
 
 
 if __name__ == "__main__":
