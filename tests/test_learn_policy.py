@@ -27,6 +27,7 @@ from modbot.learn import (
     route_heightmaps,
 )
 from modbot.learn.data import standing_states
+from modbot.learn.policy import gaussian_entropy, geometric_mean_std
 
 torch.set_num_threads(1)
 
@@ -138,6 +139,12 @@ def test_policy_act_on_every_design():
     assert [x.shape[1] for x in flat_actions] == [compile_design(d).action_dim for d in SHIPPED + ["lnlnwn"]]
     again = ModularPolicy.from_checkpoint(policy.to_checkpoint())
     torch.testing.assert_close(again.act(obs, h0, deterministic=True)[0]["leg"], det["leg"])
+
+
+def test_geometric_mean_std_undoes_the_mean_entropy():
+    std = torch.tensor([0.02, 0.1, 0.5, 1.0])
+    mean_entropy = float(gaussian_entropy(std).mean())
+    assert geometric_mean_std(mean_entropy) == pytest.approx((0.02 * 0.1 * 0.5 * 1.0) ** 0.25)
 
 
 def test_controller_latency_and_flat_io():

@@ -2,6 +2,7 @@
 
 import csv
 import json
+import math
 import signal
 import subprocess
 import sys
@@ -55,6 +56,10 @@ def test_kill_9_then_resume_loses_at_most_the_iteration_in_progress(tmp_path):
     assert float(rows[0]["loss_weight_lwllwl"]) == 1.0  # equal weights unless design_balance_m is set
     steps = list(csv.DictReader(open(run_dir / "policy_steps.csv")))
     assert float(steps[0]["reward_lwllwl"]) == pytest.approx(float(steps[0]["reward"]))  # the only design
+    last_steps = [s for s in steps if s["iteration"] == "1"][-20:]
+    entropy = np.mean([float(s["entropy"]) for s in last_steps])
+    assert float(rows[0]["action_std"]) == pytest.approx(math.exp(entropy - 0.5 * math.log(2 * math.pi * math.e)))
+    assert 0.02 <= float(rows[0]["action_std"]) <= 1.0  # within policy.min_std and max_std
     assert "resumed" in (run_dir / "events.csv").read_text()
     progress = json.loads((run_dir / "progress.json").read_text())
     assert progress["status"] == "done" and progress["iteration"] == 3

@@ -129,6 +129,11 @@ def gaussian_entropy(std: Tensor) -> Tensor:
     return 0.5 * LOG_2PI_E + torch.log(std)
 
 
+def geometric_mean_std(mean_entropy: float) -> float:
+    """The action std behind a mean of :func:`gaussian_entropy` over entries: their geometric-mean std."""
+    return math.exp(mean_entropy - 0.5 * LOG_2PI_E)
+
+
 def _catalog_input_stats() -> dict[str, tuple[list[float], list[float]]]:
     leg, wheel = CATALOG.leg.joints, CATALOG.wheel.joints
     return {

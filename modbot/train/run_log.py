@@ -17,7 +17,8 @@ from modbot.learn.reward import REWARD_TERMS
 
 CURVES = [("eval_distance", "eval distance (m)"), ("imagined_reward", "imagined return (T steps)"),
           ("validation_reward", "validation return (T steps)"), ("model_val_loss", "model val loss"),
-          ("curriculum_height_cm", "curriculum height (cm)"), ("lr", "policy lr")]
+          ("curriculum_height_cm", "curriculum height (cm)"), ("lr", "policy lr"),
+          ("action_std", "policy action std (× max speed)")]
 
 
 def _write_json(path: Path, data: dict) -> None:
@@ -108,7 +109,10 @@ class RunLog:
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
 
-        fig, axes = plt.subplots(2, 3, figsize=(12, 6.5))
+        columns = math.ceil(len(CURVES) / 2)
+        fig, axes = plt.subplots(2, columns, figsize=(4 * columns, 6.5))
+        for ax in axes.flat[len(CURVES):]:
+            ax.set_visible(False)
         its = [r["iteration"] for r in self.rows]
         for ax, (key, label) in zip(axes.flat, CURVES):
             values = [r.get(key, math.nan) for r in self.rows]

@@ -44,6 +44,7 @@ from modbot.learn import (
     TrajectoryData,
 )
 from modbot.learn.frames import YAW, face_forward, turn_to_heading
+from modbot.learn.policy import geometric_mean_std
 from modbot.sim.parallel import EpisodeJob, WorkerPool
 from modbot.sim.rollout import Trajectory
 from modbot.terrain import TorchHeightGrid, make_terrain
@@ -370,6 +371,9 @@ class Trainer:
             "iteration": self.iteration,
             "model_val_loss": float(model_result.get("best_val") or float("nan")),
             "imagined_reward": float(np.mean([h["reward"] for h in history[-20:]])) if history else float("nan"),
+            # the entropy bonus is there to keep this above policy.min_std (the paper: exploration for climbing)
+            "action_std": geometric_mean_std(float(np.mean([h["entropy"] for h in history[-20:]])))
+            if history else float("nan"),
             "validation_reward": float(summary["validation"]) if summary["validation"] is not None else float("nan"),
             "lr": summary["lr"], "lr_reverts": summary["reverts"], "nonfinite_steps": summary["nonfinite"],
             "eval_distance": distance, "restarted_from_best": restarted,
