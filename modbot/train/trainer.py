@@ -366,14 +366,14 @@ class Trainer:
         restarted = self._maybe_restart_from_best(progress_before, distance)
         t_data = time.perf_counter()
         summary = opt.summary()
-        history = opt.history
+        recent = opt.history[-20:]
         row = {
             "iteration": self.iteration,
             "model_val_loss": float(model_result.get("best_val") or float("nan")),
-            "imagined_reward": float(np.mean([h["reward"] for h in history[-20:]])) if history else float("nan"),
+            "imagined_reward": float(np.mean([h["reward"] for h in recent])) if recent else float("nan"),
             # the entropy bonus is there to keep this above policy.min_std (the paper: exploration for climbing)
-            "action_std": geometric_mean_std(float(np.mean([h["entropy"] for h in history[-20:]])))
-            if history else float("nan"),
+            "action_std": geometric_mean_std(float(np.mean([h["entropy"] for h in recent])))
+            if recent else float("nan"),
             "validation_reward": float(summary["validation"]) if summary["validation"] is not None else float("nan"),
             "lr": summary["lr"], "lr_reverts": summary["reverts"], "nonfinite_steps": summary["nonfinite"],
             "eval_distance": distance, "restarted_from_best": restarted,
