@@ -15,6 +15,7 @@ RUN_DIR_COPY is written to (resuming a run logs an event), so give it a copy of 
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import math
 
@@ -42,6 +43,9 @@ def main() -> None:
                           config.policy_opt, config.reward, noise=config.policy_opt.obs_noise)
     policy = trainer.policy
     bounds = policy._log_std_bounds
+    # the noisy rollouts run in training mode, as in policy optimisation, where batch norm updates its running
+    # statistics; the mean-action figure below is the policy's as saved
+    saved = copy.deepcopy(policy.state_dict())
     results = []
     for std in args.std:
         policy._log_std_bounds = (math.log(std), math.log(std))
@@ -54,10 +58,8 @@ def main() -> None:
         results.append({"std": std, "reward": mean, "spread": max(returns) - min(returns)})
         print(f"std {std:.3f}: imagined reward {mean:.4f} (draws spread {max(returns) - min(returns):.4f})")
     policy._log_std_bounds = bounds
-    policy.eval()
-    with torch.no_grad(), frozen(opt.model):
-        res = opt._rollout(opt.val_graph, opt.val_buffers, deterministic=True, noise=0.0)
-    learned = float(opt.val_graph.design_mean(res.returns()).mean())
+    policy.load_state_dict(saved)
+    learned = opt.validate()  # the mean action, no noise, from the same start states
     print(f"deterministic (mean action): {learned:.4f}")
     for a, b in zip(results, results[1:]):
         slope = -(b["reward"] - a["reward"]) / (math.log(b["std"]) - math.log(a["std"]))
