@@ -370,6 +370,28 @@ def test_multistep_loss_trains_and_mixed_designs():
     assert sum(losses[-5:]) < sum(losses[:5])
 
 
+def test_recent_share_trains_on_the_newest_data():
+    """Old data: hips drive the body forward; newest: the same commands drive it back. All of each batch from the
+    newest data learns the new motion; uniform sampling over twice as much old data does not."""
+    old = synthetic_trajectories("llnlln", 24, 16, seed=1)
+    new = synthetic_trajectories("llnlln", 12, 16, seed=5)
+    for i in (0, 6):  # body x and forward speed
+        new.states[..., i] = -new.states[..., i]
+    g = compile_design("llnlln")
+    a = torch.zeros(4, g.action_dim)
+    a[:, g.action_index["leg"][:, 0]] = 1.0
+    speed = {}
+    for share in (0.0, 1.0):
+        torch.manual_seed(0)
+        model = ModularDynamics(DynamicsConfig(gnn=GNNConfig(hidden=32, cnn_channels=(2, 4))))
+        ModelTrainer(model, ModelTrainConfig(steps=250, batch_size=64, lr=3e-3, val_fraction=0.0, recent_share=share,
+                                             recent_transitions=new.num_trajectories * new.horizon)).fit([old, new])
+        with torch.no_grad():
+            speed[share] = model.predict("llnlln", new.states[:4, 3], a, flat_heightmap(4))[:, 6].mean().item()
+    assert speed[1.0] < -0.3, speed  # the newest data's -0.45 m/s
+    assert speed[0.0] > 0.0, speed  # two parts old data to one part new
+
+
 def test_nonfinite_loss_raises_clear_error():
     data = synthetic_trajectories("llnlln", 4, 6, seed=4)
     data.states[:, 3, 0] = float("nan")

@@ -11,6 +11,10 @@ as in ``ModularDynamics.loss``). A held-out share of whole trajectories per desi
 the validation loss; the best-validation parameters are kept (``keep_best``). A NaN/inf loss raises
 :class:`~modbot.learn.errors.NonFiniteLossError`.
 
+``recent_share`` draws that share of each design's windows from its newest ``recent_transitions`` transitions (the
+datasets given last, in the order given) and the rest from all its data, so that the states the current policy
+reaches (e.g. standing at a riser it cannot climb) are not outweighed by the flat-ground data of early iterations.
+
 ``mirror_data`` adds the left-right mirror image of every trajectory (``modbot.learn.mirror``) after the split,
 to the training and to the validation part alike, so no held-out trajectory has its twin among the training ones.
 """
@@ -53,6 +57,10 @@ class ModelTrainConfig(BaseModel):
     refit_normalizers: bool = Field(True, description="fit the model's normalisers on the training data first")
     seed: int = Field(0, description="seed of the split and the minibatch sampling")
     mirror_data: bool = Field(False, description="also train on each trajectory's left-right mirror image")
+    recent_share: float = Field(0.0, ge=0, le=1, description="share of each design's windows drawn from its "
+                                "newest data only (0 = all data alike)")
+    recent_transitions: int = Field(6000, ge=1, description="how much data per design counts as newest, in "
+                                    "transitions (whole datasets, newest first, until this many)")
 
 
 class _Windows:
@@ -104,6 +112,24 @@ def _with_mirror_images(groups: dict[str, list[TrajectoryData]]) -> dict[str, li
             twin = mirror_trajectories(c)
             out.setdefault(twin.design.to_string(), []).append(twin)
     return out
+
+
+def _newest(groups: dict[str, list[TrajectoryData]], transitions: int) -> dict[str, list[TrajectoryData]]:
+    """Each design's last datasets (in the order given) until they hold ``transitions`` transitions."""
+    out = {}
+    for d, chunks in groups.items():
+        picked, total = [], 0
+        for c in reversed(chunks):
+            if total >= transitions:
+                break
+            picked.append(c)
+            total += c.num_trajectories * c.horizon
+        out[d] = picked[::-1]
+    return out
+
+
+def _concat(parts: Sequence[tuple[Tensor, Tensor, Tensor]]) -> tuple[Tensor, Tensor, Tensor]:
+    return tuple(torch.cat(xs) for xs in zip(*parts))
 
 
 class ModelTrainer:
@@ -182,10 +208,12 @@ class ModelTrainer:
             parts = [c.split(cfg.val_fraction, self.generator) for c in chunks]
             train[d] = [p[0] for p in parts]
             val[d] = [p[1] for p in parts if p[1] is not None]
+        newest = _newest(train, cfg.recent_transitions)
         if cfg.mirror_data:
-            train, val = _with_mirror_images(train), _with_mirror_images(val)
+            train, val, newest = (_with_mirror_images(x) for x in (train, val, newest))
         designs = list(train)
         train_w = [_Windows(train[d], H) for d in designs]
+        newest_w = [_Windows(newest[d], H) for d in designs]
         for d, w in zip(designs, train_w):
             if len(w) == 0:
                 raise ValueError(f"ModelTrainer.fit: design {d} has no trajectory with at least {H} steps")
@@ -200,6 +228,7 @@ class ModelTrainer:
         self.model.requires_grad_(True)
         self.model.train()
         b = max(1, cfg.batch_size // len(designs))
+        b_new = [round(b * cfg.recent_share) if len(w) else 0 for w in newest_w]
         history: dict = {"train_loss": [], "val_loss": [], "best_val": None, "seconds": 0.0}
         best_state, best_val = None, math.inf
         t0 = time.perf_counter()
@@ -219,8 +248,13 @@ class ModelTrainer:
 
         check_val(0)
         for step in range(1, steps + 1):
-            rows = [torch.randint(len(w), (b,), generator=self.generator) for w in train_w]
-            loss = self.window_loss(designs, [w.gather(r) for w, r in zip(train_w, rows)])
+            batches = []
+            for w, w_new, n_new in zip(train_w, newest_w, b_new):
+                parts = [w.gather(torch.randint(len(w), (b - n_new,), generator=self.generator))] if n_new < b else []
+                if n_new:
+                    parts.append(w_new.gather(torch.randint(len(w_new), (n_new,), generator=self.generator)))
+                batches.append(_concat(parts))
+            loss = self.window_loss(designs, batches)
             if not torch.isfinite(loss):
                 raise NonFiniteLossError(
                     f"model training: non-finite loss ({loss.item()}) at step {step}; check the dataset for "
