@@ -208,12 +208,12 @@ class ModelTrainer:
             parts = [c.split(cfg.val_fraction, self.generator) for c in chunks]
             train[d] = [p[0] for p in parts]
             val[d] = [p[1] for p in parts if p[1] is not None]
-        newest = _newest(train, cfg.recent_transitions)
+        newest = _newest(train, cfg.recent_transitions) if cfg.recent_share > 0 else {}
         if cfg.mirror_data:
             train, val, newest = (_with_mirror_images(x) for x in (train, val, newest))
         designs = list(train)
         train_w = [_Windows(train[d], H) for d in designs]
-        newest_w = [_Windows(newest[d], H) for d in designs]
+        newest_w = [_Windows(newest.get(d, []), H) for d in designs]
         for d, w in zip(designs, train_w):
             if len(w) == 0:
                 raise ValueError(f"ModelTrainer.fit: design {d} has no trajectory with at least {H} steps")
@@ -250,10 +250,9 @@ class ModelTrainer:
         for step in range(1, steps + 1):
             batches = []
             for w, w_new, n_new in zip(train_w, newest_w, b_new):
-                parts = [w.gather(torch.randint(len(w), (b - n_new,), generator=self.generator))] if n_new < b else []
-                if n_new:
-                    parts.append(w_new.gather(torch.randint(len(w_new), (n_new,), generator=self.generator)))
-                batches.append(_concat(parts))
+                parts = [x.gather(torch.randint(len(x), (n,), generator=self.generator))
+                         for x, n in ((w, b - n_new), (w_new, n_new)) if n]
+                batches.append(parts[0] if len(parts) == 1 else _concat(parts))
             loss = self.window_loss(designs, batches)
             if not torch.isfinite(loss):
                 raise NonFiniteLossError(
