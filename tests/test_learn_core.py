@@ -444,6 +444,25 @@ def test_reward_terms():
     assert set(terms2) == {"forward"} and torch.allclose(r2, f)
 
 
+def test_stance_band_leaves_small_leg_excursions_free():
+    """Inside the band a leg joint costs nothing; beyond it only the excess is squared; band 0 is the plain term."""
+    gb = compile_batch(["lnnnnn"], [3])
+    nominal = nominal_joints()
+    s = gb.pack_state([torch.zeros(3, 18)])
+    s["leg"][:, :3] = nominal["leg"]
+    s2 = {t: v.clone() for t, v in s.items()}
+    s2["leg"][:, 1] += torch.tensor([0.2, -0.5, 0.8])  # shoulder lifted / lowered by that much
+    a = gb.pack_action([torch.zeros(3, 3)])
+    plain = REWARD_TERMS["stance"](gb, s, s2, a, nominal)
+    torch.testing.assert_close(plain, -torch.tensor([0.04, 0.25, 0.64]) / 3)
+    banded = REWARD_TERMS["stance"](gb, s, s2, a, nominal, band=0.3)
+    torch.testing.assert_close(banded, -torch.tensor([0.0, 0.04, 0.25]) / 3)
+    cfg = RewardConfig(forward=0, roll=0, pitch=0, yaw=0, lateral=0, effort=0, stance=1.0, stance_band=0.3)
+    r, _ = total_reward(gb, s, s2, a, cfg)
+    torch.testing.assert_close(r, banded)
+    torch.testing.assert_close(total_reward(gb, s, s2, a, cfg.model_copy(update={"stance_band": 0.0}))[0], plain)
+
+
 def test_joint_limit_term_pushes_back_into_the_range():
     """Zero inside the soft limits; beyond them a squared excursion whose gradient points back into the range."""
     gb = compile_batch(["lnnnnn"], [1])

@@ -38,7 +38,10 @@ class RewardConfig(BaseModel):
     yaw_rate: float = Field(0.0, ge=0, description="penalty per (rad/s)² of body yaw rate after the step")
     lateral: float = Field(0.01, ge=0, description="penalty per metre of |y| (deviation from the y = 0 line)")
     effort: float = Field(0.001, ge=0, description="penalty per mean squared action (fraction of max speed)²")
-    stance: float = Field(0.005, ge=0, description="penalty per mean rad² of leg joint angle from nominal")
+    stance: float = Field(0.005, ge=0, description="penalty per mean rad² of leg joint angle from nominal "
+                          "(beyond stance_band)")
+    stance_band: float = Field(0.0, ge=0, description="distance of each leg joint from nominal that the stance "
+                               "term leaves free, rad; beyond it the excess is squared (0: the whole distance)")
     joint_limits: float = Field(0.0, ge=0, description="penalty per mean rad² of joint angle beyond the inner "
                                 f"{SOFT_LIMIT:.0%} of each joint's range")
     stop_push: float = Field(0.0, ge=0, description="penalty per mean squared command (fraction of max speed)² "
@@ -92,10 +95,11 @@ def effort_penalty(graph, state, next_state, action, nominal) -> Tensor:
     return -graph.mean_over_actions(lambda t: action[t].pow(2).sum(-1))
 
 
-def stance_penalty(graph, state, next_state, action, nominal) -> Tensor:
-    """Minus the mean squared distance of the legs' joint angles from nominal (0 for designs without legs)."""
+def stance_penalty(graph, state, next_state, action, nominal, band: float = 0.0) -> Tensor:
+    """Minus the mean squared distance of the legs' joint angles from nominal beyond ``band`` rad (0 for designs
+    without legs). A band lets a leg swing high over a riser for free while a sledge's folded legs still pay."""
     legs = next_state["leg"]
-    dev = (legs[:, :3] - nominal["leg"].to(legs)).pow(2).sum(-1)
+    dev = ((legs[:, :3] - nominal["leg"].to(legs)).abs() - band).clamp_min(0.0).pow(2).sum(-1)
     count = graph.sum_to_body("leg", torch.ones_like(dev)) * 3
     return -graph.sum_to_body("leg", dev) / count.clamp_min(1.0)
 
@@ -160,6 +164,11 @@ REWARD_TERMS: dict[str, RewardTerm] = {
 """Term name (= the RewardConfig field holding its weight) -> function."""
 
 
+def _term_options(cfg: RewardConfig) -> dict[str, dict[str, float]]:
+    """Keyword arguments of the terms that have a shape parameter besides their weight."""
+    return {"stance": {"band": cfg.stance_band}}
+
+
 def total_reward(graph: GraphBatch, state: NodeTensors, next_state: NodeTensors, action: NodeTensors,
                  config: RewardConfig | None = None,
                  nominal: dict[str, Tensor] | None = None) -> tuple[Tensor, dict[str, Tensor]]:
@@ -168,11 +177,12 @@ def total_reward(graph: GraphBatch, state: NodeTensors, next_state: NodeTensors,
     nominal = nominal if nominal is not None else nominal_joints(state["body"].device)
     reward = state["body"].new_zeros(state["body"].shape[0])
     terms: dict[str, Tensor] = {}
+    options = _term_options(cfg)
     for name, fn in REWARD_TERMS.items():
         w = getattr(cfg, name)
         if w == 0:
             continue
-        value = w * fn(graph, state, next_state, action, nominal)
+        value = w * fn(graph, state, next_state, action, nominal, **options.get(name, {}))
         reward = reward + value
         terms[name] = value.detach().mean()
     return reward, terms
