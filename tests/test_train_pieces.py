@@ -192,6 +192,28 @@ def test_start_states_turn_by_at_most_the_yaw_spread(tmp_path):
     assert torch.all((kept[:, YAW] - 0.8).abs() <= 0.3)
 
 
+def test_top_level_share_redraws_start_states_towards_the_newest_level(tmp_path):
+    from modbot.learn.data import standing_states
+    from modbot.train.trainer import Trainer
+
+    def trainer(name, share):
+        config = load_config("smoke", {"designs": ["wllllw"], "terrains": ["stairs"],
+                                       "curriculum": {"threshold_m": 1.0}, "data": {"top_level_share": share}})
+        t = Trainer(config, tmp_path / name, progress=False)
+        flat, top = t.env("flat", 0.0).index, t.env("stairs", 2.0).index
+        states = standing_states("wllllw", 100, seed=0).numpy()
+        t.starts["wllllw"] = [(s, top if k < 5 else flat) for k, s in enumerate(states)]
+        return t, top
+
+    t, top = trainer("on", 0.5)
+    t.curriculum.update({"wllllw": 3.0})
+    on_top = t.policy_start_states()[0].env.eq(top).float().mean()
+    assert 0.35 < on_top < 0.65  # half of 100 draws, against 5 % as collected
+    t, top = trainer("off", 0.0)
+    t.curriculum.update({"wllllw": 3.0})
+    assert t.policy_start_states()[0].env.eq(top).sum() == 5
+
+
 def test_a_resumed_run_may_change_only_its_length_and_selection(tmp_path):
     from modbot.train.config import resume_config
 

@@ -237,7 +237,7 @@ class Trainer:
         """Each design's pool of simulated start states, turned as ``config.data`` asks, for policy optimisation."""
         starts = []
         for design in self.designs:
-            pool = self.starts[design.to_string()]
+            pool = self._weight_top_level(design.to_string(), self.starts[design.to_string()])
             states = torch.as_tensor(np.stack([s for s, _ in pool]), dtype=torch.float32)
             if self.config.data.face_forward:
                 states = face_forward(states)
@@ -248,6 +248,20 @@ class Trainer:
             env = torch.as_tensor([e for _, e in pool], dtype=torch.long)
             starts.append(StartStates(design, states, env))
         return starts
+
+    def _weight_top_level(self, design: str, pool: list[tuple[np.ndarray, int]]) -> list[tuple[np.ndarray, int]]:
+        """Redraw ``pool`` so that ``data.top_level_share`` of it starts on ``design``'s top curriculum level.
+
+        Collection spreads episodes evenly over every level reached, so the newest, tallest features, where the
+        policy still has to learn to climb, are a small part of the start states.
+        """
+        share = self.config.data.top_level_share
+        top = {e.index for e in self._top_envs(design)}
+        on_top = np.array([env in top for _, env in pool])
+        if share == 0 or on_top.all() or not on_top.any():
+            return pool
+        weights = np.where(on_top, share / on_top.sum(), (1 - share) / (~on_top).sum())
+        return [pool[i] for i in self.rng.choice(len(pool), size=len(pool), p=weights)]
 
     def optimise_policy(self) -> PolicyOptimizer:
         starts = self.policy_start_states()
