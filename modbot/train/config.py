@@ -40,7 +40,7 @@ class DataConfig(BaseModel):
                                          description="simulated start states kept per design for policy optimisation")
     top_level_share: float = Field(0.0, ge=0, lt=1, description="share of each design's policy start states "
                                    "drawn (with replacement) from its top curriculum level once it has climbed "
-                                   "above flat ground; 0: as collected, about one in 2 × levels per terrain")
+                                   "above flat ground; 0: as collected (every level reached gets as many episodes)")
     face_forward: bool = Field(True, description="turn start states to heading 0 (the policy does not observe "
                                "heading: starts facing every way would cancel the forward reward's gradient)")
     start_yaw_spread: float = Field(0.0, ge=0, le=1.5, description="turn each start state (after face_forward) by "

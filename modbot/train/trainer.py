@@ -256,9 +256,11 @@ class Trainer:
         policy still has to learn to climb, are a small part of the start states.
         """
         share = self.config.data.top_level_share
+        if share == 0:
+            return pool
         top = {e.index for e in self._top_envs(design)}
         on_top = np.array([env in top for _, env in pool])
-        if share == 0 or on_top.all() or not on_top.any():
+        if on_top.all() or not on_top.any():
             return pool
         weights = np.where(on_top, share / on_top.sum(), (1 - share) / (~on_top).sum())
         return [pool[i] for i in self.rng.choice(len(pool), size=len(pool), p=weights)]
