@@ -87,8 +87,9 @@ def test_fast_path_matches_act(design, batch):
 
 @pytest.mark.parametrize("design", ["lwllwl", "wlllwl", "lnlnwn", "lnnnnn"])
 @pytest.mark.parametrize("batch", [1, 3])
-def test_fast_path_matches_act_for_mirror_policies(design, batch):
-    policy = make_policy(4, mirror=True)
+@pytest.mark.parametrize("limb_patch", [0, 5])
+def test_fast_path_matches_act_for_mirror_policies(design, batch, limb_patch):
+    policy = make_policy(4, mirror=True, limb_patch=limb_patch)
     s, hm = states(design, 6, batch, seed=2)
     ctrl = PolicyController(policy, design, batch=batch)
     assert ctrl._step is not None
@@ -134,6 +135,8 @@ def test_mirror_step_carries_the_policys_hidden_vectors_stacked():
     dict(cnn_channels=(3,)),
     dict(cnn_channels=(2, 3, 4)),
     dict(update="mlp"),
+    dict(limb_patch=5),
+    dict(limb_patch=3, port_aware=False),
 ])
 @pytest.mark.parametrize("design", ["llllll", "lwllwl"])
 def test_fast_path_matches_act_across_architectures(gnn, design):

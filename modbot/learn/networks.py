@@ -31,12 +31,13 @@ from typing import Literal
 from collections.abc import Callable, Mapping
 
 import torch
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 from torch import Tensor, nn
 from torch.nn import functional as F
 
 from modbot.design.design import NODE_TYPES, NUM_PORTS
 from modbot.learn.graph import LIMB_TYPES, GraphBatch, NodeTensors
+from modbot.learn.limb_patch import PATCH_SCALE, flat_patch_index, limb_patches, patch_cells
 
 HEIGHTMAP_POINTS = 21
 """Heightmap grid side (the sampler's ``modbot.terrain.HEIGHTMAP_POINTS``); 21 × 21 points over 1.5 m × 1.5 m."""
@@ -62,7 +63,19 @@ class GNNConfig(BaseModel):
     heightmap: bool = Field(True, description="append CNN features of the 21×21 heightmap to the body input")
     cnn_channels: tuple[int, ...] = Field((8, 16), description="output channels of each conv (see HeightmapEncoder)")
     heightmap_clip: float = Field(1.0, gt=0, description="heightmap values are clipped to ± this, m")
+    limb_patch: int = Field(0, ge=0, description="side (odd, in 7.5 cm cells) of the heightmap patch around each "
+                                                 "limb's nominal ground contact appended to its input; 0 = none")
     out_init_scale: float = Field(0.1, gt=0, description="scale of the decoders' last-layer initial weights")
+
+
+    @model_validator(mode="after")
+    def _patch_needs_heightmap(self) -> GNNConfig:
+        if self.limb_patch:
+            if not self.heightmap:
+                raise ValueError("limb_patch: the limb patches are cut from the heightmap; set heightmap: true "
+                                 "or limb_patch: 0")
+            patch_cells("leg", self.limb_patch)  # raises for an even side or one wider than the map
+        return self
 
 
 def mlp(inp: int, hidden: int, out: int, layers: int, activation: str) -> nn.Sequential:
@@ -138,9 +151,13 @@ class ModularGNN(nn.Module):
         self.heightmap_encoder = (HeightmapEncoder(cfg.cnn_channels, cfg.heightmap_clip, act)
                                   if cfg.heightmap else None)
         extra = self.heightmap_encoder.out_features if self.heightmap_encoder is not None else 0
+        patch = cfg.limb_patch ** 2
+        for t in LIMB_TYPES:  # not state: fixed by the module geometry, so old checkpoints load unchanged
+            self.register_buffer(f"patch_cells_{t}", patch_cells(t, cfg.limb_patch) if patch else None,
+                                 persistent=False)
         self.encoders = nn.ModuleDict()
         for t in NODE_TYPES:
-            self.encoders[t] = nn.Sequential(mlp(in_sizes[t] + (extra if t == "body" else 0), H, H,
+            self.encoders[t] = nn.Sequential(mlp(in_sizes[t] + (extra if t == "body" else patch), H, H,
                                                  cfg.encoder_layers, act),
                                              _ACTIVATIONS[act]())
         M, slots = cfg.message, (NUM_PORTS if cfg.port_aware else 1)
@@ -164,6 +181,10 @@ class ModularGNN(nn.Module):
     @property
     def hidden_size(self) -> int:
         return self.config.hidden
+
+    def patch_cells(self, limb_type: str) -> Tensor | None:
+        """``(ports, limb_patch²)`` heightmap cells of each port's limb patch, or None without patches."""
+        return getattr(self, f"patch_cells_{limb_type}")
 
     def compile_step(self, graph: GraphBatch) -> GNNStep:
         """Inference-only, eval-mode :meth:`forward` specialised to ``graph`` (see :class:`GNNStep`)."""
@@ -194,7 +215,11 @@ class ModularGNN(nn.Module):
                                                                                    HEIGHTMAP_POINTS))], dim=-1)
         enc = {"body": self.encoders["body"](body_in)}
         for t in limbs:
-            enc[t] = self.encoders[t](inputs[t])
+            x = inputs[t]
+            if cfg.limb_patch:
+                x = torch.cat([x, limb_patches(heightmap, graph.limb_body[t], graph.limb_port[t],
+                                               self.patch_cells(t), cfg.heightmap_clip)], dim=-1)
+            enc[t] = self.encoders[t](x)
         h_in = hidden or {}
 
         # up: limbs -> body
@@ -421,6 +446,10 @@ class GNNStep:
                             _update_fn(net.updates[t]),
                             _functional(net.decoders[t]) if t in net.decoders else None, down_index[t])
                            for t in limbs]
+        # per present limb type with patches: the flat heightmap cells of all its rows' patches
+        self.limb_patch_index = {t: flat_patch_index(graph.limb_body[t], graph.limb_port[t], net.patch_cells(t))
+                            for t in limbs if cfg.limb_patch}
+        self.patch_width, self.patch_clip = cfg.limb_patch ** 2, cfg.heightmap_clip
         self.body_decoder = _functional(net.decoders["body"]) if "body" in net.decoders else None
         # constant zero-row / zero-width outputs for absent types (nothing can be written into them)
         p = next(net.parameters())
@@ -443,7 +472,12 @@ class GNNStep:
         concat = self.concat
         encs, ups = [], []
         for step in self.limb_steps:
-            e = step[1](inputs[step[0]])
+            x = inputs[step[0]]
+            if self.limb_patch_index:
+                cells = heightmap.reshape(-1).index_select(0, self.limb_patch_index[step[0]])
+                patch = cells.view(-1, self.patch_width).clamp(-self.patch_clip, self.patch_clip) / PATCH_SCALE
+                x = torch.cat([x, patch], dim=-1)
+            e = step[1](x)
             encs.append(e)
             ups.append(step[2](e))
         if self.port_aware:
