@@ -4,7 +4,8 @@ One set of MLPs per node type (body, leg, wheel), shared by every module of that
 is ONE internal propagation step over the design graph (a star: body <-> limbs):
 
 1. encode: ``e_v = Enc_type(v)(x_v)``; the body input is first extended with the heightmap features
-   (21 × 21 grid -> conv layers -> flatten -> BatchNorm1d, appended to the body input vector);
+   (21 × 21 grid -> conv layers -> flatten -> BatchNorm1d, appended to the body input vector), and with
+   ``limb_patch`` each limb's with the heightmap cells around its own ground contact (``modbot.learn.limb_patch``);
 2. up: each limb sends a message ``Up_type(e_limb)`` (``message`` wide); the body sums (or averages) them per
    port slot and reads the slots through one linear layer;
 3. body update: ``h'_body = Update_body(e_body + agg, h_body)`` (``combine="concat"``: ``[e_body, agg]``);
