@@ -15,6 +15,7 @@ from modbot.learn.limb_patch import (
     HEIGHTMAP_POINTS,
     PATCH_SCALE,
     contact_radius,
+    flat_patch_index,
     limb_patches,
     patch_cells,
 )
@@ -67,7 +68,8 @@ def test_each_limb_reads_the_cells_under_its_own_foot():
     graph = compile_batch(["llllll", "lwllwl"], [1, 2])
     hm = torch.full((3, HEIGHTMAP_POINTS * HEIGHTMAP_POINTS), -0.2)
     hm[1, patch_cells("leg", 3)[0]] = -0.05  # a 15 cm block under the front-left foot of lwllwl's first sample
-    patches = limb_patches(hm, graph.limb_body["leg"], graph.limb_port["leg"], patch_cells("leg", 3), clip=1.0)
+    index = flat_patch_index(graph.limb_body["leg"], graph.limb_port["leg"], patch_cells("leg", 3))
+    patches = limb_patches(hm, index, clip=1.0)
     assert patches.shape == (graph.rows["leg"], 9)
     raised = (patches > -1.0).all(dim=1)
     assert raised.nonzero().flatten().tolist() == [6]  # llllll's six legs, then lwllwl's first (port 1)

@@ -61,16 +61,15 @@ def patch_cells(limb_type: str, side: int) -> Tensor:
     return torch.stack(rows)
 
 
-def limb_patches(heightmap: Tensor, limb_body: Tensor, limb_port: Tensor, cells: Tensor, clip: float) -> Tensor:
-    """``(B, 21, 21)`` or ``(B, 441)`` heightmaps -> ``(limbs, side²)`` patch inputs of the limbs whose body rows
-    are ``limb_body`` and ports ``limb_port`` (``cells`` from :func:`patch_cells`), clipped to ±``clip`` m and
-    scaled by :data:`PATCH_SCALE`."""
-    flat = heightmap.reshape(heightmap.shape[0], -1)
-    values = flat[limb_body.unsqueeze(1), cells[limb_port]]
-    return values.clamp(-clip, clip) / PATCH_SCALE
-
-
 def flat_patch_index(limb_body: Tensor, limb_port: Tensor, cells: Tensor) -> Tensor:
-    """The same cells as :func:`limb_patches` reads, as one index into the flattened batch of heightmaps (for
-    a fixed graph: a single ``index_select`` per step)."""
-    return (limb_body.unsqueeze(1) * HEIGHTMAP_POINTS ** 2 + cells[limb_port]).reshape(-1)
+    """``(limbs, side²)`` indices into the flattened batch of heightmaps: the cells of the limbs whose body rows
+    are ``limb_body`` and ports ``limb_port`` (``cells`` from :func:`patch_cells`). Fixed for a graph, so the
+    inference path builds it once."""
+    return limb_body.unsqueeze(1) * HEIGHTMAP_POINTS ** 2 + cells[limb_port]
+
+
+def limb_patches(heightmap: Tensor, index: Tensor, clip: float) -> Tensor:
+    """``(B, 21, 21)`` or ``(B, 441)`` heightmaps -> ``(limbs, side²)`` patch inputs at ``index`` (from
+    :func:`flat_patch_index`), clipped to ±``clip`` m and scaled by :data:`PATCH_SCALE`."""
+    values = heightmap.reshape(-1).index_select(0, index.reshape(-1)).view(index.shape)
+    return values.clamp(-clip, clip) / PATCH_SCALE

@@ -38,7 +38,7 @@ from torch.nn import functional as F
 
 from modbot.design.design import NODE_TYPES, NUM_PORTS
 from modbot.learn.graph import LIMB_TYPES, GraphBatch, NodeTensors
-from modbot.learn.limb_patch import PATCH_SCALE, flat_patch_index, limb_patches, patch_cells
+from modbot.learn.limb_patch import flat_patch_index, limb_patches, patch_cells
 
 HEIGHTMAP_POINTS = 21
 """Heightmap grid side (the sampler's ``modbot.terrain.HEIGHTMAP_POINTS``); 21 × 21 points over 1.5 m × 1.5 m."""
@@ -67,7 +67,6 @@ class GNNConfig(BaseModel):
     limb_patch: int = Field(0, ge=0, description="side (odd, in 7.5 cm cells) of the heightmap patch around each "
                                                  "limb's nominal ground contact appended to its input; 0 = none")
     out_init_scale: float = Field(0.1, gt=0, description="scale of the decoders' last-layer initial weights")
-
 
     @model_validator(mode="after")
     def _patch_needs_heightmap(self) -> GNNConfig:
@@ -218,8 +217,8 @@ class ModularGNN(nn.Module):
         for t in limbs:
             x = inputs[t]
             if cfg.limb_patch:
-                x = torch.cat([x, limb_patches(heightmap, graph.limb_body[t], graph.limb_port[t],
-                                               self.patch_cells(t), cfg.heightmap_clip)], dim=-1)
+                index = flat_patch_index(graph.limb_body[t], graph.limb_port[t], self.patch_cells(t))
+                x = torch.cat([x, limb_patches(heightmap, index, cfg.heightmap_clip)], dim=-1)
             enc[t] = self.encoders[t](x)
         h_in = hidden or {}
 
@@ -449,8 +448,8 @@ class GNNStep:
                            for t in limbs]
         # per present limb type with patches: the flat heightmap cells of all its rows' patches
         self.limb_patch_index = {t: flat_patch_index(graph.limb_body[t], graph.limb_port[t], net.patch_cells(t))
-                            for t in limbs if cfg.limb_patch}
-        self.patch_width, self.patch_clip = cfg.limb_patch ** 2, cfg.heightmap_clip
+                                 for t in limbs if cfg.limb_patch}
+        self.patch_clip = cfg.heightmap_clip
         self.body_decoder = _functional(net.decoders["body"]) if "body" in net.decoders else None
         # constant zero-row / zero-width outputs for absent types (nothing can be written into them)
         p = next(net.parameters())
@@ -475,9 +474,7 @@ class GNNStep:
         for step in self.limb_steps:
             x = inputs[step[0]]
             if self.limb_patch_index:
-                cells = heightmap.reshape(-1).index_select(0, self.limb_patch_index[step[0]])
-                patch = cells.view(-1, self.patch_width).clamp(-self.patch_clip, self.patch_clip) / PATCH_SCALE
-                x = torch.cat([x, patch], dim=-1)
+                x = torch.cat([x, limb_patches(heightmap, self.limb_patch_index[step[0]], self.patch_clip)], dim=-1)
             e = step[1](x)
             encs.append(e)
             ups.append(step[2](e))
