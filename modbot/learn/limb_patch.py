@@ -23,8 +23,9 @@ from modbot.learn.graph import LIMB_TYPES
 
 HEIGHTMAP_POINTS = 21
 HEIGHTMAP_EXTENT = 1.5
-"""Grid side in points and in m, as ``modbot.terrain.heightmap`` samples it (restated here so that the learning
-core does not import the PyBullet side of ``modbot.terrain``; a test holds them equal)."""
+"""Grid side in points and in m, as ``modbot.terrain.heightmap`` samples it: the learning core's one copy
+(``networks`` uses it too), restated so that the core does not import the PyBullet side of ``modbot.terrain``; a
+test holds them equal."""
 HEIGHTMAP_SPACING = HEIGHTMAP_EXTENT / (HEIGHTMAP_POINTS - 1)
 
 PATCH_SCALE = 0.1

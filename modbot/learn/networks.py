@@ -38,10 +38,7 @@ from torch.nn import functional as F
 
 from modbot.design.design import NODE_TYPES, NUM_PORTS
 from modbot.learn.graph import LIMB_TYPES, GraphBatch, NodeTensors
-from modbot.learn.limb_patch import flat_patch_index, limb_patches, patch_cells
-
-HEIGHTMAP_POINTS = 21
-"""Heightmap grid side (the sampler's ``modbot.terrain.HEIGHTMAP_POINTS``); 21 × 21 points over 1.5 m × 1.5 m."""
+from modbot.learn.limb_patch import HEIGHTMAP_POINTS, flat_patch_index, limb_patches, patch_cells
 
 _ACTIVATIONS = {"elu": nn.ELU, "relu": nn.ReLU, "tanh": nn.Tanh, "silu": nn.SiLU}
 
