@@ -6,6 +6,8 @@ Inputs per node (before normalisation):
   to them (the terrain enters only through the heightmap).
 - leg (9): 3 joint angles, 3 joint velocities, 3 actions.
 - wheel (5): steer angle, steer velocity, drive velocity, 2 actions (no drive angle exists in the state).
+- with ``contact_probes``, each limb also gets its contact point and clearances over the terrain
+  (``modbot.learn.foot_clearance``), appended after normalisation (they are geometry in fixed units).
 
 Outputs per node: the change of that node's state. For the body, position and linear-velocity changes are
 predicted in the yaw frame at time t and rotated back to the world; roll and yaw changes are wrapped targets and
@@ -21,11 +23,12 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 import torch
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 from torch import Tensor, nn
 
 from modbot.design.catalog import CATALOG
 from modbot.design.design import Design
+from modbot.learn.foot_clearance import contact_input_size, contact_inputs
 from modbot.learn.frames import PITCH, ROLL, VX, VZ, WX, WZ, X, YAW, Z, wrap_angle, world_to_yaw, yaw_to_world
 from modbot.learn.graph import DesignGraph, GraphBatch, NodeTensors, as_batch
 from modbot.learn.networks import GNNConfig, ModularGNN
@@ -50,6 +53,9 @@ class DynamicsConfig(BaseModel):
     body_field_weights: dict[str, float] = Field(default_factory=dict,
                                                  description="weight of named body state changes in the body's "
                                                  "error (e.g. {yaw: 5, wz: 5}; unnamed fields 1; scaled to mean 1)")
+    contact_probes: tuple[float, ...] = Field((), description="distances ahead (+x, m) of each limb's contact "
+                                              "point at which its clearance over the terrain is also an input, "
+                                              "besides the one at the contact point; () = no contact inputs")
 
     @field_validator("body_field_weights")
     @classmethod
@@ -60,6 +66,22 @@ class DynamicsConfig(BaseModel):
             if not w >= 0:
                 raise ValueError(f"weight of body field {name!r} must be >= 0, got {w}")
         return weights
+
+    @field_validator("contact_probes")
+    @classmethod
+    def _probes_on_map(cls, probes: tuple[float, ...]) -> tuple[float, ...]:
+        for d in probes:
+            if not 0 < d <= 0.3:
+                raise ValueError(f"contact_probes: each distance must be in (0, 0.3] m (the foot stays inside the "
+                                 f"1.5 m heightmap), got {d}")
+        return probes
+
+    @model_validator(mode="after")
+    def _probes_need_heightmap(self) -> DynamicsConfig:
+        if self.contact_probes and not self.gnn.heightmap:
+            raise ValueError("contact_probes: clearances are read from the heightmap; set gnn.heightmap: true or "
+                             "contact_probes: []")
+        return self
 
 
 def model_features(state: NodeTensors, action: NodeTensors) -> NodeTensors:
@@ -121,7 +143,9 @@ class ModularDynamics(nn.Module):
     def __init__(self, config: DynamicsConfig | None = None):
         super().__init__()
         self.config = config or DynamicsConfig()
-        self.net = ModularGNN(MODEL_INPUT_SIZES, MODEL_OUTPUT_SIZES, self.config.gnn)
+        extra = contact_input_size(self.config.contact_probes)
+        net_inputs = {t: n + (extra if t != "body" else 0) for t, n in MODEL_INPUT_SIZES.items()}
+        self.net = ModularGNN(net_inputs, MODEL_OUTPUT_SIZES, self.config.gnn)
         self.input_norm = TypeNormalizers(MODEL_INPUT_SIZES, self.config.input_min_std)
         self.output_norm = TypeNormalizers(MODEL_OUTPUT_SIZES, self.config.output_min_std)
         weights = torch.tensor([self.config.body_field_weights.get(f, 1.0) for f in BODY_STATE])
@@ -142,6 +166,10 @@ class ModularDynamics(nn.Module):
                 heightmap: Tensor | None) -> NodeTensors:
         """Normalised predicted state changes ``{type: (rows, state size)}``."""
         x = self.input_norm.normalize(model_features(state, action))
+        probes = self.config.contact_probes
+        if probes:
+            contact = contact_inputs(graph, state, heightmap, probes, self.config.gnn.heightmap_clip)
+            x = {t: torch.cat([v, contact[t]], -1) if t in contact else v for t, v in x.items()}
         out, _ = self.net(graph, x, heightmap)
         return out
 
