@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from modbot.design.library import resolve_all
+from modbot.learn import ModularDynamics
 from modbot.paths import checkpoints_dir
 from modbot.train.model_report import STALL_M, _progress, format_report, model_report
 
@@ -40,3 +41,8 @@ def test_the_shipped_model_beats_zero_change_and_tracks_progress_on_flat_ground(
     assert progress["windows"] == 2 * 6  # policy and spline episodes, windows starting at steps 0, 5, ..., 25
     assert abs(progress["model"] - progress["simulator"]) < 0.05
     assert "5-step forward progress, model vs simulator" in format_report(rows)
+    # another model on the same held-out episodes: the same windows, an untrained model's errors
+    (untrained,) = model_report(checkpoints_dir() / "modbot-paper.pt", resolve_all(["wllllw"]), ["flat"], 0.0,
+                                episodes=1, steps=31, horizon=5, workers=1, model=ModularDynamics())
+    assert untrained["5_step_progress"]["simulator"] == pytest.approx(progress["simulator"])
+    assert untrained["5_step"]["joints"]["model"] > 2 * row["5_step"]["joints"]["model"]

@@ -53,9 +53,11 @@ def _errors(pred: np.ndarray, truth: np.ndarray, start: np.ndarray) -> dict:
 @torch.no_grad()
 def model_report(checkpoint: str | Path, designs: list[Design], terrains: list[str], height_cm: float,
                  episodes: int = 4, steps: int = 60, horizon: int = 10, seed: int = 0,
-                 workers: int | None = None) -> list[dict]:
+                 workers: int | None = None, model: ModularDynamics | None = None) -> list[dict]:
+    """Report rows per design (see the module docstring). ``model`` tests another model on the same held-out
+    episodes (default: the checkpoint's own), so two models can be compared on identical data."""
     data = load_policy_file(Path(checkpoint))
-    model = ModularDynamics.from_checkpoint(data["model"]).eval()
+    model = (model or ModularDynamics.from_checkpoint(data["model"])).eval()
     trained = set(data["designs"])
     jobs = [EpisodeJob(design=d.to_string(), terrain=t, height_cm=height_cm, controller=c, seed=seed * 1000 + k,
                        steps=steps, terrain_seed=seed)
