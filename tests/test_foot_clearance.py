@@ -6,8 +6,8 @@ import torch
 from pydantic import ValidationError
 
 from modbot.learn.dynamics import DynamicsConfig, ModularDynamics
-from modbot.learn.foot_clearance import (CLEARANCE_SCALE, contact_input_size, contact_inputs, heightmap_at,
-                                         leg_contact, wheel_contact)
+from modbot.learn.foot_clearance import (CLEARANCE_SCALE, CONTACT, contact_input_size, contact_inputs,
+                                         heightmap_at, leg_contact)
 from modbot.learn.frames import YAW, yaw_to_world
 from modbot.learn.graph import compile_batch, compile_design
 from modbot.learn.limb_patch import HEIGHTMAP_EXTENT, HEIGHTMAP_POINTS
@@ -54,7 +54,7 @@ def test_limb_kinematics_agree_with_the_simulator_while_the_robot_moves():
             packed = g.pack_state([torch.tensor(state, dtype=torch.float64)[None]])
             body = packed["body"]
             truth = _world_contacts_from_pybullet(sim)
-            for t, contact, n in (("leg", leg_contact, 3), ("wheel", wheel_contact, 1)):
+            for t, (contact, n) in CONTACT.items():
                 ports = g.limb_port[t]
                 local = contact(ports, packed[t][:, :n], body[0, 3].expand(len(ports)), body[0, 4].expand(len(ports)))
                 world = body[0, :3] + yaw_to_world(local, body[0, YAW].expand(len(ports)))
@@ -81,7 +81,7 @@ def test_heightmap_reads_are_bilinear_in_x_along_rows_and_y_along_columns():
     torch.testing.assert_close(edge, torch.tensor([-HEIGHTMAP_EXTENT / 2 + 0.1], dtype=torch.float64))
 
 
-def _standing(design: str, body_z: float) -> dict:
+def _standing(design: str, body_z: float) -> tuple:
     from modbot.design.catalog import CATALOG
 
     g = compile_batch([design], 1)
@@ -90,9 +90,8 @@ def _standing(design: str, body_z: float) -> dict:
     packed["body"][:, 2] = body_z
     for t in ("leg", "wheel"):
         for row, port in enumerate(g.limb_port[t].tolist()):
-            angles = CATALOG.standing_angles(t, port + 1)
-            n = 3 if t == "leg" else 1
-            packed[t][row, :n] = torch.tensor(angles[:n])
+            n = CONTACT[t][1]
+            packed[t][row, :n] = torch.tensor(CATALOG.standing_angles(t, port + 1)[:n])
     return g, packed
 
 

@@ -127,6 +127,7 @@ def contact_inputs(graph: GraphBatch, state: NodeTensors, heightmap: Tensor, pro
     clearances are clipped to ±``clip`` m before scaling."""
     body = state["body"]
     ahead = torch.tensor([0.0, *probes], dtype=body.dtype, device=body.device)
+    k = ahead.shape[0]
     out = {}
     for t, (contact, n) in CONTACT.items():
         rows = state[t]
@@ -136,7 +137,6 @@ def contact_inputs(graph: GraphBatch, state: NodeTensors, heightmap: Tensor, pro
         port, owner = graph.limb_port[t], graph.limb_body[t]
         point = contact(port, rows[:, :n], body[owner, ROLL], body[owner, PITCH])
         offset = point - NOMINAL_CONTACT[t].to(body)[port]
-        k = ahead.shape[0]
         xy = point[:, None, :2] + torch.stack([ahead, torch.zeros_like(ahead)], -1)  # (rows, k, 2)
         ground = heightmap_at(heightmap, owner.repeat_interleave(k), xy.reshape(-1, 2)).view(-1, k)
         clearance = (point[:, 2:3] - ground).clamp(-clip, clip)
