@@ -57,7 +57,7 @@ def model_report(checkpoint: str | Path, designs: list[Design], terrains: list[s
     """Report rows per design (see the module docstring). ``model`` tests another model on the same held-out
     episodes (default: the checkpoint's own), so two models can be compared on identical data."""
     data = load_policy_file(Path(checkpoint))
-    model = (model or ModularDynamics.from_checkpoint(data["model"])).eval()
+    model = (ModularDynamics.from_checkpoint(data["model"]) if model is None else model).eval()
     trained = set(data["designs"])
     jobs = [EpisodeJob(design=d.to_string(), terrain=t, height_cm=height_cm, controller=c, seed=seed * 1000 + k,
                        steps=steps, terrain_seed=seed)
