@@ -127,3 +127,31 @@ def test_model_trained_with_mirror_data_predicts_the_twin_design():
         speeds[mirror] = nxt[:, 6]
     torch.testing.assert_close(speeds[True], torch.full((4,), 0.45), atol=0.08, rtol=0)
     assert (speeds[False] - 0.45).abs().mean() > 0.1  # without the mirror images the twin is unknown
+
+
+def test_model_fit_mirrors_each_dataset_once_and_copies_none(monkeypatch):
+    """The split, the newest share and the mirror images index the given data instead of copying it (a 50-iteration
+    paper run, 3 GB of data, was killed for memory at 21 GB during a model fit)."""
+    import modbot.learn.model_training as model_training
+    from modbot.learn import DynamicsConfig, ModelTrainConfig, ModelTrainer, ModularDynamics
+    from test_learn_core import synthetic_trajectories
+
+    data = [synthetic_trajectories("llnlln", 10, 8, seed=1), synthetic_trajectories("llnlln", 10, 8, seed=2)]
+    mirrored, twins, parts = [], [], []
+    real_mirror, real_windows = model_training.mirror_trajectories, model_training._Windows.__init__
+
+    def mirror(d):
+        mirrored.append(d)
+        twins.append(real_mirror(d))
+        return twins[-1]
+
+    monkeypatch.setattr(model_training, "mirror_trajectories", mirror)
+    monkeypatch.setattr(model_training._Windows, "__init__",
+                        lambda self, p, h: parts.extend(p) or real_windows(self, p, h))
+    ModelTrainer(ModularDynamics(DynamicsConfig(gnn=GNNConfig(hidden=8, cnn_channels=(2, 2)))),
+                 ModelTrainConfig(steps=2, batch_size=8, val_fraction=0.2, mirror_data=True, recent_share=0.5,
+                                  recent_transitions=8)).fit(data)
+    assert sorted(map(id, mirrored)) == sorted(map(id, data))  # train, validation and newest share one twin each
+    storage = {d.heightmaps.data_ptr() for d in data} | {t.heightmaps.data_ptr() for t in twins}
+    assert {p.data.heightmaps.data_ptr() for p in parts} <= storage
+    assert len({p.data.heightmaps.data_ptr() for p in parts}) == 4  # two datasets and their two twins

@@ -61,21 +61,18 @@ class TrajectoryData:
         """T, the number of transitions per trajectory."""
         return self.states.shape[1] - 1
 
-    def subset(self, index: Tensor | Sequence[int]) -> TrajectoryData:
-        index = torch.as_tensor(index, dtype=torch.long)
-        return TrajectoryData(self.design, self.states[index], self.actions[index], self.heightmaps[index])
-
-    def split(self, val_fraction: float, generator: torch.Generator | None = None
-              ) -> tuple[TrajectoryData, TrajectoryData | None]:
-        """Split by whole trajectories; at least one stays for training. No validation part when 0."""
+    def split_indices(self, val_fraction: float, generator: torch.Generator | None = None
+                      ) -> tuple[Tensor, Tensor | None]:
+        """Trajectory rows for training and for validation, split at random by whole trajectories; at least one
+        stays for training. No validation rows when ``val_fraction`` is 0."""
         n = self.num_trajectories
         n_val = min(n - 1, int(round(val_fraction * n)))
         if val_fraction > 0 and n >= 2:
             n_val = max(1, n_val)
         if n_val <= 0:
-            return self, None
+            return torch.arange(n), None
         perm = torch.randperm(n, generator=generator)
-        return self.subset(perm[n_val:]), self.subset(perm[:n_val])
+        return perm[n_val:], perm[:n_val]
 
     @staticmethod
     def concat(parts: Sequence[TrajectoryData]) -> TrajectoryData:

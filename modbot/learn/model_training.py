@@ -17,6 +17,10 @@ reaches (e.g. standing at a riser it cannot climb) are not outweighed by the fla
 
 ``mirror_data`` adds the left-right mirror image of every trajectory (``modbot.learn.mirror``) after the split,
 to the training and to the validation part alike, so no held-out trajectory has its twin among the training ones.
+
+The split, the newest share and the mirror images refer to the given datasets' trajectories by index, and each
+dataset is mirrored once: with ``mirror_data`` a fit holds the data set twice (its own and the mirror image), not
+three times (a 50-iteration ``paper`` run gathers 3 GB of data).
 """
 
 from __future__ import annotations
@@ -26,6 +30,7 @@ import math
 import time
 from collections import defaultdict
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 
 import torch
 from pydantic import BaseModel, ConfigDict, Field
@@ -63,18 +68,31 @@ class ModelTrainConfig(BaseModel):
                                     "transitions (whole datasets, newest first, until this many)")
 
 
-class _Windows:
-    """All length-H windows of one design's chunks: a table of (chunk, trajectory, start)."""
+@dataclass(frozen=True)
+class _Trajectories:
+    """Some trajectories of one dataset, by index, so that splitting and mirroring copy no data."""
 
-    def __init__(self, chunks: list[TrajectoryData], horizon: int):
-        self.chunks = [c for c in chunks if c.horizon >= horizon]
+    data: TrajectoryData
+    index: Tensor
+    """(n,) rows of ``data``'s trajectories, in the order the windows number them"""
+
+    @property
+    def transitions(self) -> int:
+        return self.index.numel() * self.data.horizon
+
+
+class _Windows:
+    """All length-H windows of one design's trajectories: a table of (part, trajectory, start)."""
+
+    def __init__(self, parts: list[_Trajectories], horizon: int):
+        self.parts = [p for p in parts if p.data.horizon >= horizon]
         self.horizon = horizon
         rows = []
-        for ci, c in enumerate(self.chunks):
-            n, starts = c.num_trajectories, c.horizon - horizon + 1
+        for pi, p in enumerate(self.parts):
+            n, starts = p.index.numel(), p.data.horizon - horizon + 1
             traj = torch.arange(n).repeat_interleave(starts)
             start = torch.arange(starts).repeat(n)
-            rows.append(torch.stack([torch.full_like(traj, ci), traj, start], 1))
+            rows.append(torch.stack([torch.full_like(traj, pi), traj, start], 1))
         self.table = torch.cat(rows) if rows else torch.zeros((0, 3), dtype=torch.long)
 
     def __len__(self) -> int:
@@ -85,14 +103,14 @@ class _Windows:
         sel = self.table[rows]
         offs = torch.arange(self.horizon + 1)
         s_parts, a_parts, h_parts, order = [], [], [], []
-        for ci in sel[:, 0].unique().tolist():
-            m = torch.nonzero(sel[:, 0] == ci).squeeze(1)
-            c = self.chunks[ci]
-            traj = sel[m, 1].unsqueeze(1)
+        for pi in sel[:, 0].unique().tolist():
+            m = torch.nonzero(sel[:, 0] == pi).squeeze(1)
+            p = self.parts[pi]
+            traj = p.index[sel[m, 1]].unsqueeze(1)
             t = sel[m, 2].unsqueeze(1) + offs
-            s_parts.append(c.states[traj, t])
-            a_parts.append(c.actions[traj, t[:, :-1]])
-            h_parts.append(c.heightmaps[traj, t])
+            s_parts.append(p.data.states[traj, t])
+            a_parts.append(p.data.actions[traj, t[:, :-1]])
+            h_parts.append(p.data.heightmaps[traj, t])
             order.append(m)
         inv = torch.argsort(torch.cat(order))
         return torch.cat(s_parts)[inv], torch.cat(a_parts)[inv], torch.cat(h_parts)[inv]
@@ -105,25 +123,29 @@ def _group(datasets: Sequence[TrajectoryData]) -> dict[str, list[TrajectoryData]
     return dict(out)
 
 
-def _with_mirror_images(groups: dict[str, list[TrajectoryData]]) -> dict[str, list[TrajectoryData]]:
-    out = {d: list(chunks) for d, chunks in groups.items()}
-    for chunks in groups.values():
-        for c in chunks:
-            twin = mirror_trajectories(c)
-            out.setdefault(twin.design.to_string(), []).append(twin)
+def _with_mirror_images(groups: dict[str, list[_Trajectories]], twins: dict[int, TrajectoryData]
+                        ) -> dict[str, list[_Trajectories]]:
+    """``groups`` plus each part's mirror image; ``twins`` (by ``id`` of the dataset) mirrors each dataset once."""
+    out = {d: list(parts) for d, parts in groups.items()}
+    for parts in groups.values():
+        for p in parts:
+            twin = twins.get(id(p.data))
+            if twin is None:
+                twin = twins[id(p.data)] = mirror_trajectories(p.data)
+            out.setdefault(twin.design.to_string(), []).append(_Trajectories(twin, p.index))
     return out
 
 
-def _newest(groups: dict[str, list[TrajectoryData]], transitions: int) -> dict[str, list[TrajectoryData]]:
-    """Each design's last datasets (in the order given) until they hold ``transitions`` transitions."""
+def _newest(groups: dict[str, list[_Trajectories]], transitions: int) -> dict[str, list[_Trajectories]]:
+    """Each design's last parts (in the order given) until they hold ``transitions`` transitions."""
     out = {}
-    for d, chunks in groups.items():
+    for d, parts in groups.items():
         picked, total = [], 0
-        for c in reversed(chunks):
+        for p in reversed(parts):
             if total >= transitions:
                 break
-            picked.append(c)
-            total += c.num_trajectories * c.horizon
+            picked.append(p)
+            total += p.transitions
         out[d] = picked[::-1]
     return out
 
@@ -172,14 +194,14 @@ class ModelTrainer:
         return one_step + cfg.multistep_weight * multi / (steps - 1)
 
     # --- fitting ------------------------------------------------------------------------------------------
-    def _fit_normalizers(self, train: dict[str, list[TrajectoryData]]) -> None:
+    def _fit_normalizers(self, train: dict[str, list[_Trajectories]]) -> None:
         designs = list(train)
         states, nexts, actions = [], [], []
         for d in designs:
-            chunks = train[d]
-            states.append(torch.cat([c.states[:, :-1].reshape(-1, c.states.shape[-1]) for c in chunks]))
-            nexts.append(torch.cat([c.states[:, 1:].reshape(-1, c.states.shape[-1]) for c in chunks]))
-            actions.append(torch.cat([c.actions.reshape(-1, c.actions.shape[-1]) for c in chunks]))
+            picked = [(p.data.states[p.index], p.data.actions[p.index]) for p in train[d]]
+            states.append(torch.cat([s[:, :-1].reshape(-1, s.shape[-1]) for s, _ in picked]))
+            nexts.append(torch.cat([s[:, 1:].reshape(-1, s.shape[-1]) for s, _ in picked]))
+            actions.append(torch.cat([a.reshape(-1, a.shape[-1]) for _, a in picked]))
         device = next(self.model.parameters()).device
         states, nexts, actions = ([x.to(device) for x in xs] for xs in (states, nexts, actions))
         g = compile_batch(designs, [s.shape[0] for s in states], device=device)
@@ -205,12 +227,16 @@ class ModelTrainer:
             raise ValueError("ModelTrainer.fit: no datasets given")
         train, val = {}, {}
         for d, chunks in groups.items():
-            parts = [c.split(cfg.val_fraction, self.generator) for c in chunks]
-            train[d] = [p[0] for p in parts]
-            val[d] = [p[1] for p in parts if p[1] is not None]
+            train[d], val[d] = [], []
+            for c in chunks:
+                fit_rows, val_rows = c.split_indices(cfg.val_fraction, self.generator)
+                train[d].append(_Trajectories(c, fit_rows))
+                if val_rows is not None:
+                    val[d].append(_Trajectories(c, val_rows))
         newest = _newest(train, cfg.recent_transitions) if cfg.recent_share > 0 else {}
         if cfg.mirror_data:
-            train, val, newest = (_with_mirror_images(x) for x in (train, val, newest))
+            twins: dict[int, TrajectoryData] = {}
+            train, val, newest = (_with_mirror_images(x, twins) for x in (train, val, newest))
         designs = list(train)
         train_w = [_Windows(train[d], H) for d in designs]
         newest_w = [_Windows(newest.get(d, []), H) for d in designs]
