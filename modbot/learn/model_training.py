@@ -125,13 +125,11 @@ def _group(datasets: Sequence[TrajectoryData]) -> dict[str, list[TrajectoryData]
 
 def _with_mirror_images(groups: dict[str, list[_Trajectories]], twins: dict[int, TrajectoryData]
                         ) -> dict[str, list[_Trajectories]]:
-    """``groups`` plus each part's mirror image; ``twins`` (by ``id`` of the dataset) mirrors each dataset once."""
+    """``groups`` plus each part's mirror image, the same rows of its dataset's twin (``twins`` by ``id``)."""
     out = {d: list(parts) for d, parts in groups.items()}
     for parts in groups.values():
         for p in parts:
-            twin = twins.get(id(p.data))
-            if twin is None:
-                twin = twins[id(p.data)] = mirror_trajectories(p.data)
+            twin = twins[id(p.data)]
             out.setdefault(twin.design.to_string(), []).append(_Trajectories(twin, p.index))
     return out
 
@@ -235,7 +233,7 @@ class ModelTrainer:
                     val[d].append(_Trajectories(c, val_rows))
         newest = _newest(train, cfg.recent_transitions) if cfg.recent_share > 0 else {}
         if cfg.mirror_data:
-            twins: dict[int, TrajectoryData] = {}
+            twins = {id(c): mirror_trajectories(c) for chunks in groups.values() for c in chunks}
             train, val, newest = (_with_mirror_images(x, twins) for x in (train, val, newest))
         designs = list(train)
         train_w = [_Windows(train[d], H) for d in designs]
