@@ -27,7 +27,9 @@ from modbot.learn import (
     route_heightmaps,
 )
 from modbot.learn.data import standing_states
+from modbot.learn.frames import WZ, YAW
 from modbot.learn.policy import gaussian_entropy, geometric_mean_std
+from modbot.sim.layout import BODY_OBS
 
 torch.set_num_threads(1)
 
@@ -279,6 +281,38 @@ def test_action_gains_weaken_what_the_model_receives_in_training_rollouts_only()
     opt._rollout = lambda *a, **k: passed.append(k.get("action_gain")) or inner(*a, **k)
     opt.step()  # the first step validates (without gains), then rolls out for its gradient (with)
     assert len(passed) == 2 and passed[0] is None and passed[1]["leg"].shape == (opt.graph.rows["leg"], 1)
+    assert math.isfinite(opt.history[-1]["reward"])
+
+
+def test_yaw_drift_turns_imagined_bodies_and_the_gyro_reads_it_in_training_rollouts_only():
+    policy, model = tiny_policy(), ToyDynamics()
+    gb = compile_batch(["lwllwl"], 3)
+    s0 = gb.pack_state([standing_states("lwllwl", 3)])
+    drift = torch.tensor([0.3, -0.2, 0.0])
+    seen = []
+    act = policy.act
+    policy.act = lambda obs, h, **k: seen.append(obs.nodes["body"].detach()) or act(obs, h, **k)
+    res = rollout(model, policy, gb, flat, s0, None, 6, yaw_drift=drift, keep_states=True, deterministic=True)
+    yaw0, wz0 = s0["body"][:, YAW], s0["body"][:, WZ]
+    for t, s in enumerate(res.states):  # ToyDynamics never turns: all the turning is the drift's
+        torch.testing.assert_close(s["body"][:, YAW], yaw0 + drift * t / 12)
+    gyro = BODY_OBS.index("wz")
+    for obs in seen:
+        torch.testing.assert_close(obs[:, gyro], wz0 + drift)
+
+    opt, _ = make_optimizer(yaw_drift_spread=0.3)
+    drifts = [opt._yaw_drifts(opt.graph) for _ in range(2)]
+    for d in drifts:
+        assert d.shape == (opt.graph.batch_size,) and float(d.abs().max()) <= 0.3 and d.std() > 0.05
+        assert float(d.min()) < 0 < float(d.max())  # both ways
+    assert not torch.equal(drifts[0], drifts[1])  # a new draw for every rollout
+    assert make_optimizer()[0]._yaw_drifts(opt.graph) is None
+    assert opt.validate() == make_optimizer()[0].validate()  # validation never drifts
+    passed = []
+    inner = opt._rollout
+    opt._rollout = lambda *a, **k: passed.append(k.get("yaw_drift")) or inner(*a, **k)
+    opt.step()  # the first step validates (without drift), then rolls out for its gradient (with)
+    assert len(passed) == 2 and passed[0] is None and passed[1].shape == (opt.graph.batch_size,)
     assert math.isfinite(opt.history[-1]["reward"])
 
 

@@ -8,6 +8,11 @@ Step t (t = 0..T-1), with one-step latency:
     r_t    = reward(s_t, s_{t+1}, a_t)
 At t = 0 the "previous" state is ``prev_state`` (default: the initial state itself).
 
+With ``yaw_drift`` (rad/s per sample), each imagined body turns at that rate on top of the model's prediction
+(s_{t+1} is turned about its vertical by drift · dt, world velocity with it) and its gyro reads the rate (the
+policy observes body yaw rate + drift): the exact one-sided pull of a left-right asymmetric design, which the
+policy must steer against, without asking the model to predict it.
+
 Everything stays in the autograd graph (unless called under ``torch.no_grad()``), so ``-rewards.sum()`` can be
 back-propagated to the policy parameters through states, actions and heightmap lookups. The model should be in
 ``eval()`` mode (its batch norm then uses running statistics) and is not modified.
@@ -25,7 +30,7 @@ from collections.abc import Callable, Sequence
 import torch
 from torch import Tensor
 
-from modbot.learn.frames import X, Y, YAW, Z
+from modbot.learn.frames import WZ, X, Y, YAW, Z, turn_to_heading
 from modbot.learn.graph import GraphBatch, NodeTensors
 from modbot.learn.networks import HEIGHTMAP_POINTS
 from modbot.learn.policy import ModularPolicy, NoiseLike, observe
@@ -103,11 +108,13 @@ def rollout(model: DynamicsLike, policy: ModularPolicy, graph: GraphBatch, heigh
             deterministic: bool = False, generator: torch.Generator | None = None,
             reward_config: RewardConfig | None = None, mid_step: int | None = None,
             detach_heightmap_pose: bool = False, keep_states: bool = False,
-            action_gain: NodeTensors | None = None) -> RolloutResult:
+            action_gain: NodeTensors | None = None, yaw_drift: Tensor | None = None,
+            control_dt: float = 1 / 12) -> RolloutResult:
     """Roll ``horizon`` steps (see the module docstring). ``mid_step`` defaults to ``horizon // 2``.
 
     ``action_gain``: per limb type, ``(rows, 1)`` factors on the commands the model receives, as if those modules
-    were that much weaker; the policy, its hidden state and the reward see the commands it gave."""
+    were that much weaker; the policy, its hidden state and the reward see the commands it gave.
+    ``yaw_drift``: ``(N_body,)`` turn rates, rad/s, applied every ``control_dt`` seconds (module docstring)."""
     if horizon < 1:
         raise ValueError(f"horizon must be >= 1, got {horizon}")
     mid = horizon // 2 if mid_step is None else mid_step
@@ -129,10 +136,14 @@ def rollout(model: DynamicsLike, policy: ModularPolicy, graph: GraphBatch, heigh
     for t in range(horizon):
         if t == mid:
             mid_state, mid_prev, mid_hidden = s, prev, h
-        obs = observe(graph, prev, hm_prev, noise_std, generator)
+        obs = observe(graph, prev if yaw_drift is None else with_gyro_offset(prev, yaw_drift), hm_prev, noise_std,
+                      generator)
         a, h, (_, std) = policy.act(obs, h, deterministic=deterministic, generator=generator)
         applied = a if action_gain is None else {k: v * action_gain[k] for k, v in a.items()}
         s_next = model.predict(graph, s, applied, hm)
+        if yaw_drift is not None:
+            body = s_next["body"]
+            s_next = {**s_next, "body": turn_to_heading(body, body[:, YAW] + yaw_drift * control_dt)}
         r, terms = total_reward(graph, s, s_next, a, reward_config, nominal)
         rewards.append(r)
         entropies.append(policy.entropy(graph, std))
@@ -150,3 +161,10 @@ def rollout(model: DynamicsLike, policy: ModularPolicy, graph: GraphBatch, heigh
     return RolloutResult(rewards=torch.stack(rewards), entropies=torch.stack(entropies), final_state=s,
                          final_hidden=h, mid_state=mid_state, mid_prev_state=mid_prev, mid_hidden=mid_hidden,
                          terms={k: v / horizon for k, v in term_sums.items()}, states=states, actions=actions)
+
+
+def with_gyro_offset(state: NodeTensors, yaw_rate: Tensor) -> NodeTensors:
+    """``state`` with ``yaw_rate`` (rad/s, ``(N_body,)``) added to the body's yaw rate, as a gyro would read it."""
+    body = state["body"].clone()
+    body[:, WZ] = body[:, WZ] + yaw_rate
+    return {**state, "body": body}

@@ -4,7 +4,8 @@ One :meth:`PolicyOptimizer.step`:
 1. take the whole buffer (``batch_size`` start states + policy hidden vectors, split evenly over the designs);
 2. roll the policy through the model for ``horizon`` steps (``model_rollout.rollout``: sampled actions,
    observation noise, one-step latency, heightmaps at the predicted poses; with ``action_gain_spread``, each
-   module's commands reach the model weakened by a gain of its own, a one-sided pull to steer against);
+   module's commands reach the model weakened by a gain of its own, and with ``yaw_drift_spread`` each imagined
+   body turns at a rate of its own that its gyro reads: one-sided pulls to steer against);
 3. loss = -(mean over designs of the mean summed reward) - entropy_coef · mean entropy; Adam step with gradient
    norm clipping. The mean over designs is eq. 2 of the paper; :meth:`PolicyOptimizer.set_design_weights` can
    weigh some designs more (the trainer uses it for designs that lag behind in simulation). A NaN/inf loss or
@@ -72,6 +73,10 @@ class PolicyOptConfig(BaseModel):
                                       "commands by its own gain, uniform in [1 - spread, 1] and fixed over the "
                                       "rollout, so left-right symmetric designs also meet the one-sided pull that "
                                       "asymmetric ones have (0: off; validation rollouts never)")
+    yaw_drift_spread: float = Field(0.0, ge=0, description="training rollouts turn each imagined body at its own "
+                                    "rate, uniform in ± this, rad/s, fixed over the rollout, on top of the model's "
+                                    "prediction, and its gyro reads that rate, so the policy learns to steer "
+                                    "against the pull an asymmetric design has (0: off; validation rollouts never)")
     max_nonfinite: int = Field(5, ge=1, description="consecutive NaN/inf steps tolerated before raising")
     seed: int = Field(0, description="seed of the buffer sampling, action and observation noise")
 
@@ -131,11 +136,13 @@ class PolicyOptimizer:
 
     def __init__(self, policy: ModularPolicy, model: DynamicsLike, starts: Sequence[StartStates],
                  heightmap_fns: HeightmapFn | Sequence[HeightmapFn], config: PolicyOptConfig | None = None,
-                 reward_config: RewardConfig | None = None, noise: float | NoiseLike | None = None):
+                 reward_config: RewardConfig | None = None, noise: float | NoiseLike | None = None,
+                 control_dt: float = 1 / 12):
         self.policy, self.model = policy, model
         self.config = cfg = config or PolicyOptConfig()
         self.reward_config = reward_config or RewardConfig()
         self.noise = cfg.obs_noise if noise is None else noise
+        self.control_dt = control_dt
         self.starts = list(starts)
         if not self.starts:
             raise ValueError("PolicyOptimizer needs start states for at least one design")
@@ -215,13 +222,14 @@ class PolicyOptimizer:
                                       torch.cat([fresh.env, buf.env[candidates]]))
 
     # --- rollouts -----------------------------------------------------------------------------------------
-    def _rollout(self, graph, buffers, deterministic: bool, noise, action_gain=None) -> RolloutResult:
+    def _rollout(self, graph, buffers, deterministic: bool, noise, action_gain=None,
+                 yaw_drift=None) -> RolloutResult:
         state, prev, hidden, env = self._pack(graph, buffers)
         hm_fn = route_heightmaps(self.heightmap_fns, env)
         return rollout(self.model, self.policy, graph, hm_fn, state, hidden, self.config.horizon,
                        prev_state=prev, noise_std=noise, deterministic=deterministic, generator=self.generator,
                        reward_config=self.reward_config, detach_heightmap_pose=self.config.detach_heightmap_pose,
-                       action_gain=action_gain)
+                       action_gain=action_gain, yaw_drift=yaw_drift, control_dt=self.control_dt)
 
     def _action_gains(self, graph) -> dict[str, Tensor] | None:
         """One gain per limb of every sample for one training rollout (``action_gain_spread``)."""
@@ -230,6 +238,13 @@ class PolicyOptimizer:
             return None
         return {t: 1.0 - spread * torch.rand((graph.rows[t], 1), generator=self.generator).to(self.device)
                 for t in LIMB_TYPES if graph.present(t)}
+
+    def _yaw_drifts(self, graph) -> Tensor | None:
+        """One turn rate per sample for one training rollout (``yaw_drift_spread``), rad/s."""
+        spread = self.config.yaw_drift_spread
+        if not spread:
+            return None
+        return spread * (2 * torch.rand(graph.batch_size, generator=self.generator) - 1).to(self.device)
 
     def validate(self) -> float:
         """Validation reward: (weighted) mean over designs of the mean summed reward, deterministic, no noise."""
@@ -300,7 +315,7 @@ class PolicyOptimizer:
         self.policy.train()
         with frozen(self.model):
             res = self._rollout(self.graph, self.buffers, deterministic=False, noise=self.noise,
-                                action_gain=self._action_gains(self.graph))
+                                action_gain=self._action_gains(self.graph), yaw_drift=self._yaw_drifts(self.graph))
         per_design = self.graph.design_mean(res.returns())
         reward = per_design.mean()
         entropy = res.entropies.mean()

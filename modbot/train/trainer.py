@@ -271,7 +271,7 @@ class Trainer:
         model = self.model if len(self.models) == 1 else DynamicsEnsemble(self.models, seed=self.config.seed
                                                                            + self.iteration)
         opt = PolicyOptimizer(self.policy, model, starts, fns, self.config.policy_opt, self.config.reward,
-                              noise=self.config.policy_opt.obs_noise)
+                              noise=self.config.policy_opt.obs_noise, control_dt=self.config.sim.control_dt)
         opt.set_design_weights(self.design_weights())
         if self.policy_opt_state is not None:
             opt.optimizer.load_state_dict(self.policy_opt_state)
