@@ -40,11 +40,12 @@ policy_file = sys.argv[1]
 for name in sys.argv[2].split(","):
     design = Design.from_string(name)
     sim = Simulator(design, make_terrain("flat", 0.0, 0), SimConfig())
+    policy = make_controller(policy_file, design, terrain=sim.terrain)  # run_episode resets it
     cells = []
     for offset in OFFSETS:
+        controller = GyroOffset(policy, offset)
         turns = []
         for seed in range(3):
-            controller = GyroOffset(make_controller(policy_file, design, terrain=sim.terrain), offset)
             s = run_episode(sim, controller, max(STEPS), 2000 + seed).states
             turns.append([s[min(k, len(s) - 1), YAW] - s[0, YAW] for k in STEPS])
         cells.append(f"gyro {offset:+.1f}: " + " ".join(f"{v:+.2f}" for v in np.mean(turns, 0)))
