@@ -419,7 +419,7 @@ def test_reward_terms():
     a = gb.pack_action([torch.zeros(2, 18), torch.ones(1, 4)])
     a["leg"][6:12] = 0.5
     s2["body"][2, 11] = 0.5  # yaw rate of sample 2
-    cfg = RewardConfig(joint_limits=1.0, stop_push=1.0, yaw_rate=1.0, speed_change=1.0)  # every term on
+    cfg = RewardConfig(joint_limits=1.0, stop_push=1.0, yaw_rate=1.0, speed_change=1.0, wheel_slip=1.0)  # all on
     r, terms = total_reward(gb, s, s2, a, cfg)
     assert set(terms) == set(REWARD_TERMS)
     f = REWARD_TERMS["forward"](gb, s, s2, a, nominal)
@@ -433,15 +433,40 @@ def test_reward_terms():
     # joints at rest: the command is the whole speed change, so the term equals the effort term here
     torch.testing.assert_close(REWARD_TERMS["speed_change"](gb, s, s2, a, nominal),
                                REWARD_TERMS["effort"](gb, s, s2, a, nominal))
+    # sample 2 turns at 0.5 rad/s with its wheels at rest: each tyre's contact skids at 0.5 rad/s × its arm
+    arm = math.hypot(CATALOG.body.ports[0].x - CATALOG.body.com_x + CATALOG.wheel.axle_offset * math.cos(math.pi / 6),
+                     CATALOG.body.ports[0].y + CATALOG.wheel.axle_offset * math.sin(math.pi / 6))
+    slip = REWARD_TERMS["wheel_slip"](gb, s, s2, a, nominal)
+    torch.testing.assert_close(slip, torch.tensor([0.0, 0.0, -(0.5 * arm) ** 2]))
     expected = 0.1 * 1.0
-    assert float(r[2]) == pytest.approx(0.2 - 0.25 - (cfg.effort + cfg.speed_change) * 1.0)
+    assert float(r[2]) == pytest.approx(0.2 - 0.25 - (cfg.effort + cfg.speed_change) * 1.0 + float(slip[2]))
     assert float(r[0]) == pytest.approx(expected)
     assert float(r[1]) == pytest.approx(-0.05 - cfg.roll * 0.04 - cfg.stance * 0.03
                                         - (cfg.effort + cfg.speed_change) * 0.25)
     only_forward = RewardConfig(roll=0, pitch=0, yaw=0, lateral=0, effort=0, stance=0, joint_limits=0,
-                                stop_push=0, yaw_rate=0, speed_change=0)
+                                stop_push=0, yaw_rate=0, speed_change=0, wheel_slip=0)
     r2, terms2 = total_reward(gb, s, s2, a, only_forward)
     assert set(terms2) == {"forward"} and torch.allclose(r2, f)
+
+
+def test_wheel_slip_term_is_zero_for_a_rolling_wheel_and_the_squared_skid_otherwise():
+    """A middle-right wheel at steer 0 rolls along the body's x axis: spun to match the body's speed it costs
+    nothing, at rest it costs the speed squared, sideways motion costs its square; in any heading alike."""
+    gb = compile_batch(["nnnnwn"], [4])
+    s = gb.pack_state([torch.zeros(4, 15)])
+    yaw = torch.tensor([0.0, 0.0, 1.2, 0.0])
+    s["body"][:, 5] = yaw
+    along = torch.tensor([0.3, 0.3, 0.3, 0.0])
+    side = torch.tensor([0.0, 0.0, 0.0, 0.2])
+    s["body"][:, 6] = along * torch.cos(yaw) - side * torch.sin(yaw)
+    s["body"][:, 7] = along * torch.sin(yaw) + side * torch.cos(yaw)
+    s["wheel"][:, 2] = torch.tensor([-0.3, 0.0, -0.3, 0.0]) / CATALOG.wheel.radius  # drive speed, rad/s
+    a = gb.pack_action([torch.zeros(4, 2)])
+    torch.testing.assert_close(REWARD_TERMS["wheel_slip"](gb, s, s, a, None),
+                               torch.tensor([0.0, -0.09, 0.0, -0.04]))
+    legs = compile_batch(["lnnnnl"], [1])
+    legged = legs.pack_state([torch.full((1, 24), 0.3)])
+    assert float(REWARD_TERMS["wheel_slip"](legs, legged, legged, legs.pack_action([torch.zeros(1, 6)]), None)) == 0
 
 
 def test_stance_band_leaves_small_leg_excursions_free():

@@ -25,7 +25,7 @@ from torch import Tensor
 
 from modbot.design.catalog import CATALOG
 from modbot.design.design import NUM_PORTS
-from modbot.learn.frames import PITCH, ROLL
+from modbot.learn.frames import PITCH, ROLL, VX, WX, WZ, YAW, world_to_yaw
 from modbot.learn.graph import GraphBatch, NodeTensors
 from modbot.learn.limb_patch import HEIGHTMAP_EXTENT, HEIGHTMAP_POINTS, HEIGHTMAP_SPACING
 
@@ -68,6 +68,24 @@ def wheel_contact(port: Tensor, angles: Tensor, roll: Tensor, pitch: Tensor) -> 
     axis = level(axis, roll, pitch)
     down = torch.stack([axis[:, 2] * axis[:, 0], axis[:, 2] * axis[:, 1], axis[:, 2] ** 2 - 1], -1)  # -z off the axle
     return centre + wheel.radius * down / down.norm(dim=-1, keepdim=True).clamp_min(1e-6)
+
+
+
+def tyre_slip(graph: GraphBatch, state: NodeTensors) -> Tensor:
+    """Horizontal velocity ``(wheel rows, 2)`` in m/s, heading frame, of each tyre's lowest point over the ground:
+    zero when the wheel rolls without skidding. That point moves with the body (its velocity, and its angular
+    velocity about the centre of mass: a pitching gait swings a tyre 0.2 m below the body by tenths of a m/s),
+    plus the steer rate swinging the wheel about its steer axis, plus the drive's spin along the rolling direction."""
+    wheel, body = CATALOG.wheel, state["body"]
+    rows, owner, port = state["wheel"], graph.limb_body["wheel"], graph.limb_port["wheel"]
+    b = body[owner]
+    roll, pitch = b[:, ROLL], b[:, PITCH]
+    heading = PORT_ANGLE.to(rows)[port] + rows[:, 0]  # the axle's direction in the body frame, as in wheel_contact
+    rolling = torch.stack([-torch.sin(heading), torch.cos(heading), torch.zeros_like(heading)], -1)  # rim velocity
+    arm = wheel_contact(port, rows[:, :1], roll, pitch)  # at the contact for a positive spin; arm from the COM
+    velocity = world_to_yaw(b[:, VX:VX + 3], b[:, YAW]) + torch.linalg.cross(level(b[:, WX:WZ + 1], roll, pitch), arm)
+    own = (wheel.axle_offset * rows[:, 1] + wheel.radius * rows[:, 2])[:, None] * level(rolling, roll, pitch)
+    return (velocity + own)[:, :2]
 
 
 CONTACT = {"leg": (leg_contact, 3), "wheel": (wheel_contact, 1)}

@@ -16,6 +16,7 @@ from torch import Tensor
 
 from modbot.design.catalog import CATALOG
 from modbot.learn.dynamics import ANGLE_LIMITS
+from modbot.learn.foot_clearance import tyre_slip
 from modbot.learn.frames import PITCH, ROLL, WZ, X, Y, YAW, wrap_angle
 from modbot.learn.graph import GraphBatch, NodeTensors
 from modbot.sim.layout import ACTION_FIELDS, STATE_FIELDS
@@ -49,6 +50,8 @@ class RewardConfig(BaseModel):
                              f"{1 - SOFT_LIMIT:.0%} of the range)")
     speed_change: float = Field(0.0, ge=0, description="penalty per mean squared gap (fraction of max speed)² "
                                 "between each joint's command and the speed it has at the start of the step")
+    wheel_slip: float = Field(0.0, ge=0, description="penalty per mean (m/s)² of the wheels' tyre slip after the "
+                              "step (the speed of each tyre's contact point over the ground; 0 when it rolls)")
 
 
 def nominal_joints(device: torch.device | str | None = None) -> dict[str, Tensor]:
@@ -148,6 +151,15 @@ def speed_change_penalty(graph, state, next_state, action, nominal) -> Tensor:
     return -graph.mean_over_actions(gap)
 
 
+def wheel_slip_penalty(graph, state, next_state, action, nominal) -> Tensor:
+    """Minus the mean squared tyre slip of the design's wheels (0 without wheels). On the left-right symmetric
+    training designs, wheels skidding along at the pace of a fast leg gait drag both sides alike and cost nothing;
+    on a design with its wheels placed unevenly the same skid turns the robot (docs/results.md, Session 26)."""
+    slip = tyre_slip(graph, next_state).pow(2).sum(-1)
+    count = graph.sum_to_body("wheel", torch.ones_like(slip))
+    return -graph.sum_to_body("wheel", slip) / count.clamp_min(1.0)
+
+
 REWARD_TERMS: dict[str, RewardTerm] = {
     "forward": forward_progress,
     "roll": roll_penalty,
@@ -160,6 +172,7 @@ REWARD_TERMS: dict[str, RewardTerm] = {
     "joint_limits": joint_limit_penalty,
     "stop_push": stop_push_penalty,
     "speed_change": speed_change_penalty,
+    "wheel_slip": wheel_slip_penalty,
 }
 """Term name (= the RewardConfig field holding its weight) -> function."""
 
