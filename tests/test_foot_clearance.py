@@ -7,7 +7,7 @@ from pydantic import ValidationError
 
 from modbot.learn.dynamics import DynamicsConfig, ModularDynamics
 from modbot.learn.foot_clearance import (CLEARANCE_SCALE, CONTACT, contact_input_size, contact_inputs,
-                                         heightmap_at, leg_contact)
+                                         heightmap_at, leg_contact, tyre_slip)
 from modbot.learn.frames import YAW, yaw_to_world
 from modbot.learn.graph import compile_batch, compile_design
 from modbot.learn.limb_patch import HEIGHTMAP_EXTENT, HEIGHTMAP_POINTS
@@ -63,6 +63,41 @@ def test_limb_kinematics_agree_with_the_simulator_while_the_robot_moves():
             state = sim.step(np.clip(rng.normal(0, 0.7, len(sim.joints)), -1, 1))
     assert abs(state[3]) + abs(state[4]) > 0.02  # it tilted, so roll and pitch were exercised
     assert worst < 1e-3
+
+
+def test_tyre_slip_agrees_with_the_simulator_while_wheels_skid_and_roll():
+    """The slip the reward reads from a state (body motion, steer rate, drive spin) against the velocity of the
+    lowest tyre point from PyBullet's own link velocities, through random smooth commands that make the wheels
+    skid, for a corner and a middle wheel, with the body up to 0.5 rad off level (beyond that it is falling over)."""
+    import pybullet as pb
+
+    from modbot.control.registry import make_controller
+    from modbot.design.catalog import CATALOG
+    from modbot.design.design import Design
+    from modbot.sim.simulator import Simulator
+    from modbot.terrain import make_terrain
+
+    g = compile_batch(["wlllwl"], 1)
+    errors, speeds = [], []
+    with Simulator(Design.from_string("wlllwl"), make_terrain("flat", 0)) as sim:
+        drives = [j for j, n in zip(sim.joints, sim.joint_names) if n.endswith("_drive")]
+        controller = make_controller("spline:0.3", sim.design)
+        controller.reset(0)
+        state = sim.reset(seed=0)
+        for _ in range(80):
+            state = sim.step(controller.act(state, None))
+            if abs(state[3]) > 0.5 or abs(state[4]) > 0.5:
+                continue
+            mine = tyre_slip(g, g.pack_state([torch.tensor(state, dtype=torch.float64)[None]])).numpy()
+            c, s = np.cos(state[YAW]), np.sin(state[YAW])
+            for row, j in enumerate(drives):
+                link = pb.getLinkState(sim.robot, j, computeLinkVelocity=1, physicsClientId=sim.client)
+                v = np.array(link[6]) + np.cross(link[7], [0.0, 0.0, -CATALOG.wheel.radius])
+                truth = np.array([c * v[0] + s * v[1], -s * v[0] + c * v[1]])
+                errors.append(np.abs(mine[row] - truth).max())
+                speeds.append(np.linalg.norm(truth))
+    assert len(errors) >= 100 and np.mean(speeds) > 0.05  # enough steps, and the wheels did skid
+    assert np.mean(errors) < 0.01 and max(errors) < 0.05
 
 
 def test_heightmap_reads_are_bilinear_in_x_along_rows_and_y_along_columns():
