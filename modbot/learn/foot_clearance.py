@@ -12,7 +12,8 @@ heightmap cells. ``DynamicsConfig.contact_probes`` hands every limb that answer 
   probe distance ahead of it along +x (bilinear, so differentiable in the pose and the joint angles).
 
 All of it is geometry of the catalog's modules (``modbot.design.urdf`` builds the same chain), so nothing here is
-learned or fitted; inputs are in :data:`CLEARANCE_SCALE` units, clipped like the heightmap.
+learned or fitted; inputs are in :data:`CLEARANCE_SCALE` units, clipped like the heightmap. :func:`tyre_slip`, how
+fast a tyre's contact point slides over the ground, is the same geometry differentiated in time, for the reward.
 """
 
 from __future__ import annotations
