@@ -71,7 +71,6 @@ def wheel_contact(port: Tensor, angles: Tensor, roll: Tensor, pitch: Tensor) -> 
     return centre + wheel.radius * down / down.norm(dim=-1, keepdim=True).clamp_min(1e-6)
 
 
-
 def tyre_slip(graph: GraphBatch, state: NodeTensors) -> Tensor:
     """Horizontal velocity ``(wheel rows, 2)`` in m/s, heading frame, of each tyre's lowest point over the ground:
     zero when the wheel rolls without skidding. That point moves with the body (its velocity, and its angular

@@ -11,6 +11,7 @@ import numpy as np
 import pybullet as pb
 
 from modbot.control.registry import make_controller
+from modbot.design.catalog import CATALOG
 from modbot.design.design import Design
 from modbot.sim.config import SimConfig
 from modbot.sim.layout import BODY_STATE
@@ -18,7 +19,6 @@ from modbot.sim.simulator import Simulator
 from modbot.terrain import make_terrain
 
 X, YAW = BODY_STATE.index("x"), BODY_STATE.index("yaw")
-WHEEL_RADIUS = 0.105
 
 
 def tyre_slip(sim: Simulator, wheel_links: list[int]) -> float:
@@ -27,7 +27,7 @@ def tyre_slip(sim: Simulator, wheel_links: list[int]) -> float:
     for link in wheel_links:
         s = pb.getLinkState(r, link, computeLinkVelocity=1, physicsClientId=c)
         v, w = np.array(s[6]), np.array(s[7])
-        slips.append(np.linalg.norm((v + np.cross(w, [0.0, 0.0, -WHEEL_RADIUS]))[:2]))
+        slips.append(np.linalg.norm((v + np.cross(w, [0.0, 0.0, -CATALOG.wheel.radius]))[:2]))
     return float(np.mean(slips))
 
 
