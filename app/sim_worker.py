@@ -32,7 +32,7 @@ from collections.abc import Callable
 import numpy as np
 
 from modbot.design.design import Design
-from modbot.sim.layout import heading
+from modbot.sim.layout import CONTROL_DT, heading
 
 TRIPOD = "tripod"
 
@@ -168,7 +168,7 @@ class SimWorker(threading.Thread):
         self.ghost: _World | None = None
         self.playing = False
         self.t = 0.0  # simulated time at the newest step
-        self.dt = 1 / 12
+        self.dt = CONTROL_DT
         self.stats = WorkerStats()
         self._halt = threading.Event()
         self._anchor: tuple[float, float] | None = None  # (wall, sim time) of the real-time clock

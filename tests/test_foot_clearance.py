@@ -69,10 +69,7 @@ def test_tyre_slip_agrees_with_the_simulator_while_wheels_skid_and_roll():
     """The slip the reward reads from a state (body motion, steer rate, drive spin) against the velocity of the
     lowest tyre point from PyBullet's own link velocities, through random smooth commands that make the wheels
     skid, for a corner and a middle wheel, with the body up to 0.5 rad off level (beyond that it is falling over)."""
-    import pybullet as pb
-
     from modbot.control.registry import make_controller
-    from modbot.design.catalog import CATALOG
     from modbot.design.design import Design
     from modbot.sim.simulator import Simulator
     from modbot.terrain import make_terrain
@@ -80,7 +77,6 @@ def test_tyre_slip_agrees_with_the_simulator_while_wheels_skid_and_roll():
     g = compile_batch(["wlllwl"], 1)
     errors, speeds = [], []
     with Simulator(Design.from_string("wlllwl"), make_terrain("flat", 0)) as sim:
-        drives = [j for j, n in zip(sim.joints, sim.joint_names) if n.endswith("_drive")]
         controller = make_controller("spline:0.3", sim.design)
         controller.reset(0)
         state = sim.reset(seed=0)
@@ -90,9 +86,7 @@ def test_tyre_slip_agrees_with_the_simulator_while_wheels_skid_and_roll():
                 continue
             mine = tyre_slip(g, g.pack_state([torch.tensor(state, dtype=torch.float64)[None]])).numpy()
             c, s = np.cos(state[YAW]), np.sin(state[YAW])
-            for row, j in enumerate(drives):
-                link = pb.getLinkState(sim.robot, j, computeLinkVelocity=1, physicsClientId=sim.client)
-                v = np.array(link[6]) + np.cross(link[7], [0.0, 0.0, -CATALOG.wheel.radius])
+            for row, v in enumerate(sim.tyre_velocities()):
                 truth = np.array([c * v[0] + s * v[1], -s * v[0] + c * v[1]])
                 errors.append(np.abs(mine[row] - truth).max())
                 speeds.append(np.linalg.norm(truth))

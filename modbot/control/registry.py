@@ -8,11 +8,12 @@ from modbot.control.base import Controller
 from modbot.control.spline import SplineController, ZeroController
 from modbot.control.tripod import TripodController
 from modbot.design.design import Design
+from modbot.sim.layout import CONTROL_DT
 
 BUILTIN = ("tripod", "zero", "spline")
 
 
-def make_controller(spec: str, design: Design, control_dt: float = 1 / 12, terrain=None,
+def make_controller(spec: str, design: Design, control_dt: float = CONTROL_DT, terrain=None,
                     steps: int = 200) -> Controller:
     """``spec``: ``tripod`` (the hand-made baseline), ``zero``, ``spline`` or ``spline:SCALE`` (random smooth
     commands, knots of std SCALE × max speed; default 0.6), the path of a

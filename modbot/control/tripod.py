@@ -21,6 +21,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from modbot.design.catalog import CATALOG
 from modbot.design.design import Design
+from modbot.sim.layout import CONTROL_DT
 
 
 class TripodConfig(BaseModel):
@@ -38,7 +39,7 @@ class TripodConfig(BaseModel):
 class TripodController:
     name = "tripod"
 
-    def __init__(self, design: Design, control_dt: float = 1 / 12, config: TripodConfig | None = None):
+    def __init__(self, design: Design, control_dt: float = CONTROL_DT, config: TripodConfig | None = None):
         self.design = design
         self.dt = control_dt
         self.config = config or TripodConfig()

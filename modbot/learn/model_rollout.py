@@ -35,6 +35,7 @@ from modbot.learn.graph import GraphBatch, NodeTensors
 from modbot.learn.networks import HEIGHTMAP_POINTS
 from modbot.learn.policy import ModularPolicy, NoiseLike, observe
 from modbot.learn.reward import RewardConfig, nominal_joints, total_reward
+from modbot.sim.layout import CONTROL_DT
 
 HeightmapFn = Callable[[Tensor, Tensor, Tensor, Tensor], Tensor]
 """``(x, y, yaw, z)`` each ``(B,)`` -> ``(B, 21, 21)`` terrain height minus body z, m."""
@@ -109,7 +110,7 @@ def rollout(model: DynamicsLike, policy: ModularPolicy, graph: GraphBatch, heigh
             reward_config: RewardConfig | None = None, mid_step: int | None = None,
             detach_heightmap_pose: bool = False, keep_states: bool = False,
             action_gain: NodeTensors | None = None, yaw_drift: Tensor | None = None,
-            control_dt: float = 1 / 12) -> RolloutResult:
+            control_dt: float = CONTROL_DT) -> RolloutResult:
     """Roll ``horizon`` steps (see the module docstring). ``mid_step`` defaults to ``horizon // 2``.
 
     ``action_gain``: per limb type, ``(rows, 1)`` factors on the commands the model receives, as if those modules

@@ -47,6 +47,7 @@ from modbot.learn.graph import LIMB_TYPES, compile_batch, compile_design
 from modbot.learn.model_rollout import DynamicsLike, HeightmapFn, RolloutResult, rollout, route_heightmaps
 from modbot.learn.policy import ModularPolicy, NoiseLike
 from modbot.learn.reward import RewardConfig
+from modbot.sim.layout import CONTROL_DT
 
 log = logging.getLogger(__name__)
 
@@ -137,7 +138,7 @@ class PolicyOptimizer:
     def __init__(self, policy: ModularPolicy, model: DynamicsLike, starts: Sequence[StartStates],
                  heightmap_fns: HeightmapFn | Sequence[HeightmapFn], config: PolicyOptConfig | None = None,
                  reward_config: RewardConfig | None = None, noise: float | NoiseLike | None = None,
-                 control_dt: float = 1 / 12):
+                 control_dt: float = CONTROL_DT):
         self.policy, self.model = policy, model
         self.config = cfg = config or PolicyOptConfig()
         self.reward_config = reward_config or RewardConfig()

@@ -4,11 +4,13 @@ from __future__ import annotations
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from modbot.sim.layout import CONTROL_DT
+
 
 class SimConfig(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
-    control_dt: float = Field(1 / 12, gt=0, description="control period, s (the paper's 12 Hz)")
+    control_dt: float = Field(CONTROL_DT, gt=0, description="control period, s (the paper's 12 Hz)")
     # 1/120 s × 10: feet sink ~2.7 mm (p95) against ~6.7 mm at the paper's 1/60 s, which matters on stair
     # edges, at about half the throughput (~450 control steps/s/core measured); 1/240 s buys little more.
     substeps: int = Field(10, ge=1, description="physics steps per control step")

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 from modbot.design.design import Design
 
+CONTROL_DT = 1 / 12  # s: one control step, the paper's 12 Hz; states and actions are sampled at it
 BODY_STATE = ("x", "y", "z", "roll", "pitch", "yaw", "vx", "vy", "vz", "wx", "wy", "wz")
 LEG_STATE = ("hip", "shoulder", "knee", "d_hip", "d_shoulder", "d_knee")
 WHEEL_STATE = ("steer", "d_steer", "d_drive")

@@ -201,6 +201,17 @@ class Simulator:
         xyzw = np.array([base_quat] + [s[5] for s in states])
         return positions, xyzw[:, [3, 0, 1, 2]]
 
+    def tyre_velocities(self) -> np.ndarray:
+        """World velocity (W, 3), m/s, of each wheel's tyre at its lowest point, wheels in port order.
+
+        The point one tyre radius below the wheel's centre: it is still on the ground while the body rolls and
+        pitches a little, and its horizontal speed is the tyre's slip (0 when the wheel rolls)."""
+        c, r = self.client, self.robot
+        drives = [j for j, n in zip(self.joints, self.joint_names) if n.endswith("_drive")]
+        down = np.array([0.0, 0.0, -CATALOG.wheel.radius])
+        links = pb.getLinkStates(r, drives, computeLinkVelocity=1, physicsClientId=c) if drives else []
+        return np.array([np.array(s[6]) + np.cross(s[7], down) for s in links]).reshape(-1, 3)
+
     def close(self) -> None:
         if self.client is not None and pb.isConnected(self.client):
             pb.disconnect(self.client)

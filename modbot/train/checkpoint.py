@@ -20,7 +20,7 @@ import torch
 from modbot import __version__
 from modbot.design.design import Design
 from modbot.learn import ModularDynamics, ModularPolicy, PolicyController
-from modbot.sim.layout import ACTION_FIELDS, BODY_OBS, STATE_FIELDS
+from modbot.sim.layout import ACTION_FIELDS, BODY_OBS, CONTROL_DT, STATE_FIELDS
 from modbot.terrain import HEIGHTMAP_EXTENT, HEIGHTMAP_POINTS
 
 POLICY_FORMAT = "modbot-policy/1"
@@ -111,7 +111,7 @@ class LearnedController:
         return self._inner(state, heightmap).numpy().astype(float)
 
 
-def load_policy_controller(path: str | Path, design: Design, control_dt: float = 1 / 12) -> LearnedController:
+def load_policy_controller(path: str | Path, design: Design, control_dt: float = CONTROL_DT) -> LearnedController:
     path = Path(path)
     data = load_policy_file(path)
     check_design(data, design, path)

@@ -11,7 +11,6 @@ import numpy as np
 import pybullet as pb
 
 from modbot.control.registry import make_controller
-from modbot.design.catalog import CATALOG
 from modbot.design.design import Design
 from modbot.sim.config import SimConfig
 from modbot.sim.layout import BODY_STATE
@@ -21,14 +20,8 @@ from modbot.terrain import make_terrain
 X, YAW = BODY_STATE.index("x"), BODY_STATE.index("yaw")
 
 
-def tyre_slip(sim: Simulator, wheel_links: list[int]) -> float:
-    c, r = sim.client, sim.robot
-    slips = []
-    for link in wheel_links:
-        s = pb.getLinkState(r, link, computeLinkVelocity=1, physicsClientId=c)
-        v, w = np.array(s[6]), np.array(s[7])
-        slips.append(np.linalg.norm((v + np.cross(w, [0.0, 0.0, -CATALOG.wheel.radius]))[:2]))
-    return float(np.mean(slips))
+def tyre_slip(sim: Simulator) -> float:
+    return float(np.linalg.norm(sim.tyre_velocities()[:, :2], axis=1).mean())
 
 
 def run(spec: str, design: Design, steps: int, variant: str, k: float) -> str:
@@ -47,7 +40,7 @@ def run(spec: str, design: Design, steps: int, variant: str, k: float) -> str:
         start = state.copy()
         for _ in range(steps):
             state = sim.step(controller.act(state, sim.heightmap(state)))
-            slip.append(tyre_slip(sim, drives))
+            slip.append(tyre_slip(sim))
         speed.append((state[X] - start[X]) / (steps * sim.config.control_dt))
         turned.append(state[YAW] - start[YAW])
     sim.close()
