@@ -50,6 +50,7 @@ class Simulator:
                  for j in range(pb.getNumJoints(self.robot, physicsClientId=c))}
         self.joint_names = actuated_joint_names(design)
         self.joints = [index[n] for n in self.joint_names]
+        self.drive_joints = [j for j, n in zip(self.joints, self.joint_names) if n.endswith("_drive")]  # port order
         specs = [j for node in design.modules for j in CATALOG.module(node.type).joints]
         self.max_speed = np.array([j.max_speed for j in specs])
         self.max_torque = np.array([j.torque_limit for j in specs])
@@ -207,8 +208,8 @@ class Simulator:
         The point one tyre radius below the wheel's centre: it is still on the ground while the body rolls and
         pitches a little, and its horizontal speed is the tyre's slip (0 when the wheel rolls)."""
         c, r = self.client, self.robot
-        drives = [j for j, n in zip(self.joints, self.joint_names) if n.endswith("_drive")]
         down = np.array([0.0, 0.0, -CATALOG.wheel.radius])
+        drives = self.drive_joints
         links = pb.getLinkStates(r, drives, computeLinkVelocity=1, physicsClientId=c) if drives else []
         return np.array([np.array(s[6]) + np.cross(s[7], down) for s in links]).reshape(-1, 3)
 

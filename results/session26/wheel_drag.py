@@ -26,12 +26,11 @@ def tyre_slip(sim: Simulator) -> float:
 
 def run(spec: str, design: Design, steps: int, variant: str, k: float) -> str:
     sim = Simulator(design, make_terrain("flat", 0.0, 0), SimConfig())
-    drives = [j for j, n in zip(sim.joints, sim.joint_names) if n.endswith("_drive")]
     if variant == "frictionless":
-        for j in drives:
+        for j in sim.drive_joints:
             pb.changeDynamics(sim.robot, j, lateralFriction=0.0, physicsClientId=sim.client)
     if variant == "fast":
-        sim.max_speed = np.where([n.endswith("_drive") for n in sim.joint_names], k * sim.max_speed, sim.max_speed)
+        sim.max_speed = np.where(np.isin(sim.joints, sim.drive_joints), k * sim.max_speed, sim.max_speed)
     controller = make_controller(spec, design, terrain=sim.terrain)
     speed, slip, turned = [], [], []
     for seed in range(3):
