@@ -1,4 +1,5 @@
-"""The dynamics model's contact inputs: limb forward kinematics against PyBullet, heightmap reads, clearances."""
+"""The contact inputs of the dynamics model and the policy: limb forward kinematics against PyBullet, heightmap
+reads, clearances."""
 
 import numpy as np
 import pytest
@@ -11,6 +12,7 @@ from modbot.learn.foot_clearance import (CLEARANCE_SCALE, CONTACT, contact_input
 from modbot.learn.frames import YAW, yaw_to_world
 from modbot.learn.graph import compile_batch, compile_design
 from modbot.learn.limb_patch import HEIGHTMAP_EXTENT, HEIGHTMAP_POINTS
+from modbot.learn.policy import ModularPolicy, PolicyConfig, observe
 
 
 def _world_contacts_from_pybullet(sim):
@@ -167,3 +169,32 @@ def test_bad_probe_settings_are_refused_with_the_field_named(overrides, field):
     with pytest.raises(ValidationError, match=field):
         DynamicsConfig(**overrides)
 
+
+
+def test_the_policy_sees_the_models_contact_inputs_worked_out_from_its_observation():
+    g, state = _standing("lwllwl", 0.2)
+    state["body"][:, 3:5] = torch.tensor([0.1, -0.15])  # rolled and pitched: the feet's heights change
+    state["leg"][:, :3] += torch.tensor([0.2, -0.3, 0.25])
+    axis = torch.linspace(-HEIGHTMAP_EXTENT / 2, HEIGHTMAP_EXTENT / 2, HEIGHTMAP_POINTS)
+    heightmap = torch.where(axis[:, None].expand(HEIGHTMAP_POINTS, HEIGHTMAP_POINTS) > 0.45, -0.1, -0.2)[None]
+    probes = (0.075, 0.15)
+    policy = ModularPolicy(PolicyConfig(contact_probes=probes))
+    obs = observe(g, state, heightmap)
+    inputs = policy.network_inputs(g, obs.nodes, obs.heightmap, policy.input_norm.normalize(obs.nodes))
+    want = contact_inputs(g, state, heightmap, probes, clip=1.0)
+    for t in ("leg", "wheel"):
+        width = obs.nodes[t].shape[1]
+        torch.testing.assert_close(inputs[t][:, width:], want[t])
+        assert policy.net.encoders[t][0][0].in_features == width + contact_input_size(probes)
+    assert inputs["body"].shape[1] == obs.nodes["body"].shape[1]
+    hidden = policy.initial_hidden(None, g)
+    action, _, _ = policy.act(obs, hidden, deterministic=True)
+    restored = ModularPolicy.from_checkpoint(policy.to_checkpoint())
+    torch.testing.assert_close(restored.act(obs, hidden, deterministic=True)[0]["leg"], action["leg"])
+
+
+def test_a_policy_without_a_heightmap_is_refused_contact_inputs():
+    with pytest.raises(ValidationError, match="policy.contact_probes"):
+        PolicyConfig(contact_probes=(0.1,), gnn={"heightmap": False, "update": "gru"})
+    with pytest.raises(ValidationError, match="contact_probes"):
+        PolicyConfig(contact_probes=(0.4,))

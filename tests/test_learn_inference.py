@@ -17,10 +17,11 @@ ATOL = 1e-5
 TINY = dict(hidden=16, message=8, cnn_channels=(2, 4), update="gru")
 
 
-def make_policy(seed: int = 0, mirror: bool = False, **gnn) -> ModularPolicy:
+def make_policy(seed: int = 0, mirror: bool = False, contact_probes: tuple[float, ...] = (), **gnn) -> ModularPolicy:
     """A fresh policy with non-trivial batch-norm statistics and decoder weights (so every path matters)."""
     torch.manual_seed(seed)
-    policy = ModularPolicy(PolicyConfig(gnn=GNNConfig(**{**TINY, **gnn}), mirror=mirror))
+    policy = ModularPolicy(PolicyConfig(gnn=GNNConfig(**{**TINY, **gnn}), mirror=mirror,
+                                        contact_probes=contact_probes))
     with torch.no_grad():
         for m in policy.modules():
             if isinstance(m, torch.nn.BatchNorm1d):
@@ -87,9 +88,9 @@ def test_fast_path_matches_act(design, batch):
 
 @pytest.mark.parametrize("design", ["lwllwl", "wlllwl", "lnlnwn", "lnnnnn"])
 @pytest.mark.parametrize("batch", [1, 3])
-@pytest.mark.parametrize("limb_patch", [0, 5])
-def test_fast_path_matches_act_for_mirror_policies(design, batch, limb_patch):
-    policy = make_policy(4, mirror=True, limb_patch=limb_patch)
+@pytest.mark.parametrize(("limb_patch", "contact_probes"), [(0, ()), (5, ()), (0, (0.075, 0.15))])
+def test_fast_path_matches_act_for_mirror_policies(design, batch, limb_patch, contact_probes):
+    policy = make_policy(4, mirror=True, limb_patch=limb_patch, contact_probes=contact_probes)
     s, hm = states(design, 6, batch, seed=2)
     ctrl = PolicyController(policy, design, batch=batch)
     assert ctrl._step is not None

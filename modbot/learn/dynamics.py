@@ -28,7 +28,7 @@ from torch import Tensor, nn
 
 from modbot.design.catalog import CATALOG
 from modbot.design.design import Design
-from modbot.learn.foot_clearance import contact_input_size, contact_inputs
+from modbot.learn.foot_clearance import ContactProbes, contact_input_size, contact_inputs
 from modbot.learn.frames import PITCH, ROLL, VX, VZ, WX, WZ, X, YAW, Z, wrap_angle, world_to_yaw, yaw_to_world
 from modbot.learn.graph import DesignGraph, GraphBatch, NodeTensors, as_batch
 from modbot.learn.networks import GNNConfig, ModularGNN
@@ -53,7 +53,7 @@ class DynamicsConfig(BaseModel):
     body_field_weights: dict[str, float] = Field(default_factory=dict,
                                                  description="weight of named body state changes in the body's "
                                                  "error (e.g. {yaw: 5, wz: 5}; unnamed fields 1; scaled to mean 1)")
-    contact_probes: tuple[float, ...] = Field((), description="distances ahead (+x, m) of each limb's contact "
+    contact_probes: ContactProbes = Field((), description="distances ahead (+x, m) of each limb's contact "
                                               "point at which its clearance over the terrain is also an input, "
                                               "besides the one at the contact point; () = no contact inputs")
 
@@ -66,15 +66,6 @@ class DynamicsConfig(BaseModel):
             if not w >= 0:
                 raise ValueError(f"weight of body field {name!r} must be >= 0, got {w}")
         return weights
-
-    @field_validator("contact_probes")
-    @classmethod
-    def _probes_on_map(cls, probes: tuple[float, ...]) -> tuple[float, ...]:
-        for d in probes:
-            if not 0 < d <= 0.3:
-                raise ValueError(f"contact_probes: each distance must be in (0, 0.3] m (the foot stays inside the "
-                                 f"1.5 m heightmap), got {d}")
-        return probes
 
     @model_validator(mode="after")
     def _probes_need_heightmap(self) -> DynamicsConfig:

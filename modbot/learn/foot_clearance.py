@@ -20,8 +20,10 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import Annotated
 
 import torch
+from pydantic import AfterValidator
 from torch import Tensor
 
 from modbot.design.catalog import CATALOG
@@ -144,19 +146,38 @@ def contact_inputs(graph: GraphBatch, state: NodeTensors, heightmap: Tensor, pro
     """``{limb type: (rows, contact_input_size(probes))}`` for the limbs of the batch (see the module docstring);
     clearances are clipped to ±``clip`` m before scaling."""
     body = state["body"]
-    ahead = torch.tensor([0.0, *probes], dtype=body.dtype, device=body.device)
+    return limb_contact_inputs(graph, state, body[:, ROLL], body[:, PITCH], heightmap, probes, clip)
+
+
+def limb_contact_inputs(graph: GraphBatch, limbs: NodeTensors, roll: Tensor, pitch: Tensor, heightmap: Tensor,
+                        probes: Sequence[float], clip: float) -> NodeTensors:
+    """:func:`contact_inputs` from the limbs' rows (joint angles first) and each body's ``roll`` and ``pitch``
+    ``(N_body,)``: all a policy observes besides the heightmap, so a policy can have the same inputs."""
+    ahead = torch.tensor([0.0, *probes], dtype=roll.dtype, device=roll.device)
     k = ahead.shape[0]
     out = {}
     for t, (contact, n) in CONTACT.items():
-        rows = state[t]
+        rows = limbs[t]
         if rows.shape[0] == 0:
             out[t] = rows.new_zeros(0, contact_input_size(probes))
             continue
         port, owner = graph.limb_port[t], graph.limb_body[t]
-        point = contact(port, rows[:, :n], body[owner, ROLL], body[owner, PITCH])
-        offset = point - NOMINAL_CONTACT[t].to(body)[port]
+        point = contact(port, rows[:, :n], roll[owner], pitch[owner])
+        offset = point - NOMINAL_CONTACT[t].to(roll)[port]
         xy = point[:, None, :2] + torch.stack([ahead, torch.zeros_like(ahead)], -1)  # (rows, k, 2)
         ground = heightmap_at(heightmap, owner.repeat_interleave(k), xy.reshape(-1, 2)).view(-1, k)
         clearance = (point[:, 2:3] - ground).clamp(-clip, clip)
         out[t] = torch.cat([offset, clearance], -1) / CLEARANCE_SCALE
     return out
+
+
+def _probes_on_map(probes: tuple[float, ...]) -> tuple[float, ...]:
+    for d in probes:
+        if not 0 < d <= 0.3:
+            raise ValueError(f"contact_probes: each distance must be in (0, 0.3] m (the foot stays inside the "
+                             f"1.5 m heightmap), got {d}")
+    return probes
+
+
+ContactProbes = Annotated[tuple[float, ...], AfterValidator(_probes_on_map)]
+"""A config field of probe distances ahead of each limb's contact point (m), checked to stay on the heightmap."""

@@ -18,6 +18,11 @@ action is the mean of the two answers, the second mirrored back. The policy then
 a mirrored history gives the mirrored action, so a symmetric design on symmetric ground has no preferred side.
 Its hidden vectors are the two halves side by side (``hidden_size`` = 2 × the network's).
 
+Contact inputs (``config.contact_probes``): each limb node also gets its contact point and its clearance over the
+terrain at and ahead of it (``modbot.learn.foot_clearance``, the dynamics model's contact inputs), worked out from
+the observed joint angles, roll, pitch and heightmap, so a leg is told where its foot stands against a riser
+instead of having to find it in the body's heightmap through its own kinematics.
+
 Latency: the policy does not delay anything itself; a caller that wants the paper's one-step latency feeds the
 observation of step t-1 at step t (``model_rollout`` and ``controller`` do).
 """
@@ -29,11 +34,12 @@ from dataclasses import dataclass
 from typing import Protocol
 
 import torch
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 from torch import Tensor, nn
 
 from modbot.design.catalog import CATALOG
 from modbot.design.design import Design
+from modbot.learn.foot_clearance import ContactProbes, contact_input_size, limb_contact_inputs
 from modbot.learn.graph import LIMB_TYPES, DesignGraph, GraphBatch, NodeTensors, as_batch
 from modbot.learn.networks import HEIGHTMAP_POINTS, GNNConfig, GNNStep, ModularGNN
 from modbot.learn.mirror import ACTION_MAP, OBSERVATION_MAP, mirror_doubled, mirror_heightmap, mirror_values
@@ -56,6 +62,16 @@ class PolicyConfig(BaseModel):
     max_std: float = Field(1.0, gt=0, description="upper clamp of the action std, fraction of max speed")
     mirror: bool = Field(False, description="left-right equivariant: average the network with its mirror image "
                                             "(2× compute; symmetric designs cannot learn a turn)")
+    contact_probes: ContactProbes = Field((), description="distances ahead (+x, m) of each limb's contact point "
+                                          "at which the limb also sees its clearance over the terrain, besides "
+                                          "the one at the contact point (as the model's); () = none")
+
+    @model_validator(mode="after")
+    def _probes_need_heightmap(self) -> PolicyConfig:
+        if self.contact_probes and not self.gnn.heightmap:
+            raise ValueError("policy.contact_probes: clearances are read from the heightmap; set "
+                             "policy.gnn.heightmap: true or policy.contact_probes: []")
+        return self
 
 
 class NoiseLike(Protocol):
@@ -150,7 +166,9 @@ class ModularPolicy(nn.Module):
         super().__init__()
         self.config = config or PolicyConfig()
         out_sizes = {"body": 0, **{t: 2 * action_size(t) for t in LIMB_TYPES}}
-        self.net = ModularGNN(POLICY_INPUT_SIZES, out_sizes, self.config.gnn)
+        extra = contact_input_size(self.config.contact_probes)
+        net_inputs = {t: n + (extra if t != "body" else 0) for t, n in POLICY_INPUT_SIZES.items()}
+        self.net = ModularGNN(net_inputs, out_sizes, self.config.gnn)
         self.input_norm = TypeNormalizers(POLICY_INPUT_SIZES, min_std=1e-3)
         for t, (mean, std) in _catalog_input_stats().items():
             self.input_norm[t].set(torch.tensor(mean), torch.tensor(std))
@@ -172,9 +190,22 @@ class ModularPolicy(nn.Module):
         """-> (mean ``{limb type: (rows, A)}``, std, new hidden)."""
         if self.config.mirror:
             return self._mirrored_distribution(obs, hidden)
-        out, h = self.net(obs.graph, self.input_norm.normalize(obs.nodes), obs.heightmap, hidden)
+        x = self.network_inputs(obs.graph, obs.nodes, obs.heightmap, self.input_norm.normalize(obs.nodes))
+        out, h = self.net(obs.graph, x, obs.heightmap, hidden)
         mean, std = self._heads(out)
         return mean, std, h
+
+    def network_inputs(self, graph: GraphBatch, nodes: NodeTensors, heightmap: Tensor | None,
+                       normalized: NodeTensors) -> NodeTensors:
+        """The network's node inputs: the ``normalized`` observation, with the limbs' contact inputs (from the raw
+        ``nodes``: body roll and pitch first, joint angles first) appended when the config asks for them."""
+        probes = self.config.contact_probes
+        if not probes:
+            return normalized
+        body = nodes["body"]
+        contact = limb_contact_inputs(graph, nodes, body[:, 0], body[:, 1], heightmap, probes,
+                                      self.config.gnn.heightmap_clip)
+        return {t: torch.cat([v, contact[t]], -1) if t in contact else v for t, v in normalized.items()}
 
     def _heads(self, out: NodeTensors) -> tuple[NodeTensors, NodeTensors]:
         lo, hi = self._log_std_bounds
@@ -192,7 +223,9 @@ class ModularPolicy(nn.Module):
         hm = obs.heightmap.reshape(-1, HEIGHTMAP_POINTS, HEIGHTMAP_POINTS)
         hm = torch.cat([hm, mirror_heightmap(hm)])
         h_in = None if hidden is None else {t: stack_halves(h) for t, h in hidden.items()}
-        out, h = self.net(mirror_doubled(graph), self.input_norm.normalize(nodes), hm, h_in)
+        doubled = mirror_doubled(graph)
+        out, h = self.net(doubled, self.network_inputs(doubled, nodes, hm, self.input_norm.normalize(nodes)), hm,
+                          h_in)
         mean2, std2 = self._heads(out)
         mean, std = {}, {}
         for t in LIMB_TYPES:
@@ -266,7 +299,8 @@ class PolicyStep:
     def __init__(self, policy: ModularPolicy, graph: GraphBatch):
         self.policy, self.graph = policy, graph
         self.mirror = policy.config.mirror
-        self.net = GNNStep(policy.net, mirror_doubled(graph) if self.mirror else graph)
+        self.net_graph = mirror_doubled(graph) if self.mirror else graph
+        self.net = GNNStep(policy.net, self.net_graph)
         present = [t for t in POLICY_INPUT_SIZES if t == "body" or graph.rows[t] > 0]
         self.norm = [(t, policy.input_norm[t].mean, policy.input_norm[t].std) for t in present
                      if t in policy.input_norm]
@@ -307,9 +341,10 @@ class PolicyStep:
             if heightmap is not None:
                 heightmap = heightmap.reshape(-1).index_select(0, self.heightmap_index).reshape(
                     -1, HEIGHTMAP_POINTS, HEIGHTMAP_POINTS)
+        normalized = dict(x)
         for t, mean, std in self.norm:
-            x[t] = (x[t] - mean) / std
-        out, h = self.net(x, heightmap, hidden)
+            normalized[t] = (x[t] - mean) / std
+        out, h = self.net(self.policy.network_inputs(self.net_graph, x, heightmap, normalized), heightmap, hidden)
         p = self.policy
         lo, hi = p._log_std_bounds
         action = {}
