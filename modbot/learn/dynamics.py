@@ -28,7 +28,7 @@ from torch import Tensor, nn
 
 from modbot.design.catalog import CATALOG
 from modbot.design.design import Design
-from modbot.learn.foot_clearance import ContactProbes, contact_input_size, contact_inputs
+from modbot.learn.foot_clearance import ContactProbes, check_probes_have_heightmap, contact_input_size, contact_inputs
 from modbot.learn.frames import PITCH, ROLL, VX, VZ, WX, WZ, X, YAW, Z, wrap_angle, world_to_yaw, yaw_to_world
 from modbot.learn.graph import DesignGraph, GraphBatch, NodeTensors, as_batch
 from modbot.learn.networks import GNNConfig, ModularGNN
@@ -69,9 +69,7 @@ class DynamicsConfig(BaseModel):
 
     @model_validator(mode="after")
     def _probes_need_heightmap(self) -> DynamicsConfig:
-        if self.contact_probes and not self.gnn.heightmap:
-            raise ValueError("contact_probes: clearances are read from the heightmap; set gnn.heightmap: true or "
-                             "contact_probes: []")
+        check_probes_have_heightmap(self.contact_probes, self.gnn.heightmap, "")
         return self
 
 

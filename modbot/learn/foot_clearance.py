@@ -179,5 +179,12 @@ def _probes_on_map(probes: tuple[float, ...]) -> tuple[float, ...]:
     return probes
 
 
+def check_probes_have_heightmap(probes: Sequence[float], heightmap: bool, section: str) -> None:
+    """Refuse contact probes on a network without a heightmap (its clearances are read from it)."""
+    if probes and not heightmap:
+        raise ValueError(f"{section}contact_probes: clearances are read from the heightmap; set "
+                         f"{section}gnn.heightmap: true or {section}contact_probes: []")
+
+
 ContactProbes = Annotated[tuple[float, ...], AfterValidator(_probes_on_map)]
 """A config field of probe distances ahead of each limb's contact point (m), checked to stay on the heightmap."""

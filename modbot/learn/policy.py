@@ -39,7 +39,8 @@ from torch import Tensor, nn
 
 from modbot.design.catalog import CATALOG
 from modbot.design.design import Design
-from modbot.learn.foot_clearance import ContactProbes, contact_input_size, limb_contact_inputs
+from modbot.learn.foot_clearance import (ContactProbes, check_probes_have_heightmap, contact_input_size,
+                                         limb_contact_inputs)
 from modbot.learn.graph import LIMB_TYPES, DesignGraph, GraphBatch, NodeTensors, as_batch
 from modbot.learn.networks import HEIGHTMAP_POINTS, GNNConfig, GNNStep, ModularGNN
 from modbot.learn.mirror import ACTION_MAP, OBSERVATION_MAP, mirror_doubled, mirror_heightmap, mirror_values
@@ -68,9 +69,7 @@ class PolicyConfig(BaseModel):
 
     @model_validator(mode="after")
     def _probes_need_heightmap(self) -> PolicyConfig:
-        if self.contact_probes and not self.gnn.heightmap:
-            raise ValueError("policy.contact_probes: clearances are read from the heightmap; set "
-                             "policy.gnn.heightmap: true or policy.contact_probes: []")
+        check_probes_have_heightmap(self.contact_probes, self.gnn.heightmap, "policy.")
         return self
 
 
