@@ -170,7 +170,6 @@ def test_bad_probe_settings_are_refused_with_the_field_named(overrides, field):
         DynamicsConfig(**overrides)
 
 
-
 def test_the_policy_sees_the_models_contact_inputs_worked_out_from_its_observation():
     g, state = _standing("lwllwl", 0.2)
     state["body"][:, 3:5] = torch.tensor([0.1, -0.15])  # rolled and pitched: the feet's heights change

@@ -45,9 +45,10 @@ from modbot.learn.graph import LIMB_TYPES, DesignGraph, GraphBatch, NodeTensors,
 from modbot.learn.networks import HEIGHTMAP_POINTS, GNNConfig, GNNStep, ModularGNN
 from modbot.learn.mirror import ACTION_MAP, OBSERVATION_MAP, mirror_doubled, mirror_heightmap, mirror_values
 from modbot.learn.normalizer import TypeNormalizers
-from modbot.sim.layout import BODY_OBS_INDEX, action_size
+from modbot.sim.layout import BODY_OBS, BODY_OBS_INDEX, action_size
 
 POLICY_INPUT_SIZES = {"body": len(BODY_OBS_INDEX), "leg": 6, "wheel": 3}
+OBS_ROLL, OBS_PITCH = BODY_OBS.index("roll"), BODY_OBS.index("pitch")
 LOG_2PI_E = math.log(2 * math.pi * math.e)
 
 
@@ -197,12 +198,12 @@ class ModularPolicy(nn.Module):
     def network_inputs(self, graph: GraphBatch, nodes: NodeTensors, heightmap: Tensor | None,
                        normalized: NodeTensors) -> NodeTensors:
         """The network's node inputs: the ``normalized`` observation, with the limbs' contact inputs (from the raw
-        ``nodes``: body roll and pitch first, joint angles first) appended when the config asks for them."""
+        ``nodes``, whose limb rows lead with their joint angles) appended when the config asks for them."""
         probes = self.config.contact_probes
         if not probes:
             return normalized
         body = nodes["body"]
-        contact = limb_contact_inputs(graph, nodes, body[:, 0], body[:, 1], heightmap, probes,
+        contact = limb_contact_inputs(graph, nodes, body[:, OBS_ROLL], body[:, OBS_PITCH], heightmap, probes,
                                       self.config.gnn.heightmap_clip)
         return {t: torch.cat([v, contact[t]], -1) if t in contact else v for t, v in normalized.items()}
 
