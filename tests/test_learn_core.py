@@ -114,8 +114,10 @@ def test_mixed_batch_pack_round_trip():
 
 
 # --- network -----------------------------------------------------------------------------------------------
-def _net(port_aware: bool = True, update: str = "mlp", heightmap: bool = True) -> ModularGNN:
-    cfg = TINY.model_copy(update={"port_aware": port_aware, "update": update, "heightmap": heightmap})
+def _net(port_aware: bool = True, update: str = "mlp", heightmap: bool = True,
+         port_position: bool = False) -> ModularGNN:
+    cfg = TINY.model_copy(update={"port_aware": port_aware, "update": update, "heightmap": heightmap,
+                                  "port_position": port_position})
     torch.manual_seed(0)
     return ModularGNN({"body": 4, "leg": 5, "wheel": 3}, {"body": 2, "leg": 3, "wheel": 1}, cfg).eval()
 
@@ -187,6 +189,27 @@ def test_outputs_depend_on_own_input_and_port():
     same = {**x, "leg": x["leg"][:1].expand(6, -1).contiguous()}
     o, _ = net(gb, same, hm)
     assert (o["leg"] - o["leg"][:1]).abs().max() > 1e-4
+
+
+def test_port_position_tells_limbs_apart_as_geometry_without_port_slots():
+    net = _net(port_aware=False, port_position=True)
+    gen = torch.Generator().manual_seed(7)
+    gb = compile_batch(["llllll"], 1)
+    x = _inputs(gb, gen)
+    hm = torch.randn(1, 21, 21, generator=gen)
+    same = {**x, "leg": x["leg"][:1].expand(6, -1).contiguous()}
+    o, _ = net(gb, same, hm)
+    assert (o["leg"] - o["leg"][:1]).abs().max() > 1e-4  # identical legs, told apart by where they sit
+    # the same wheel on the same port behaves the same whichever design it is on, given the same body message:
+    # with one broadcast body message and no per-port maps, only the port's position can set two ports apart
+    plain = _net(port_aware=False)
+    for n, expect_equal in ((plain, True), (net, False)):
+        outs = []
+        for design in ("wnnnnn", "nnnnnw"):
+            g1 = compile_batch([design], 1)
+            xs = {"body": x["body"], "leg": x["leg"][:0], "wheel": torch.ones(1, 3)}
+            outs.append(n(g1, xs, hm)[0]["wheel"])
+        assert torch.allclose(outs[0], outs[1]) == expect_equal
 
 
 def test_heightmap_changes_outputs_and_is_optional():

@@ -88,9 +88,11 @@ def test_fast_path_matches_act(design, batch):
 
 @pytest.mark.parametrize("design", ["lwllwl", "wlllwl", "lnlnwn", "lnnnnn"])
 @pytest.mark.parametrize("batch", [1, 3])
-@pytest.mark.parametrize(("limb_patch", "contact_probes"), [(0, ()), (5, ()), (0, (0.075, 0.15))])
-def test_fast_path_matches_act_for_mirror_policies(design, batch, limb_patch, contact_probes):
-    policy = make_policy(4, mirror=True, limb_patch=limb_patch, contact_probes=contact_probes)
+@pytest.mark.parametrize(("limb_patch", "contact_probes", "port_position"),
+                         [(0, (), False), (5, (), False), (0, (0.075, 0.15), False), (0, (), True)])
+def test_fast_path_matches_act_for_mirror_policies(design, batch, limb_patch, contact_probes, port_position):
+    policy = make_policy(4, mirror=True, limb_patch=limb_patch, contact_probes=contact_probes,
+                         port_position=port_position, port_aware=not port_position)
     s, hm = states(design, 6, batch, seed=2)
     ctrl = PolicyController(policy, design, batch=batch)
     assert ctrl._step is not None
@@ -138,6 +140,8 @@ def test_mirror_step_carries_the_policys_hidden_vectors_stacked():
     dict(update="mlp"),
     dict(limb_patch=5),
     dict(limb_patch=3, port_aware=False),
+    dict(port_position=True, port_aware=False),
+    dict(port_position=True, limb_patch=3),
 ])
 @pytest.mark.parametrize("design", ["llllll", "lwllwl"])
 def test_fast_path_matches_act_across_architectures(gnn, design):

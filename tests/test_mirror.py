@@ -82,8 +82,9 @@ def _actions(policy, design, s, hm):
 
 @pytest.mark.parametrize("design", ["lwllwl", "wlllwl"])
 @pytest.mark.parametrize("train_mode", [False, True])
-@pytest.mark.parametrize("contact_probes", [(), (0.1,)])
-def test_mirror_policy_answers_a_mirrored_history_with_mirrored_actions(design, train_mode, contact_probes):
+@pytest.mark.parametrize(("contact_probes", "port_position"), [((), False), ((0.1,), False), ((), True)])
+def test_mirror_policy_answers_a_mirrored_history_with_mirrored_actions(design, train_mode, contact_probes,
+                                                                        port_position):
     g = compile_design(design)
     gen = torch.Generator().manual_seed(0)
     s = 0.3 * torch.randn((5, 3, g.state_dim), generator=gen)
@@ -95,7 +96,8 @@ def test_mirror_policy_answers_a_mirrored_history_with_mirrored_actions(design, 
     for mirror in (True, False):
         torch.manual_seed(1)
         policy = ModularPolicy(PolicyConfig(gnn=GNNConfig(hidden=16, message=8, cnn_channels=(2, 4), update="gru",
-                                                          out_init_scale=3.0), mirror=mirror,
+                                                          out_init_scale=3.0, port_position=port_position,
+                                                          port_aware=not port_position), mirror=mirror,
                                             contact_probes=contact_probes))
         policy.train(train_mode)
         a = _actions(policy, design, s, hm)

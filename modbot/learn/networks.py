@@ -5,7 +5,8 @@ is ONE internal propagation step over the design graph (a star: body <-> limbs):
 
 1. encode: ``e_v = Enc_type(v)(x_v)``; the body input is first extended with the heightmap features
    (21 × 21 grid -> conv layers -> flatten -> BatchNorm1d, appended to the body input vector), and with
-   ``limb_patch`` each limb's with the heightmap cells around its own ground contact (``modbot.learn.limb_patch``);
+   ``limb_patch`` each limb's with the heightmap cells around its own ground contact (``modbot.learn.limb_patch``),
+   and with ``port_position`` each limb's with the direction of its port from the body centre (cos, sin);
 2. up: each limb sends a message ``Up_type(e_limb)`` (``message`` wide); the body sums (or averages) them per
    port slot and reads the slots through one linear layer;
 3. body update: ``h'_body = Update_body(e_body + agg, h_body)`` (``combine="concat"``: ``[e_body, agg]``);
@@ -21,7 +22,11 @@ Port awareness (``port_aware=True``, the default): the body emits one message pe
 messages; each limb takes its port's), and the body reads a 6-slot vector of limb messages (zeros at empty
 ports), i.e. a per-port linear map before the sum. This is what lets the same leg network
 behave differently at the front and the rear. With ``port_aware=False`` the network is permutation-equivariant
-over same-type modules (plain sum/mean aggregation, one broadcast body message).
+over same-type modules (plain sum/mean aggregation, one broadcast body message). ``port_position`` tells each limb
+where it sits instead, as geometry rather than as a slot of its own: with ``port_aware=False`` a limb's behaviour
+is then one smooth function of its port's direction, shared by every port, which is what a design with its wheels
+where no training design had them meets (with slots, each port's maps are learnt from the few training designs
+that use that port).
 
 All rows of one type, across designs and samples, run as one matmul (see ``modbot.learn.graph``).
 """
@@ -36,6 +41,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 from torch import Tensor, nn
 from torch.nn import functional as F
 
+from modbot.design.catalog import CATALOG
 from modbot.design.design import NODE_TYPES, NUM_PORTS
 from modbot.learn.graph import LIMB_TYPES, GraphBatch, NodeTensors
 from modbot.learn.limb_patch import HEIGHTMAP_POINTS, flat_patch_index, limb_patches, patch_cells
@@ -63,6 +69,8 @@ class GNNConfig(BaseModel):
     heightmap_clip: float = Field(1.0, gt=0, description="heightmap values are clipped to ± this, m")
     limb_patch: int = Field(0, ge=0, description="side (odd, in 7.5 cm cells) of the heightmap patch around each "
                                                  "limb's nominal ground contact appended to its input; 0 = none")
+    port_position: bool = Field(False, description="append to each limb's input the direction of its port from "
+                                                   "the body centre (cos, sin of the port angle)")
     out_init_scale: float = Field(0.1, gt=0, description="scale of the decoders' last-layer initial weights")
 
     @model_validator(mode="after")
@@ -73,6 +81,17 @@ class GNNConfig(BaseModel):
                                  "or limb_patch: 0")
             patch_cells("leg", self.limb_patch)  # raises for an even side or one wider than the map
         return self
+
+
+PORT_FEATURES = 2
+"""Width of the ``port_position`` input: cos and sin of the port's direction from the body centre."""
+
+
+def port_directions() -> Tensor:
+    """``(NUM_PORTS, PORT_FEATURES)``: each port's position on the plate over the ports' radius (the cos and sin of
+    its direction; +x forward, +y left), so a port and its left-right twin differ only in the second column's sign."""
+    body = CATALOG.body
+    return torch.tensor([[p.x / body.port_radius, p.y / body.port_radius] for p in body.ports[:NUM_PORTS]])
 
 
 def mlp(inp: int, hidden: int, out: int, layers: int, activation: str) -> nn.Sequential:
@@ -148,13 +167,15 @@ class ModularGNN(nn.Module):
         self.heightmap_encoder = (HeightmapEncoder(cfg.cnn_channels, cfg.heightmap_clip, act)
                                   if cfg.heightmap else None)
         extra = self.heightmap_encoder.out_features if self.heightmap_encoder is not None else 0
-        patch = cfg.limb_patch ** 2
-        for t in LIMB_TYPES:  # not state: fixed by the module geometry, so old checkpoints load unchanged
-            self.register_buffer(f"patch_cells_{t}", patch_cells(t, cfg.limb_patch) if patch else None,
+        # not state: fixed by the module geometry, so old checkpoints load unchanged
+        for t in LIMB_TYPES:
+            self.register_buffer(f"patch_cells_{t}", patch_cells(t, cfg.limb_patch) if cfg.limb_patch else None,
                                  persistent=False)
+        self.register_buffer("port_direction", port_directions() if cfg.port_position else None, persistent=False)
+        limb_extra = cfg.limb_patch ** 2 + (PORT_FEATURES if cfg.port_position else 0)
         self.encoders = nn.ModuleDict()
         for t in NODE_TYPES:
-            self.encoders[t] = nn.Sequential(mlp(in_sizes[t] + (extra if t == "body" else patch), H, H,
+            self.encoders[t] = nn.Sequential(mlp(in_sizes[t] + (extra if t == "body" else limb_extra), H, H,
                                                  cfg.encoder_layers, act),
                                              _ACTIVATIONS[act]())
         M, slots = cfg.message, (NUM_PORTS if cfg.port_aware else 1)
@@ -216,6 +237,8 @@ class ModularGNN(nn.Module):
             if cfg.limb_patch:
                 index = flat_patch_index(graph.limb_body[t], graph.limb_port[t], self.patch_cells(t))
                 x = torch.cat([x, limb_patches(heightmap, index, cfg.heightmap_clip)], dim=-1)
+            if cfg.port_position:
+                x = torch.cat([x, self.port_direction[graph.limb_port[t]]], dim=-1)
             enc[t] = self.encoders[t](x)
         h_in = hidden or {}
 
@@ -447,6 +470,8 @@ class GNNStep:
         self.limb_patch_index = {t: flat_patch_index(graph.limb_body[t], graph.limb_port[t], net.patch_cells(t))
                                  for t in limbs if cfg.limb_patch}
         self.patch_clip = cfg.heightmap_clip
+        self.limb_port_features = {t: net.port_direction[graph.limb_port[t].to(dev)] for t in limbs
+                                   if cfg.port_position}
         self.body_decoder = _functional(net.decoders["body"]) if "body" in net.decoders else None
         # constant zero-row / zero-width outputs for absent types (nothing can be written into them)
         p = next(net.parameters())
@@ -472,6 +497,8 @@ class GNNStep:
             x = inputs[step[0]]
             if self.limb_patch_index:
                 x = torch.cat([x, limb_patches(heightmap, self.limb_patch_index[step[0]], self.patch_clip)], dim=-1)
+            if self.limb_port_features:
+                x = torch.cat([x, self.limb_port_features[step[0]]], dim=-1)
             e = step[1](x)
             encs.append(e)
             ups.append(step[2](e))
