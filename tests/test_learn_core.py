@@ -200,8 +200,8 @@ def test_port_position_tells_limbs_apart_as_geometry_without_port_slots():
     same = {**x, "leg": x["leg"][:1].expand(6, -1).contiguous()}
     o, _ = net(gb, same, hm)
     assert (o["leg"] - o["leg"][:1]).abs().max() > 1e-4  # identical legs, told apart by where they sit
-    # the same wheel on the same port behaves the same whichever design it is on, given the same body message:
-    # with one broadcast body message and no per-port maps, only the port's position can set two ports apart
+    # a lone wheel on port 1 and on port 6, same inputs: with one broadcast body message and no per-port maps,
+    # only the port's position can tell the two apart
     plain = _net(port_aware=False)
     for n, expect_equal in ((plain, True), (net, False)):
         outs = []

@@ -6,7 +6,7 @@ is ONE internal propagation step over the design graph (a star: body <-> limbs):
 1. encode: ``e_v = Enc_type(v)(x_v)``; the body input is first extended with the heightmap features
    (21 × 21 grid -> conv layers -> flatten -> BatchNorm1d, appended to the body input vector), and with
    ``limb_patch`` each limb's with the heightmap cells around its own ground contact (``modbot.learn.limb_patch``),
-   and with ``port_position`` each limb's with the direction of its port from the body centre (cos, sin);
+   and with ``port_position`` each limb's with its port's position (:func:`port_directions`);
 2. up: each limb sends a message ``Up_type(e_limb)`` (``message`` wide); the body sums (or averages) them per
    port slot and reads the slots through one linear layer;
 3. body update: ``h'_body = Update_body(e_body + agg, h_body)`` (``combine="concat"``: ``[e_body, agg]``);
@@ -22,11 +22,10 @@ Port awareness (``port_aware=True``, the default): the body emits one message pe
 messages; each limb takes its port's), and the body reads a 6-slot vector of limb messages (zeros at empty
 ports), i.e. a per-port linear map before the sum. This is what lets the same leg network
 behave differently at the front and the rear. With ``port_aware=False`` the network is permutation-equivariant
-over same-type modules (plain sum/mean aggregation, one broadcast body message). ``port_position`` tells each limb
-where it sits instead, as geometry rather than as a slot of its own: with ``port_aware=False`` a limb's behaviour
-is then one smooth function of its port's direction, shared by every port, which is what a design with its wheels
-where no training design had them meets (with slots, each port's maps are learnt from the few training designs
-that use that port).
+over same-type modules (plain sum/mean aggregation, one broadcast body message). ``port_position`` gives each limb
+its port's position on the plate as an input, so that, with ``port_aware=False``, where a limb sits is geometry
+rather than a slot of its own and its behaviour one function of that position, shared by every port (with the
+``paper`` recipe this generalised worse to held-out designs than the slots: docs/results.md, Session 29).
 
 All rows of one type, across designs and samples, run as one matmul (see ``modbot.learn.graph``).
 """
