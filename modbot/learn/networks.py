@@ -42,6 +42,7 @@ from torch.nn import functional as F
 
 from modbot.design.catalog import CATALOG
 from modbot.design.design import NODE_TYPES, NUM_PORTS
+from modbot.learn.foot_clearance import PORT_X, PORT_Y
 from modbot.learn.graph import LIMB_TYPES, GraphBatch, NodeTensors
 from modbot.learn.limb_patch import HEIGHTMAP_POINTS, flat_patch_index, limb_patches, patch_cells
 
@@ -89,8 +90,7 @@ PORT_FEATURES = 2
 def port_directions() -> Tensor:
     """``(NUM_PORTS, PORT_FEATURES)``: each port's position on the plate over the ports' radius (the cos and sin of
     its direction; +x forward, +y left), so a port and its left-right twin differ only in the second column's sign."""
-    body = CATALOG.body
-    return torch.tensor([[p.x / body.port_radius, p.y / body.port_radius] for p in body.ports[:NUM_PORTS]])
+    return torch.stack([PORT_X, PORT_Y], -1) / CATALOG.body.port_radius
 
 
 def mlp(inp: int, hidden: int, out: int, layers: int, activation: str) -> nn.Sequential:
