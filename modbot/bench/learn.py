@@ -53,7 +53,7 @@ def _median(xs: list[float]) -> float:
     return float(statistics.median(xs))
 
 
-def _timed_rounds(fns: dict[str, Callable[[], None]], calls: int, repeats: int) -> dict[str, dict]:
+def timed_rounds(fns: dict[str, Callable[[], None]], calls: int, repeats: int) -> dict[str, dict]:
     """Time each ``fn`` ``calls`` times per round, rounds interleaved; -> per-call wall/CPU medians (ms)."""
     wall: dict[str, list[float]] = {k: [] for k in fns}
     cpu: dict[str, list[float]] = {k: [] for k in fns}
@@ -71,6 +71,27 @@ def _timed_rounds(fns: dict[str, Callable[[], None]], calls: int, repeats: int) 
                                                                                            wall[k]]} for k in fns}
 
 
+def inference_inputs(design: str, count: int = 64) -> tuple:
+    """``count`` standing states of ``design`` and heightmaps over 10 cm stairs, as float64 numpy arrays (as the
+    simulator hands them over): the inputs every inference timing here steps through."""
+    states = standing_states(design, count, seed=1).double().numpy()
+    z = torch.full((count,), 0.2)
+    x = torch.linspace(-1.0, 1.0, count)
+    heightmaps = _stairs().sample(x, torch.zeros(count), torch.zeros(count), z).double().numpy()
+    return states, heightmaps
+
+
+def controller_step(ctrl, states, heightmaps) -> Callable[[], None]:
+    """One call of ``ctrl`` per call of the result, cycling through the given inputs."""
+    i = 0
+
+    def fn() -> None:
+        nonlocal i
+        i = (i + 1) % len(states)
+        ctrl(states[i], heightmaps[i])
+    return fn
+
+
 def bench_inference(policy_config, design: str = "llllll", calls: int = INFERENCE_CALLS,
                     repeats: int = INFERENCE_REPEATS, with_mirror: bool = False) -> dict:
     """Fast against plain path of one policy; ``with_mirror`` times the fast path of the same networks with
@@ -79,32 +100,21 @@ def bench_inference(policy_config, design: str = "llllll", calls: int = INFERENC
 
     torch.manual_seed(0)
     policy = ModularPolicy(policy_config).eval()
-    grid = _stairs()
-    states = standing_states(design, 64, seed=1).double().numpy()  # float64 numpy, as the simulator hands them over
-    z = torch.full((64,), 0.2)
-    x = torch.linspace(-1.0, 1.0, 64)
-    heightmaps = grid.sample(x, torch.zeros(64), torch.zeros(64), z).double().numpy()
+    states, heightmaps = inference_inputs(design)
     fast = PolicyController(policy, design)
     plain = PolicyController(policy, design, fast=False)
     assert fast._step is not None and plain._step is None
     # the same action sequence both ways (checked here on the benchmark's own inputs)
     diff = 0.0
-    for i in range(64):
+    for i in range(len(states)):
         diff = max(diff, float((fast(states[i], heightmaps[i]) - plain(states[i], heightmaps[i])).abs().max()))
-    counter = {"fast": 0, "plain": 0, "mirror": 0}
 
-    def step(ctrl: PolicyController, key: str) -> Callable[[], None]:
-        def fn() -> None:
-            i = counter[key] = (counter[key] + 1) % 64
-            ctrl(states[i], heightmaps[i])
-        return fn
-
-    timed = {"plain": step(plain, "plain"), "fast": step(fast, "fast")}
+    timed = {name: controller_step(ctrl, states, heightmaps) for name, ctrl in (("plain", plain), ("fast", fast))}
     if with_mirror:
         torch.manual_seed(0)
         mirrored = ModularPolicy(policy_config.model_copy(update={"mirror": True})).eval()
-        timed["mirror"] = step(PolicyController(mirrored, design), "mirror")
-    t = _timed_rounds(timed, calls, repeats)
+        timed["mirror"] = controller_step(PolicyController(mirrored, design), states, heightmaps)
+    t = timed_rounds(timed, calls, repeats)
     f, p = t["fast"], t["plain"]
     extra = {}
     if with_mirror:
@@ -145,7 +155,7 @@ def bench_model(dynamics_config, designs=("llllll", "lwllwl"), batches=(256, 1),
                 t0 = time.perf_counter()
                 predict()
                 calls = max(int(seconds / max(time.perf_counter() - t0, 1e-6)), 3)
-                t = _timed_rounds({"predict": predict}, calls, repeats)["predict"]
+                t = timed_rounds({"predict": predict}, calls, repeats)["predict"]
             per_batch[b] = t["wall_ms"]
             rows.append({"design": design, "batch": b, "ms_per_predict": round(t["wall_ms"], 4),
                          "imagined_steps_per_s": round(b / t["wall_ms"] * 1e3, 1),

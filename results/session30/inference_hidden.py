@@ -9,9 +9,8 @@ from pathlib import Path
 
 import torch
 
-from modbot.bench.learn import INFERENCE_CALLS, INFERENCE_REPEATS, _timed_rounds, _stairs
+from modbot.bench.learn import INFERENCE_CALLS, INFERENCE_REPEATS, controller_step, inference_inputs, timed_rounds
 from modbot.learn import ModularPolicy, PolicyController
-from modbot.learn.data import standing_states
 from modbot.train.config import load_config
 
 
@@ -20,20 +19,12 @@ def main() -> None:
     base = load_config("paper").policy
     wide = base.model_copy(update={"gnn": base.gnn.model_copy(update={"hidden": 64})})
     configs = {"hidden32": base, "hidden64": wide}
-    states = standing_states("llllll", 64, seed=1).double().numpy()
-    heightmaps = _stairs().sample(torch.linspace(-1, 1, 64), torch.zeros(64), torch.zeros(64),
-                                  torch.full((64,), 0.2)).double().numpy()
+    states, heightmaps = inference_inputs("llllll")
     steps = {}
     for name, cfg in configs.items():
         torch.manual_seed(0)
-        ctrl = PolicyController(ModularPolicy(cfg).eval(), "llllll")
-        counter = [0]
-
-        def fn(ctrl=ctrl, counter=counter) -> None:
-            counter[0] = (counter[0] + 1) % 64
-            ctrl(states[counter[0]], heightmaps[counter[0]])
-        steps[name] = fn
-    timed = _timed_rounds(steps, INFERENCE_CALLS, INFERENCE_REPEATS)
+        steps[name] = controller_step(PolicyController(ModularPolicy(cfg).eval(), "llllll"), states, heightmaps)
+    timed = timed_rounds(steps, INFERENCE_CALLS, INFERENCE_REPEATS)
     out = {k: round(v["wall_ms"], 4) for k, v in timed.items()}
     out["ratio_64_to_32"] = round(out["hidden64"] / out["hidden32"], 3)
     out["rounds"] = {k: v["wall_ms_rounds"] for k, v in timed.items()}
