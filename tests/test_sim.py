@@ -86,6 +86,9 @@ def test_observation_drops_odometry_adds_noise_and_latency():
     assert np.abs(noisy.body - s1[[3, 4, 9, 10, 11]]).max() < 0.5
 
 
+# The observation space is unbounded on purpose (rates and heightmap values have no fixed range); the checker's
+# advice to bound it does not apply.
+@pytest.mark.filterwarnings("ignore:.*Box observation space (minimum|maximum) value is:UserWarning")
 def test_gymnasium_api():
     env = ModbotEnv("lwllwl", "stairs", 4.0, max_steps=20)
     try:
