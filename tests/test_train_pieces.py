@@ -83,6 +83,17 @@ def test_per_design_curriculum_lets_each_design_rise_on_its_own():
     assert old_format.levels == {"a": 2, "b": 2}
 
 
+def test_curriculum_with_allowed_lagging_rises_once_all_but_that_many_pass():
+    c = Curriculum(CurriculumConfig(step_cm=2, max_cm=4, threshold_m=1.0, allowed_lagging=1), ["a", "b", "c"])
+    assert c.update({"a": 2.0, "b": 0.5, "c": 0.2}) == []  # two of three lag: held
+    assert c.update({"a": 2.0, "b": 1.5, "c": 0.2}) == ["a", "b", "c"]  # c lags alone: all go up, c too
+    assert c.levels == {"a": 1, "b": 1, "c": 1} and c.heights("c") == [0.0, 2.0]
+    with pytest.raises(ValueError, match="allowed_lagging \\(3\\) must be below the number of designs \\(3\\)"):
+        Curriculum(CurriculumConfig(allowed_lagging=3), ["a", "b", "c"])
+    with pytest.raises(ValueError, match="with per_design each design goes up on its own pass"):
+        CurriculumConfig(per_design=True, allowed_lagging=1)
+
+
 def _tiny_policy_file(tmp_path, designs):
     from modbot.learn import DynamicsConfig, GNNConfig, PolicyConfig
 

@@ -57,6 +57,9 @@ class CurriculumConfig(BaseModel):
                                "reach to go up a level, m")
     per_design: bool = Field(False, description="each design goes up on its own pass (the paper's Algorithm 1); "
                              "False: all together, once every design passes (the paper's text)")
+    allowed_lagging: int = Field(0, ge=0, description="without per_design: designs that may stay below the "
+                                 "threshold while all still go up together (0: every one must pass, the paper's "
+                                 "text), so one design that lags cannot hold the others on a level")
     start_cm: float = Field(0.0, ge=0, description="level the curriculum starts at, cm (the paper: 0, flat); every "
                             "level below it is in the mix from the start")
 
@@ -64,6 +67,9 @@ class CurriculumConfig(BaseModel):
     def _start_within_range(self) -> CurriculumConfig:
         if self.start_cm > self.max_cm:
             raise ValueError(f"start_cm ({self.start_cm}) must not exceed max_cm ({self.max_cm})")
+        if self.per_design and self.allowed_lagging:
+            raise ValueError(f"allowed_lagging ({self.allowed_lagging}) is for designs going up together; with "
+                             "per_design each design goes up on its own pass, so leave allowed_lagging at 0")
         return self
 
 

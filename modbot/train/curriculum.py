@@ -2,10 +2,11 @@
 pass a distance threshold on the hardest level so far, and keep every level reached in the mix to prevent
 forgetting.
 
-Levels are kept per design. By default all designs move together, up when every one passes (the paper's text);
-with ``per_design`` each design goes up on its own pass (the paper's Algorithm 1: "increase environment difficulty
-for designs that have met the performance threshold"), so one design that is behind does not hold the others on
-flat ground.
+Levels are kept per design. By default all designs move together, up when every one passes (the paper's text;
+with ``allowed_lagging`` k, once all but k pass, so one design that lags cannot hold the others); with
+``per_design`` each design goes up on its own pass (the paper's Algorithm 1: "increase environment difficulty for
+designs that have met the performance threshold"), so one design that is behind does not hold the others on flat
+ground.
 """
 
 from __future__ import annotations
@@ -25,6 +26,9 @@ class Curriculum:
     def __post_init__(self) -> None:
         if not self.designs:
             raise ValueError("a curriculum needs at least one design")
+        if self.config.allowed_lagging >= len(self.designs):
+            raise ValueError(f"curriculum.allowed_lagging ({self.config.allowed_lagging}) must be below the number "
+                             f"of designs ({len(self.designs)}): otherwise the levels rise with no design passing")
         start = int(self.config.start_cm // self.config.step_cm)
         self.levels = {d: int(self.levels.get(d, start)) for d in self.designs}
 
@@ -56,8 +60,8 @@ class Curriculum:
         if missing:
             raise ValueError(f"curriculum update: no eval distance for design {missing[0]}")
         passed = [d for d in self.designs if distances[d] >= self.config.threshold_m]
-        if not self.config.per_design and len(passed) < len(self.designs):
-            passed = []
+        if not self.config.per_design:
+            passed = list(self.designs) if len(passed) >= len(self.designs) - self.config.allowed_lagging else []
         rose = [d for d in passed if self.levels[d] < self.max_level]
         self.history.append({"levels": dict(self.levels), "distances": {d: distances[d] for d in self.designs},
                              "rose": rose})
