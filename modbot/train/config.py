@@ -67,6 +67,10 @@ class CurriculumConfig(BaseModel):
     def _start_within_range(self) -> CurriculumConfig:
         if self.start_cm > self.max_cm:
             raise ValueError(f"start_cm ({self.start_cm}) must not exceed max_cm ({self.max_cm})")
+        return self
+
+    @model_validator(mode="after")
+    def _lagging_only_when_together(self) -> CurriculumConfig:
         if self.per_design and self.allowed_lagging:
             raise ValueError(f"allowed_lagging ({self.allowed_lagging}) is for designs going up together; with "
                              "per_design each design goes up on its own pass, so leave allowed_lagging at 0")
