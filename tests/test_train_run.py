@@ -47,6 +47,9 @@ def test_kill_9_then_resume_loses_at_most_the_iteration_in_progress(tmp_path):
         proc.wait()
     done_before = torch.load(run_dir / "run-state.pt", weights_only=True)["log"]["rows"]
     assert 1 <= len(done_before) < 3
+    recorded = json.loads((run_dir / "environment.json").read_text())
+    assert recorded["seed"] == 0 and recorded["torch"] == torch.__version__
+    (run_dir / "environment.json").write_text(json.dumps({**recorded, "numpy": "1.0.0"}))  # as if on another machine
 
     result = subprocess.run(_train_cmd("--resume", str(run_dir)), capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stdout + result.stderr
@@ -60,7 +63,9 @@ def test_kill_9_then_resume_loses_at_most_the_iteration_in_progress(tmp_path):
     entropy = np.mean([float(s["entropy"]) for s in last_steps])
     assert float(rows[0]["action_std"]) == pytest.approx(math.exp(entropy - 0.5 * math.log(2 * math.pi * math.e)))
     assert 0.02 <= float(rows[0]["action_std"]) <= 1.0  # within policy.min_std and max_std
-    assert "resumed" in (run_dir / "events.csv").read_text()
+    events = (run_dir / "events.csv").read_text()
+    assert "resumed" in events
+    assert f"environment_changed,numpy: '1.0.0' -> '{np.__version__}'" in events
     progress = json.loads((run_dir / "progress.json").read_text())
     assert progress["status"] == "done" and progress["iteration"] == 3
 

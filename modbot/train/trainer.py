@@ -30,7 +30,6 @@ import numpy as np
 import torch
 import yaml
 
-from modbot import __version__
 from modbot.design.design import Design
 from modbot.design.library import groups as design_groups, resolve_all
 from modbot.learn import (
@@ -51,6 +50,7 @@ from modbot.terrain import TorchHeightGrid, make_terrain
 from modbot.train.checkpoint import atomic_save, load_policy_file, policy_file, safe_load
 from modbot.train.config import ConfigError, TrainConfig
 from modbot.train.curriculum import Curriculum
+from modbot.train.environment import environment_changes, write_environment
 from modbot.train.run_log import RunLog
 
 RUN_STATE = "run-state.pt"
@@ -126,7 +126,7 @@ class Trainer:
             raise FileExistsError(f"{self.run_dir} already holds a run; use --resume {self.run_dir} to continue it")
         self.run_dir.mkdir(parents=True, exist_ok=True)
         self.config.dump(self.run_dir / "config.yaml")
-        (self.run_dir / "version.txt").write_text(f"modbot {__version__}\nseed {self.config.seed}\n")
+        write_environment(self.run_dir, self.config.seed)
         if self.config.init_checkpoint:
             data = load_policy_file(Path(self.config.init_checkpoint))
             self.policy = ModularPolicy.from_checkpoint(data["policy"])
@@ -536,4 +536,7 @@ class Trainer:
         torch.set_rng_state(state["rng"]["torch"])
         self.log.load_state_dict(state["log"])
         self.log.event(self.iteration, "resumed", f"from iteration {self.iteration}")
+        changes = environment_changes(self.run_dir, self.config.seed)
+        if changes:  # the rest of the run is no longer what an uninterrupted run would have computed
+            self.log.event(self.iteration, "environment_changed", "; ".join(changes))
         self._record_resume_overrides()

@@ -1,0 +1,34 @@
+"""The run's environment record: what it holds, and what a resume in another environment reports."""
+
+import json
+
+import numpy as np
+import torch
+
+from modbot.train.environment import ENVIRONMENT, current_environment, environment_changes, write_environment
+
+
+def test_the_record_names_the_seed_packages_and_cpu_kernels(tmp_path):
+    write_environment(tmp_path, seed=7)
+    recorded = json.loads((tmp_path / ENVIRONMENT).read_text())
+    assert recorded["seed"] == 7
+    assert recorded["torch"] == torch.__version__ and recorded["numpy"] == np.__version__
+    assert recorded["torch_cpu_capability"] == torch.backends.cpu.get_cpu_capability()
+    assert recorded["cpu"] and recorded["python"].count(".") == 2
+
+
+def test_the_same_environment_reports_no_change(tmp_path):
+    write_environment(tmp_path, seed=3)
+    assert environment_changes(tmp_path, seed=3) == []
+
+
+def test_each_differing_entry_is_reported_with_both_values(tmp_path):
+    recorded = {**current_environment(seed=3), "torch": "2.1.0", "cpu": "another CPU"}
+    (tmp_path / ENVIRONMENT).write_text(json.dumps(recorded))
+    now = current_environment(seed=3)
+    assert environment_changes(tmp_path, seed=3) == [f"torch: '2.1.0' -> {now['torch']!r}",
+                                                      f"cpu: 'another CPU' -> {now['cpu']!r}"]
+
+
+def test_a_run_without_a_record_reports_nothing(tmp_path):
+    assert environment_changes(tmp_path, seed=0) == []
