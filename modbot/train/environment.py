@@ -1,9 +1,10 @@
 """The software and hardware a run was trained on, recorded beside its config.
 
-A seed repeats a run bit for bit only in the same environment: the same commit, config and initial data
-(identical bytes) gave an iteration-1 model validation loss of 0.3328425 in one session and 0.3373492 in a later
-one (docs/results.md, Session 35). A thousand Adam steps carry a last-bit difference in the CPU's float kernels
-into a different model, so two runs of one config compare as two draws unless this record matches.
+Two runs of one seed and config can repeat each other bit for bit only in the same environment: the same commit and
+the same initial data (identical bytes) gave an iteration-1 model validation loss of 0.3328425 in Sessions 14-19 and
+0.3373492 on a later machine (docs/results.md, Session 35); over a thousand Adam steps a last-bit difference in a CPU
+float kernel becomes another model. Where the records of two runs differ, they are two draws of the seed spread, not
+a paired comparison.
 """
 
 from __future__ import annotations
