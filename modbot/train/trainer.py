@@ -141,6 +141,11 @@ class Trainer:
                                for k, m in enumerate(self.models)]
 
     @property
+    def data_transitions(self) -> int:
+        """Simulated transitions held as model data, over all designs."""
+        return sum(c.num_trajectories * c.horizon for chunks in self.data.values() for c in chunks)
+
+    @property
     def model(self) -> ModularDynamics:
         """The first model: the one policy files carry (for fine-tuning and model reports)."""
         return self.models[0]
@@ -395,7 +400,7 @@ class Trainer:
             "eval_distance": distance, "restarted_from_best": restarted,
             "curriculum_level": level_before, "curriculum_height_cm": level_before * self.config.curriculum.step_cm,
             "curriculum_progress": progress_before, "curriculum_rose": " ".join(rose),
-            "data_transitions": sum(c.num_trajectories * c.horizon for chunks in self.data.values() for c in chunks),
+            "data_transitions": self.data_transitions,
             "seconds_model": t_model - t0, "seconds_policy": t_policy - t_model, "seconds_eval": t_eval - t_policy,
             "seconds_data": t_data - t_eval, "seconds_total": t_data - t0,
             **{f"eval_distance_{d}": v for d, v in distances.items()},

@@ -35,8 +35,7 @@ def main() -> None:
     trainer.iteration = 1
     trainer.collect_initial()
     fit = trainer.fit_model()
-    transitions = sum(c.num_trajectories * c.horizon for chunks in trainer.data.values() for c in chunks)
-    print(f"initial transitions {transitions}, data sha1 {data_digest(run_dir)}, "
+    print(f"initial transitions {trainer.data_transitions}, data sha1 {data_digest(run_dir)}, "
           f"model validation loss {fit['best_val']:.7f}")
 
 
