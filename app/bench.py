@@ -21,7 +21,6 @@ import argparse
 import json
 import math
 import os
-import platform
 import socket
 import statistics
 import sys
@@ -127,6 +126,7 @@ def run(out: Path, seconds: float = 6.0, clicks: int = 8, design: str = "llllll"
     from playwright.sync_api import sync_playwright
 
     from app.server import Studio, StudioConfig
+    from modbot.train.environment import machine
 
     studio = Studio(StudioConfig(port=_free_port(), lite=True, design=design, terrain=terrain,
                                  height_cm=height_cm, checkpoint=controller))
@@ -141,8 +141,7 @@ def run(out: Path, seconds: float = 6.0, clicks: int = 8, design: str = "llllll"
             results = {
                 "benchmark": "app live loop, one connected browser tab (headless Chromium, software WebGL)",
                 "design": design, "terrain": f"{terrain} {height_cm:g} cm", "controller": session.controller_spec,
-                "machine": {"cpus": os.cpu_count(), "platform": platform.platform(),
-                            "python": platform.python_version()},
+                "machine": {**machine(), "cpus": os.cpu_count()},
                 "fps_target": studio.config.fps,
                 "browser": f"headless Chromium {browser.version}, viewport {VIEWPORT['width']}x{VIEWPORT['height']}",
                 "browser_render_fps_idle": page.evaluate(FPS_PROBE),

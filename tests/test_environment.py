@@ -5,7 +5,8 @@ import json
 import numpy as np
 import torch
 
-from modbot.train.environment import ENVIRONMENT, current_environment, environment_changes, write_environment
+from modbot.train.environment import (ENVIRONMENT, current_environment, environment_changes, machine,
+                                       write_environment)
 
 
 def test_the_record_names_the_seed_packages_and_cpu_kernels(tmp_path):
@@ -32,3 +33,8 @@ def test_each_differing_entry_is_reported_with_both_values(tmp_path):
 
 def test_a_run_without_a_record_reports_nothing(tmp_path):
     assert environment_changes(tmp_path, seed=0) == []
+
+
+def test_benchmarks_record_the_same_machine_a_run_does_without_its_seed_and_threads():
+    run = current_environment(seed=5)
+    assert machine() == {k: v for k, v in run.items() if k not in ("modbot", "seed", "torch_threads")}

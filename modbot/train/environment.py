@@ -39,18 +39,21 @@ def _package_version(name: str) -> str:
         return "not installed"
 
 
-def current_environment(seed: int) -> dict[str, str | int]:
-    """What this process computes with: package versions, the CPU and the vector instructions torch uses."""
+def machine() -> dict[str, str]:
+    """What this process computes with: package versions, the CPU and the vector instructions torch uses. Benchmarks
+    record it beside their figures, runs inside their environment record."""
     return {
-        "modbot": __version__,
-        "seed": seed,
         "python": platform.python_version(),
         **{name: _package_version(name) for name in PACKAGES},
         "cpu": _cpu_model(),
         "torch_cpu_capability": torch.backends.cpu.get_cpu_capability(),
-        "torch_threads": torch.get_num_threads(),
         "platform": platform.platform(),
     }
+
+
+def current_environment(seed: int) -> dict[str, str | int]:
+    """The machine, the modbot version, the run's seed and the torch threads it trains with."""
+    return {"modbot": __version__, "seed": seed, **machine(), "torch_threads": torch.get_num_threads()}
 
 
 def write_environment(run_dir: Path, seed: int) -> None:
