@@ -126,7 +126,7 @@ def run(out: Path, seconds: float = 6.0, clicks: int = 8, design: str = "llllll"
     from playwright.sync_api import sync_playwright
 
     from app.server import Studio, StudioConfig
-    from modbot.train.environment import machine
+    from modbot.train.environment import bench_machine
 
     studio = Studio(StudioConfig(port=_free_port(), lite=True, design=design, terrain=terrain,
                                  height_cm=height_cm, checkpoint=controller))
@@ -141,7 +141,7 @@ def run(out: Path, seconds: float = 6.0, clicks: int = 8, design: str = "llllll"
             results = {
                 "benchmark": "app live loop, one connected browser tab (headless Chromium, software WebGL)",
                 "design": design, "terrain": f"{terrain} {height_cm:g} cm", "controller": session.controller_spec,
-                "machine": {**machine(), "cpus": os.cpu_count()},
+                "machine": bench_machine(),
                 "fps_target": studio.config.fps,
                 "browser": f"headless Chromium {browser.version}, viewport {VIEWPORT['width']}x{VIEWPORT['height']}",
                 "browser_render_fps_idle": page.evaluate(FPS_PROBE),

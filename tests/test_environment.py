@@ -1,12 +1,13 @@
 """The run's environment record: what it holds, and what a resume in another environment reports."""
 
 import json
+import os
 
 import numpy as np
 import torch
 
-from modbot.train.environment import (ENVIRONMENT, current_environment, environment_changes, machine,
-                                       write_environment)
+from modbot.train.environment import (ENVIRONMENT, bench_machine, current_environment, environment_changes, machine,
+                                       usable_cores, write_environment)
 
 
 def test_the_record_names_the_seed_packages_and_cpu_kernels(tmp_path):
@@ -38,3 +39,14 @@ def test_a_run_without_a_record_reports_nothing(tmp_path):
 def test_benchmarks_record_the_same_machine_a_run_does_without_its_seed_and_threads():
     run = current_environment(seed=5)
     assert machine() == {k: v for k, v in run.items() if k not in ("modbot", "seed", "torch_threads")}
+
+
+def test_benchmarks_add_the_cores_this_process_may_use(monkeypatch):
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0}, raising=False)  # as under ``taskset -c 0``
+    assert bench_machine() == {**machine(), "cores": 1}
+
+
+def test_without_cpu_affinity_every_core_counts(monkeypatch):
+    monkeypatch.delattr(os, "sched_getaffinity", raising=False)  # macOS and Windows have none
+    monkeypatch.setattr(os, "cpu_count", lambda: 6)
+    assert usable_cores() == 6

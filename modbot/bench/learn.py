@@ -37,7 +37,7 @@ from collections.abc import Callable
 import torch
 
 from modbot.learn.data import standing_states
-from modbot.train.environment import machine
+from modbot.train.environment import bench_machine
 
 INFERENCE_CALLS = 2000
 INFERENCE_REPEATS = 5
@@ -278,7 +278,7 @@ def benchmark_learn(run_dir: str | Path | None = None, inference_calls: int = IN
         torch.set_num_threads(threads_before)
     return {
         "benchmark": "learn",
-        "machine": {**machine(), "cores": len(os.sched_getaffinity(0)), "torch_threads": 1,
+        "machine": {**bench_machine(), "torch_threads": 1,
                     "load_average_start": round(load_start, 2), "load_average_end": round(os.getloadavg()[0], 2)},
         "inference": inf,
         "inference_mirror": mirror,

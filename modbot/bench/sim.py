@@ -9,7 +9,6 @@ PyBullet loop that only sets the motor targets and calls ``stepSimulation``.
 from __future__ import annotations
 
 import multiprocessing as mp
-import os
 import time
 
 import pybullet as pb
@@ -18,6 +17,7 @@ from modbot.control.tripod import TripodController
 from modbot.design.design import Design
 from modbot.sim.simulator import Simulator
 from modbot.terrain import make_terrain
+from modbot.train.environment import bench_machine
 
 CASES = [("llllll", "flat", 0.0), ("llllll", "stairs", 10.0), ("lwllwl", "flat", 0.0), ("lwllwl", "stairs", 10.0)]
 STEPS = 400
@@ -66,7 +66,8 @@ def _worker(args) -> None:
 
 
 def benchmark_sim(steps: int = STEPS) -> dict:
-    cores = len(os.sched_getaffinity(0))
+    machine = bench_machine()
+    cores = machine["cores"]
     rows = []
     for design, terrain, height in CASES:
         t0 = time.perf_counter()
@@ -89,5 +90,5 @@ def benchmark_sim(steps: int = STEPS) -> dict:
                      "parallel_speedup": round(parallel_speedup, 3)})
         print(f"{design} {terrain:<7} {height:>4g}cm  {rows[-1]['control_steps_per_s']:>7.1f} steps/s  "
               f"overhead {100 * single['overhead']:5.1f}%  x{parallel_speedup:.2f} on {cores} processes")
-    return {"benchmark": "sim", "steps_per_case": steps, "cores": cores, "cases": rows,
+    return {"benchmark": "sim", "machine": machine, "steps_per_case": steps, "cases": rows,
             "goal": {"env_overhead_ratio_below": 0.15, "parallel_speedup_near": cores}}

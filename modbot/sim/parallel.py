@@ -20,6 +20,7 @@ from modbot.control.registry import make_controller
 from modbot.design.design import Design
 from modbot.sim.config import SimConfig
 from modbot.sim.rollout import Trajectory, run_episode
+from modbot.train.environment import usable_cores
 
 
 @dataclass(frozen=True)
@@ -76,16 +77,12 @@ def run_job(job: EpisodeJob) -> Trajectory:
     return run_episode(sim, controller, job.steps, job.seed, perturb=job.perturb)
 
 
-def default_workers() -> int:
-    return max(1, len(os.sched_getaffinity(0)))
-
-
 class WorkerPool:
     """Worker processes kept alive across many ``run_jobs`` calls (a training run), so each call skips the
     seconds that spawning workers and importing torch cost."""
 
     def __init__(self, workers: int | None = None):
-        self.workers = workers or default_workers()
+        self.workers = workers or usable_cores()
         self._executor = ProcessPoolExecutor(self.workers, mp_context=mp.get_context("spawn"),
                                              initializer=_init_worker, initargs=(os.getpid(),)
                                              ) if self.workers > 1 else None
@@ -137,5 +134,5 @@ class WorkerPool:
 def run_jobs(jobs: list[EpisodeJob], workers: int | None = None, progress: bool = True,
              desc: str = "episodes") -> list[Trajectory]:
     """Run every job and return the trajectories in job order. ``workers=1`` runs in this process."""
-    with WorkerPool(min(workers or default_workers(), len(jobs)) or 1) as pool:
+    with WorkerPool(min(workers or usable_cores(), len(jobs)) or 1) as pool:
         return pool.run(jobs, progress, desc)

@@ -10,6 +10,7 @@ a paired comparison.
 from __future__ import annotations
 
 import json
+import os
 import platform
 from importlib import metadata
 from pathlib import Path
@@ -49,6 +50,20 @@ def machine() -> dict[str, str]:
         "torch_cpu_capability": torch.backends.cpu.get_cpu_capability(),
         "platform": platform.platform(),
     }
+
+
+def usable_cores() -> int:
+    """The cores this process may run on: its CPU affinity where the OS has one (Linux; a container or ``taskset``
+    may allow fewer than the machine has), else every core."""
+    if hasattr(os, "sched_getaffinity"):
+        return max(1, len(os.sched_getaffinity(0)))
+    return os.cpu_count() or 1
+
+
+def bench_machine() -> dict[str, str | int]:
+    """The machine a benchmark ran on: :func:`machine` and the cores this process may use, which a benchmark's
+    figures (parallel speed-up, iteration time) depend on and a run's results do not."""
+    return {**machine(), "cores": usable_cores()}
 
 
 def current_environment(seed: int) -> dict[str, str | int]:
