@@ -15,6 +15,7 @@ from modbot.train.checkpoint import (
     load_policy_file,
     policy_file,
 )
+from modbot.paths import checkpoints_dir
 from modbot.train.config import ConfigError, CurriculumConfig, TrainConfig, load_config
 from modbot.train.curriculum import Curriculum
 
@@ -23,6 +24,11 @@ from modbot.train.curriculum import Curriculum
 def test_presets_load(preset):
     config = load_config(preset)
     assert isinstance(config, TrainConfig) and config.iterations >= 1
+
+
+def test_the_paper_preset_is_the_config_the_shipped_checkpoint_was_trained_with():
+    shipped = load_policy_file(checkpoints_dir() / "modbot-paper.pt")["config"]
+    assert TrainConfig.model_validate(shipped) == load_config("paper")
 
 
 def test_config_errors_name_the_field(tmp_path):

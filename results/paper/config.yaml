@@ -1,11 +1,11 @@
 name: paper
-seed: 3
+seed: 2
 designs:
 - train
 terrains:
 - stairs
 - curbs
-iterations: 30
+iterations: 40
 workers: null
 torch_threads: 2
 init_checkpoint: null
@@ -36,9 +36,12 @@ data:
   spline_scale: 0.6
   policy_episodes: 4
   noisy_episodes: 4
+  tripod_episodes: 0
+  tripod_start_states: false
   policy_steps: 100
   action_noise: 0.3
   start_states_per_design: 512
+  top_level_share: 0.0
   face_forward: true
   start_yaw_spread: 0.35
 curriculum:
@@ -46,6 +49,7 @@ curriculum:
   max_cm: 14.0
   threshold_m: 2.0
   per_design: false
+  allowed_lagging: 1
   start_cm: 0.0
 model:
   steps: 300
@@ -60,8 +64,10 @@ model:
   max_val_windows: 2048
   keep_best: true
   refit_normalizers: true
-  seed: 3
+  seed: 2
   mirror_data: true
+  recent_share: 0.0
+  recent_transitions: 6000
 dynamics:
   gnn:
     hidden: 64
@@ -79,6 +85,8 @@ dynamics:
     - 8
     - 16
     heightmap_clip: 1.0
+    limb_patch: 0
+    port_position: false
     out_init_scale: 0.1
   input_min_std: 0.01
   output_min_std: 1.0e-05
@@ -87,6 +95,7 @@ dynamics:
     leg: 1.0
     wheel: 1.0
   body_field_weights: {}
+  contact_probes: []
 policy:
   gnn:
     hidden: 32
@@ -104,11 +113,14 @@ policy:
     - 8
     - 16
     heightmap_clip: 1.0
+    limb_patch: 0
+    port_position: false
     out_init_scale: 0.1
   init_std: 0.3
   min_std: 0.02
   max_std: 1.0
   mirror: true
+  contact_probes: []
 policy_opt:
   batch_size: 192
   horizon: 12
@@ -124,8 +136,9 @@ policy_opt:
   obs_noise: 0.0
   detach_heightmap_pose: false
   action_gain_spread: 0.0
+  yaw_drift_spread: 0.0
   max_nonfinite: 5
-  seed: 3
+  seed: 2
 reward:
   forward: 1.0
   roll: 0.05
@@ -135,9 +148,11 @@ reward:
   lateral: 0.01
   effort: 0.001
   stance: 0.2
+  stance_band: 0.0
   joint_limits: 0.0
   stop_push: 0.0
   speed_change: 0.0
+  wheel_slip: 0.0
 eval_episodes: 4
 eval_steps: 200
 select_top: 8

@@ -1,6 +1,6 @@
 # The shipped checkpoint: the paper's three training designs (four legs, two symmetric wheels) on stairs and
-# curbs, trained from scratch in at most 2.5 hours on a 2-core CPU (0.83 h on Session 14's machine, docs/results.md;
-# the paper: 20 iterations, 8.5 h on a GPU).
+# curbs, trained from scratch in at most 2.5 hours on a 2-core CPU (1.53 h of training and selection for the shipped
+# run, Session 37, docs/results.md; the paper: 20 iterations, 8.5 h on a GPU).
 # Small networks and many short iterations: simulated data is cheap here (~700 steps/s on 2 cores), BPTT steps
 # are dear, and each fresh batch of on-policy data corrects the model where the policy goes. The policy and
 # optimiser settings are those the CI learning check (preset learn-check) verifies, at three times its batch.
@@ -12,24 +12,27 @@
 # on 2 cm and on 10 cm features, Table 1's heights, and the best mean becomes policy-best.pt (picked on 2 cm alone,
 # the Session-8 run's winner climbed 10 cm risers 40 % less far and kept its heading worse on the held-out designs).
 # Each start state of policy optimisation is turned up to 0.35 rad off +x, so the policy learns to steer back (the
-# held-out designs, all left-right asymmetric, pull to one side). Seed 3 is the shipped run; over seeds 0-4 this recipe
-# gave Table 1 means of 3.30 / 2.52 / 4.05 / 4.76 / 3.04 m, without the turn (seeds 0-2) 4.21 / 1.86 / 2.60 m.
+# held-out designs, all left-right asymmetric, pull to one side).
+# The curriculum rises once two of the three designs pass (allowed_lagging 1): with all three, lwllwl held every
+# design at 4-6 cm for 20-24 iterations on three seeds of five; over five paired seeds the option's Table 1 mean was
+# higher on four (+0.41 m on average, Sessions 34-37). 40 iterations: the shipped run (seed 2) reached the 14 cm
+# ceiling after iteration 21 and its Table 1 mean went from 3.71 m at 30 iterations to 5.04 m at 40.
 name: paper
-seed: 3
+seed: 2
 designs: [train]
 terrains: [stairs, curbs]
 torch_threads: 2
-iterations: 30
+iterations: 40
 model_steps_first: 1000
 policy_steps: 60
 data: {initial_episodes: 24, initial_steps: 100, policy_episodes: 4, noisy_episodes: 4, policy_steps: 100,
        action_noise: 0.3, start_states_per_design: 512, start_yaw_spread: 0.35}
-curriculum: {step_cm: 2.0, max_cm: 14.0, threshold_m: 2.0}
-model: {steps: 300, batch_size: 512, eval_every: 100, mirror_data: true, seed: 3}
+curriculum: {step_cm: 2.0, max_cm: 14.0, threshold_m: 2.0, allowed_lagging: 1}
+model: {steps: 300, batch_size: 512, eval_every: 100, mirror_data: true, seed: 2}
 dynamics: {gnn: {hidden: 64, update: mlp}}
 policy: {gnn: {hidden: 32, update: gru}, mirror: true}
 policy_opt: {batch_size: 192, horizon: 12, lr: 3.0e-3, validate_every: 20, validation_multiplier: 4,
-             validation_tolerance: 0.02, entropy_coef: 1.0e-3, seed: 3}
+             validation_tolerance: 0.02, entropy_coef: 1.0e-3, seed: 2}
 eval_episodes: 4
 eval_steps: 200
 reward: {stance: 0.2}
