@@ -8,6 +8,9 @@ import json
 import sys
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from table1_summary import row_key  # noqa: E402  (results/ holds scripts, not a package)
+
 
 def rows(path: str) -> list[dict]:
     return json.loads(Path(path).read_text())["table"]
@@ -22,13 +25,17 @@ def main(pairs: list[str]) -> None:
         if not sep:
             raise SystemExit(f"{pair!r}: expected OPTION.json:CONTROL.json")
         tables.append((rows(option), rows(control)))
+    keys = [row_key(r) for r in tables[0][0]]
+    for (option_rows, control_rows), pair in zip(tables, pairs):
+        for table in (option_rows, control_rows):
+            if [row_key(r) for r in table] != keys:
+                raise SystemExit(f"{pair}: its rows are not in the order {keys}")
     print(f"| row | option higher (of {len(tables)}) | mean difference (m) | option mean (m) | control mean (m) |")
     print("|---|---|---|---|---|")
-    for i, row in enumerate(tables[0][0]):
+    for i, name in enumerate(keys):
         diffs = [a[i]["controller"] - b[i]["controller"] for a, b in tables]
         mean_a = sum(a[i]["controller"] for a, _ in tables) / len(tables)
         mean_b = sum(b[i]["controller"] for _, b in tables) / len(tables)
-        name = f"{row['designs']} designs, {row['terrains']} terrains, {row['height_cm']:g} cm"
         higher = sum(d > 0 for d in diffs)
         print(f"| {name} | {higher} | {sum(diffs) / len(diffs):+.2f} | {mean_a:.2f} | {mean_b:.2f} |")
     means = [(sum(r["controller"] for r in a) / len(a), sum(r["controller"] for r in b) / len(b)) for a, b in tables]
