@@ -14,6 +14,7 @@ from modbot.control.registry import make_controller
 from modbot.control.tripod import TripodController
 from modbot.design.design import Design
 from modbot.design.library import resolve_all
+from modbot.paths import checkpoints_dir
 from modbot.sim.config import NoiseConfig
 from modbot.sim.gym_env import ModbotEnv
 from modbot.sim.layout import DesignLayout
@@ -45,6 +46,21 @@ def test_same_seed_same_rollout_different_seed_differs(hexapod_sim):
     c = run_episode(hexapod_sim, ctl, 30, seed=4)
     np.testing.assert_array_equal(a.states, b.states)
     assert not np.allclose(a.states[0], c.states[0])
+
+
+def test_an_episode_does_not_depend_on_the_episodes_before_it_in_the_same_world():
+    """Bullet keeps contact pairs, and their order, across a teleport: before ``reset`` rebuilt a stepped world, an
+    episode of the shipped policy on staggered blocks came out otherwise after another episode in that world, and
+    two ``modbot compare`` runs of one checkpoint differed in 10 of 36 cells (which worker ran which job)."""
+    design, terrain = Design.from_string("lwlwll"), make_terrain("staggered", 2.0)
+    policy = make_controller(str(checkpoints_dir() / "modbot-paper.pt"), design)
+    with Simulator(design, terrain) as fresh:
+        alone = run_episode(fresh, policy, 200, seed=1)
+    with Simulator(design, terrain) as reused:
+        run_episode(reused, policy, 200, seed=0)
+        after = run_episode(reused, policy, 200, seed=1)
+    assert alone.distance > 2.0  # the policy crossed many blocks, so the first episode left many contact pairs
+    np.testing.assert_array_equal(after.states, alone.states)
 
 
 def test_velocity_and_position_limits_are_enforced():

@@ -40,12 +40,8 @@ class Simulator:
         self.config = config or SimConfig()
         self.layout = DesignLayout.of(design)
         self.client = pb.connect(pb.GUI if gui else pb.DIRECT)
+        self._build_world()
         c = self.client
-        pb.setGravity(0, 0, -9.81, physicsClientId=c)
-        pb.setPhysicsEngineParameter(fixedTimeStep=self.config.physics_dt,
-                                     numSolverIterations=self.config.solver_iterations, physicsClientId=c)
-        self.terrain_ids = build_terrain(c, terrain, friction=CATALOG.ground_friction)
-        self.robot = pb.loadURDF(str(urdf_path(design)), basePosition=(0, 0, 1), physicsClientId=c)
         index = {pb.getJointInfo(self.robot, j, physicsClientId=c)[1].decode(): j
                  for j in range(pb.getNumJoints(self.robot, physicsClientId=c))}
         self.joint_names = actuated_joint_names(design)
@@ -62,10 +58,21 @@ class Simulator:
         self._module_gather = self._module_state_gather()
         self._joints_now = None  # joint readings taken at the end of the last step, while still current
         self._set_contact_properties()
+        self._stepped = False  # whether the world has been stepped since it was built
         self.torques = np.zeros(len(self.joints))
         self.steps = 0
 
     # --- construction -----------------------------------------------------------------------------------------
+    def _build_world(self) -> None:
+        """Gravity, engine settings, terrain and robot in an empty world, always in this order, so that a rebuilt
+        world has the same body ids and is the same world bit for bit."""
+        c = self.client
+        pb.setGravity(0, 0, -9.81, physicsClientId=c)
+        pb.setPhysicsEngineParameter(fixedTimeStep=self.config.physics_dt,
+                                     numSolverIterations=self.config.solver_iterations, physicsClientId=c)
+        self.terrain_ids = build_terrain(c, self.terrain, friction=CATALOG.ground_friction)
+        self.robot = pb.loadURDF(str(urdf_path(self.design)), basePosition=(0, 0, 1), physicsClientId=c)
+
     def _module_state_gather(self) -> np.ndarray:
         """Indices into [angles..., velocities...] that give the module states in layout order."""
         n = len(self.joints)
@@ -92,7 +99,16 @@ class Simulator:
 
     # --- episode control --------------------------------------------------------------------------------------
     def reset(self, seed: int | None = None, perturb: bool = True) -> np.ndarray:
-        """Place the robot near the start with (seeded) perturbations, let it settle, and return the state."""
+        """Place the robot near the start with (seeded) perturbations, let it settle, and return the state.
+
+        A world that has been stepped is built anew first: Bullet keeps contact pairs and their order from earlier
+        steps, and teleporting the robot back does not clear them, so an episode in a reused world would depend on
+        the episodes before it (which worker process ran which jobs). Rebuilding costs ~30 ms."""
+        if self._stepped:
+            pb.resetSimulation(physicsClientId=self.client)
+            self._build_world()
+            self._set_contact_properties()
+        self._stepped = True
         rng = np.random.default_rng(seed)
         cfg = self.config
         c, r = self.client, self.robot
@@ -155,6 +171,7 @@ class Simulator:
                             np.clip(velocity, (self.lower - angles) / dt, (self.upper - angles) / dt), velocity)
         pb.setJointMotorControlArray(r, self.joints, pb.VELOCITY_CONTROL, targetVelocities=list(velocity),
                                      forces=list(self.max_torque), physicsClientId=c)
+        self._stepped = True
         for _ in range(self.config.substeps):
             pb.stepSimulation(physicsClientId=c)
         # Joint readings once per control step (reading every sub-step cost ~5 % of the step): the motors' torques
