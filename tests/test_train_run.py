@@ -79,6 +79,21 @@ def test_kill_9_then_resume_loses_at_most_the_iteration_in_progress(tmp_path):
     assert state["iteration"] == 3 and state["policy_opt"] is not None and state["chunks"]
 
 
+@pytest.mark.slow
+def test_two_runs_of_one_config_log_the_same_figures(tmp_path):
+    """A seed is a run: same config, same machine, same metrics to the last digit, whichever of the two worker
+    processes ran which episode (timings aside)."""
+    tables = []
+    for name in ("first", "second"):
+        command = _train_cmd("--config", "smoke", "--set", "workers=2", "--run-dir", str(tmp_path / name))
+        result = subprocess.run(command, capture_output=True, text=True, timeout=300)
+        assert result.returncode == 0, result.stdout + result.stderr
+        rows = list(csv.DictReader(open(tmp_path / name / "metrics.csv")))
+        tables.append([{k: v for k, v in row.items() if not k.startswith("seconds_")} for row in rows])
+    assert len(tables[0]) == 2 and tables[0][-1]["eval_distance"] not in ("", "nan")
+    assert tables[0] == tables[1]
+
+
 def test_a_second_fresh_run_into_the_same_directory_is_refused(tmp_path):
     run_dir = tmp_path / "run"
     run_dir.mkdir()
