@@ -6,8 +6,9 @@ import os
 import numpy as np
 import torch
 
+from modbot.cores import usable_cores
 from modbot.train.environment import (ENVIRONMENT, bench_machine, current_environment, environment_changes, machine,
-                                       usable_cores, write_environment)
+                                      write_environment)
 
 
 def test_the_record_names_the_seed_packages_and_cpu_kernels(tmp_path):

@@ -17,10 +17,10 @@ from dataclasses import dataclass, field
 from tqdm import tqdm
 
 from modbot.control.registry import make_controller
+from modbot.cores import usable_cores
 from modbot.design.design import Design
 from modbot.sim.config import SimConfig
 from modbot.sim.rollout import Trajectory, run_episode
-from modbot.train.environment import usable_cores
 
 
 @dataclass(frozen=True)

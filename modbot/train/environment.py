@@ -10,7 +10,6 @@ a paired comparison.
 from __future__ import annotations
 
 import json
-import os
 import platform
 from importlib import metadata
 from pathlib import Path
@@ -18,6 +17,7 @@ from pathlib import Path
 import torch
 
 from modbot import __version__
+from modbot.cores import usable_cores
 
 ENVIRONMENT = "environment.json"
 PACKAGES = ("torch", "numpy", "pybullet", "pydantic")
@@ -50,14 +50,6 @@ def machine() -> dict[str, str]:
         "torch_cpu_capability": torch.backends.cpu.get_cpu_capability(),
         "platform": platform.platform(),
     }
-
-
-def usable_cores() -> int:
-    """The cores this process may run on: its CPU affinity where the OS has one (Linux; a container or ``taskset``
-    may allow fewer than the machine has), else every core."""
-    if hasattr(os, "sched_getaffinity"):
-        return max(1, len(os.sched_getaffinity(0)))
-    return os.cpu_count() or 1
 
 
 def bench_machine() -> dict[str, str | int]:
