@@ -2,7 +2,9 @@
 
 PyBullet clients are per process and stepping is CPU-bound, so processes (not threads) give the parallelism;
 workers pin torch to one thread so that learned controllers don't fight each other for the cores. A worker
-whose parent dies (``kill -9`` of a training run included) exits within a second instead of lingering.
+whose parent dies (``kill -9`` of a training run included) exits within a second instead of lingering. A reused
+simulator rebuilds its world at every reset, so which worker runs which job, and after which others, does not change
+any trajectory: results are the same for any number of workers.
 """
 
 from __future__ import annotations
