@@ -15,6 +15,7 @@ to compare processes. Session 38 used it to look for where two runs of one seed 
 
 import copy
 import hashlib
+import itertools
 import shutil
 import subprocess
 import sys
@@ -68,12 +69,14 @@ def plan_repeats(trainer: Trainer, steps: int):
     checkpoint = trainer.run_dir / LATEST_POLICY
     terrain = make_terrain("stairs", 8.0, 0)
     design, others = Design.from_string("lwllwl"), ["wllllw", "llwwll"]
-    state = Simulator(design, terrain).reset(seed=3)
-    for repeat in range(10**9):
+    with Simulator(design, terrain) as sim:
+        state = sim.reset(seed=3)
+    for repeat in itertools.count():
         other = Design.from_string(others[repeat % 2])
         warmup = make_controller(f"planned:0.3:{checkpoint}", other, terrain=terrain, steps=50 + 37 * repeat)
         warmup.reset(repeat)
-        warmup.act(Simulator(other, terrain).reset(seed=repeat))
+        with Simulator(other, terrain) as sim:
+            warmup.act(sim.reset(seed=repeat))
         controller = make_controller(f"planned:0.3:{checkpoint}", design, terrain=terrain, steps=steps)
         controller.reset(7)
         controller.act(state)
