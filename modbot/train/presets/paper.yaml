@@ -17,6 +17,8 @@
 # design at 4-6 cm for 20-24 iterations on three seeds of five; over five paired seeds the option's Table 1 mean was
 # higher on four (+0.41 m on average, Sessions 34-37). 40 iterations: the shipped run (seed 2) reached the 14 cm
 # ceiling after iteration 21 and its Table 1 mean went from 3.71 m at 30 iterations to 5.04 m at 40.
+# That run began on the simulator before Session 38's reset change; this preset from scratch on today's simulator,
+# which repeats bit for bit, gave a Table 1 mean of 4.34 m (Session 39): the shipped file is a good draw.
 name: paper
 seed: 2
 designs: [train]
