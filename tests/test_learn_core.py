@@ -607,6 +607,37 @@ def test_ensemble_draws_a_member_per_step_and_repeats_its_draws_inside_fixed_dra
     assert len(list(ens.parameters())) == 2 * len(list(Shift(1.0).parameters()))  # frozen() reaches every member
 
 
+def test_least_progress_draw_takes_per_sample_the_member_that_moves_the_body_least():
+    """Two members that each favour one of two samples: every sample gets the slower member's whole answer (body
+    and limbs alike), so the batch moves 1 m per step, and the answer stays differentiable in the state."""
+    from modbot.learn import DynamicsEnsemble
+
+    class Favour(ModularDynamics):
+        def __init__(self, moves, tag):
+            super().__init__(DynamicsConfig(gnn=GNNConfig(hidden=8, cnn_channels=(2,))))
+            self.moves, self.tag = torch.tensor(moves), tag
+
+        def predict(self, graph, state, action, heightmap):
+            out = {t: v + self.tag for t, v in state.items() if t != "body"}
+            out["body"] = state["body"].clone()
+            out["body"][:, 0] = out["body"][:, 0] + self.moves
+            return out
+
+    ens = DynamicsEnsemble([Favour([1.0, 10.0], tag=100.0), Favour([10.0, 1.0], tag=200.0)], draw="least_progress")
+    gb = compile_batch(["lwllwl"], [2])
+    s = gb.pack_state([torch.zeros(2, 42)])
+    s["body"].requires_grad_(True)
+    nxt = ens.predict(gb, s, None, None)
+    torch.testing.assert_close(nxt["body"][:, 0], torch.tensor([1.0, 1.0]))
+    for node_type in ("leg", "wheel"):
+        sample = gb.limb_body[node_type]
+        torch.testing.assert_close(nxt[node_type][:, 0], torch.where(sample == 0, 100.0, 200.0))
+    nxt["body"][:, 0].sum().backward()
+    torch.testing.assert_close(s["body"].grad[:, 0], torch.ones(2))
+    with pytest.raises(ValueError, match="draw: 'pessimistic' is not one of"):
+        DynamicsEnsemble([Favour([1.0, 1.0], 0.0)], draw="pessimistic")
+
+
 # --- the two phases together -------------------------------------------------------------------------------
 def test_policy_learns_to_walk_through_a_learned_model():
     """Model learning then policy optimisation (Algorithm 1 without the simulator): the policy finds, through the

@@ -44,6 +44,13 @@ def test_config_errors_name_the_field(tmp_path):
         load_config(bad)
     with pytest.raises(ConfigError, match=r"no such preset .*smoke"):
         load_config("nonexistent")
+    bad.write_text("ensemble_draw: least_progress\n")
+    with pytest.raises(ConfigError, match=r"least_progress compares the members' answers, so it needs ensemble_size "
+                                          r">= 2 \(got 1\)"):
+        load_config(bad)
+    bad.write_text("ensemble_draw: best\n")
+    with pytest.raises(ConfigError, match=r"field ensemble_draw: .*'random' or 'least_progress'"):
+        load_config(bad)
 
 
 def test_config_round_trips_through_its_dump(tmp_path):

@@ -16,7 +16,7 @@ Simulator-free core of the paper's Algorithm 1 (model learning and policy optimi
 from modbot.learn.controller import PolicyController
 from modbot.learn.data import TrajectoryData
 from modbot.learn.dynamics import DynamicsConfig, ModularDynamics
-from modbot.learn.ensemble import DynamicsEnsemble
+from modbot.learn.ensemble import DynamicsEnsemble, EnsembleDraw
 from modbot.learn.errors import NonFiniteLossError
 from modbot.learn.graph import DesignGraph, GraphBatch, NodeTensors, as_batch, compile_batch, compile_design
 from modbot.learn.model_rollout import RolloutResult, route_heightmaps, rollout
@@ -28,7 +28,7 @@ from modbot.learn.policy_optimizer import PolicyOptConfig, PolicyOptimizer, Star
 from modbot.learn.reward import REWARD_TERMS, RewardConfig, total_reward
 
 __all__ = [
-    "DesignGraph", "DynamicsConfig", "DynamicsEnsemble", "GNNConfig", "GraphBatch", "HEIGHTMAP_POINTS",
+    "DesignGraph", "DynamicsConfig", "DynamicsEnsemble", "EnsembleDraw", "GNNConfig", "GraphBatch", "HEIGHTMAP_POINTS",
     "ModelTrainConfig", "ModelTrainer", "ModularDynamics", "ModularGNN", "ModularPolicy", "NodeTensors",
     "NonFiniteLossError", "Normalizer", "Observation", "PolicyConfig", "PolicyController", "PolicyOptConfig",
     "PolicyOptimizer", "REWARD_TERMS", "RewardConfig", "RolloutResult", "StartStates", "TrajectoryData",

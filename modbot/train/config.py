@@ -9,7 +9,7 @@ from pathlib import Path
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, NonNegativeFloat, ValidationError, model_validator
 
-from modbot.learn import DynamicsConfig, ModelTrainConfig, PolicyConfig, PolicyOptConfig, RewardConfig
+from modbot.learn import DynamicsConfig, EnsembleDraw, ModelTrainConfig, PolicyConfig, PolicyOptConfig, RewardConfig
 from modbot.sim.config import NoiseConfig, SimConfig
 
 PRESETS_DIR = Path(__file__).parent / "presets"
@@ -91,6 +91,9 @@ class TrainConfig(BaseModel):
     init_checkpoint: str | None = Field(None, description="start from this policy/model checkpoint (fine-tuning)")
     ensemble_size: int = Field(1, ge=1, description="dynamics models trained side by side; policy rollouts draw "
                                "one per imagined step, so the policy cannot exploit one model's errors")
+    ensemble_draw: EnsembleDraw = Field("random", description="which member answers an imagined step: random (one "
+                                        "per step) or least_progress (every member, each sample taking the one "
+                                        "that moves its body least along +x; needs ensemble_size >= 2)")
     model_steps_first: int = Field(1000, ge=0, description="model gradient steps in iteration 1 (later: model.steps)")
     policy_steps: int = Field(200, ge=1, description="policy optimisation steps per iteration")
     design_balance_m: float | None = Field(None, gt=0, description="weigh each design's policy loss by "
@@ -123,6 +126,13 @@ class TrainConfig(BaseModel):
     select_height_cm: NonNegativeFloat | list[NonNegativeFloat] | None = Field(
         None, description="feature height(s) of that re-evaluation, cm; with several, the winner has the best mean "
                           "over all (None: the final curriculum level; Table 1 is at 2 and 10)")
+
+    @model_validator(mode="after")
+    def _least_progress_needs_members(self) -> TrainConfig:
+        if self.ensemble_draw == "least_progress" and self.ensemble_size < 2:
+            raise ValueError(f"ensemble_draw least_progress compares the members' answers, so it needs ensemble_size "
+                             f">= 2 (got {self.ensemble_size})")
+        return self
 
     def dump(self, path: Path) -> None:
         path.write_text(yaml.safe_dump(self.model_dump(mode="json"), sort_keys=False))

@@ -9,7 +9,7 @@ keeps the data and start states, logs, and checkpoints after every iteration so 
 iteration in progress.
 
 Options beyond the paper: several models side by side (``ensemble_size``; rollouts through a
-``DynamicsEnsemble``), restarting from the best policy after a clear loss (``restart_margin_m``), weighing the
+``DynamicsEnsemble``, a member drawn per step or, with ``ensemble_draw``, the least progress per sample), restarting from the best policy after a clear loss (``restart_margin_m``), weighing the
 designs that lag more in the policy loss (``design_balance_m``), starting the curriculum on features
 (``curriculum.start_cm``), and a final re-evaluation of the best iterations that picks ``policy-best.pt``
 (``select_top``, at ``select_height_cm``). ``curriculum.per_design`` raises each design's level on its own pass,
@@ -273,8 +273,8 @@ class Trainer:
     def optimise_policy(self) -> PolicyOptimizer:
         starts = self.policy_start_states()
         fns = [g.sample for g in self._grids]
-        model = self.model if len(self.models) == 1 else DynamicsEnsemble(self.models, seed=self.config.seed
-                                                                           + self.iteration)
+        model = self.model if len(self.models) == 1 else DynamicsEnsemble(
+            self.models, seed=self.config.seed + self.iteration, draw=self.config.ensemble_draw)
         opt = PolicyOptimizer(self.policy, model, starts, fns, self.config.policy_opt, self.config.reward,
                               noise=self.config.policy_opt.obs_noise, control_dt=self.config.sim.control_dt)
         opt.set_design_weights(self.design_weights())
