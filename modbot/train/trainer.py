@@ -8,12 +8,12 @@ Each phase is one small piece (``ModelTrainer``, ``PolicyOptimizer``, ``run_jobs
 keeps the data and start states, logs, and checkpoints after every iteration so ``resume`` loses at most the
 iteration in progress.
 
-Options beyond the paper: several models side by side (``ensemble_size``; rollouts through a
-``DynamicsEnsemble``, a member drawn per step or, with ``ensemble_draw``, the least progress per sample), restarting from the best policy after a clear loss (``restart_margin_m``), weighing the
-designs that lag more in the policy loss (``design_balance_m``), starting the curriculum on features
-(``curriculum.start_cm``), and a final re-evaluation of the best iterations that picks ``policy-best.pt``
-(``select_top``, at ``select_height_cm``). ``curriculum.per_design`` raises each design's level on its own pass,
-as the paper's Algorithm 1 has it (its text raises all together).
+Options beyond the paper: several models side by side (``ensemble_size``; rollouts through a ``DynamicsEnsemble``, a
+member drawn per step or, with ``ensemble_draw``, the least progress per sample), restarting from the best policy
+after a clear loss (``restart_margin_m``), weighing the designs that lag more in the policy loss
+(``design_balance_m``), starting the curriculum on features (``curriculum.start_cm``), and a final re-evaluation of
+the best iterations that picks ``policy-best.pt`` (``select_top``, at ``select_height_cm``). ``curriculum.per_design``
+raises each design's level on its own pass, as the paper's Algorithm 1 has it (its text raises all together).
 """
 
 from __future__ import annotations
