@@ -173,21 +173,28 @@ def bench_model(dynamics_config, designs=("llllll", "lwllwl"), batches=(256, 1),
     return rows
 
 
+def _policy_optimizer(train_config, model, design: str, batch: int, horizon: int, grid):
+    """A ``PolicyOptimizer`` for a fresh preset policy through ``model``, standing starts of ``design``, no
+    validation."""
+    from modbot.learn import ModularPolicy, PolicyOptimizer, StartStates
+
+    policy = ModularPolicy(train_config.policy)
+    cfg = train_config.policy_opt.model_copy(update={"batch_size": batch, "horizon": horizon,
+                                                     "validate_every": 10 ** 9})
+    starts = [StartStates(design, standing_states(design, max(batch, 64), seed=2))]
+    return PolicyOptimizer(policy, model, starts, grid.sample, cfg, train_config.reward)
+
+
 def bench_policy_opt(train_config, design: str = "llllll", batches=(256, 64), horizon: int = 20,
                      steps: dict[int, int] | None = None) -> list[dict]:
-    from modbot.learn import ModularDynamics, ModularPolicy, PolicyOptimizer, StartStates
+    from modbot.learn import ModularDynamics
 
     steps = steps or {256: 3, 64: 5}
     rows, per_sample = [], {}
     grid = _stairs()
     for b in batches:
         torch.manual_seed(0)
-        model = ModularDynamics(train_config.dynamics)
-        policy = ModularPolicy(train_config.policy)
-        cfg = train_config.policy_opt.model_copy(update={"batch_size": b, "horizon": horizon,
-                                                         "validate_every": 10 ** 9})
-        starts = [StartStates(design, standing_states(design, max(b, 64), seed=2))]
-        opt = PolicyOptimizer(policy, model, starts, grid.sample, cfg, train_config.reward)
+        opt = _policy_optimizer(train_config, ModularDynamics(train_config.dynamics), design, b, horizon, grid)
         opt.step()  # warm-up (and the first validation)
         times, cpu = [], []
         for _ in range(steps.get(b, 3)):
@@ -197,7 +204,7 @@ def bench_policy_opt(train_config, design: str = "llllll", batches=(256, 64), ho
             cpu.append(time.thread_time() - c0)
         s = _median(times)
         per_sample[b] = s / b
-        rows.append({"design": design, "batch": b, "horizon": horizon, "hidden": policy.hidden_size,
+        rows.append({"design": design, "batch": b, "horizon": horizon, "hidden": opt.policy.hidden_size,
                      "seconds_per_step": round(s, 4), "cpu_seconds_per_step": round(_median(cpu), 4),
                      "seconds_rounds": [round(x, 4) for x in times],
                      "imagined_steps_per_s": round(b * horizon / s, 1)})
@@ -210,20 +217,15 @@ def bench_policy_opt(train_config, design: str = "llllll", batches=(256, 64), ho
 def bench_ensemble_policy_opt(train_config, design: str = "llllll", batch: int = 64, horizon: int = 20,
                               calls: int = 1, repeats: int = 5) -> dict:
     """``PolicyOptimizer.step`` through one model and through two-member ensembles (both draws), interleaved."""
-    from modbot.learn import DynamicsEnsemble, ModularDynamics, ModularPolicy, PolicyOptimizer, StartStates
+    from modbot.learn import DynamicsEnsemble, ModularDynamics
 
     grid = _stairs()
-    cfg = train_config.policy_opt.model_copy(update={"batch_size": batch, "horizon": horizon,
-                                                     "validate_every": 10 ** 9})
     torch.manual_seed(0)
     members = [ModularDynamics(train_config.dynamics) for _ in range(2)]
     models = {"one_model": members[0], "ensemble_random": DynamicsEnsemble(members, draw="random"),
               "ensemble_least_progress": DynamicsEnsemble(members, draw="least_progress")}
-    steps = {}
-    for name, model in models.items():
-        starts = [StartStates(design, standing_states(design, max(batch, 64), seed=2))]
-        opt = PolicyOptimizer(ModularPolicy(train_config.policy), model, starts, grid.sample, cfg, train_config.reward)
-        steps[name] = opt.step
+    steps = {name: _policy_optimizer(train_config, model, design, batch, horizon, grid).step
+             for name, model in models.items()}
     timed = timed_rounds(steps, calls, repeats)
     base = timed["one_model"]["wall_ms"]
     return {"design": design, "batch": batch, "horizon": horizon, "members": 2,

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import contextlib
 from collections.abc import Iterator, Sequence
-from typing import Literal
+from typing import Literal, get_args
 
 import torch
 from torch import Tensor, nn
@@ -41,8 +41,8 @@ class DynamicsEnsemble(nn.Module):
         super().__init__()
         if not members:
             raise ValueError("DynamicsEnsemble needs at least one member")
-        if draw not in ("random", "least_progress"):
-            raise ValueError(f"draw: {draw!r} is not one of 'random', 'least_progress'")
+        if draw not in get_args(EnsembleDraw):
+            raise ValueError(f"draw: {draw!r} is not one of {', '.join(map(repr, get_args(EnsembleDraw)))}")
         self.members = nn.ModuleList(members)
         self.seed = seed
         self.draw = draw
