@@ -370,6 +370,8 @@ def test_model_learns_synthetic_linear_dynamics():
                                                    val_fraction=0.2))
     hist = trainer.fit([data])
     first_val, last_val = hist["val_loss"][0][1], hist["best_val"]
+    assert hist["val_loss"][0][0] == 0  # the untrained model, before the first step
+    assert dict(hist["val_loss"])[hist["best_step"]] == last_val == min(v for _, v in hist["val_loss"])
     assert len(hist["train_loss"]) == 250
     assert last_val < 0.05 and last_val < 0.1 * first_val, hist["val_loss"]
     # the trained model predicts the held-out kind of motion: one step of full-speed hips moves the body forward
@@ -379,6 +381,26 @@ def test_model_learns_synthetic_linear_dynamics():
     a[:, g.action_index["leg"][:, 0]] = 1.0
     nxt = model.predict("llnlln", s, a, flat_heightmap(4))
     torch.testing.assert_close(nxt[:, 6], torch.full((4,), 0.45), atol=0.08, rtol=0)
+
+
+def _held_out(trainer: ModelTrainer, chunks: list) -> list[list[int]]:
+    _, val = trainer.split({"llnlln": chunks})
+    return [sorted(part.index.tolist()) for part in val["llnlln"]]
+
+
+def test_stable_split_holds_out_the_same_trajectories_in_every_fit():
+    first, second = (synthetic_trajectories("llnlln", 20, 4, seed=s) for s in (1, 2))
+    model = ModularDynamics(DynamicsConfig(gnn=GNNConfig(hidden=8, cnn_channels=(2, 2))))
+    stable = ModelTrainer(model, ModelTrainConfig(val_fraction=0.2, stable_split=True))
+    held = _held_out(stable, [first])
+    assert len(held[0]) == 4
+    again = _held_out(stable, [first, second])  # a later fit of a run: a dataset more, after the first
+    assert again[0] == held[0] and len(again[1]) == 4
+    train, _ = stable.split({"llnlln": [first]})
+    assert not set(train["llnlln"][0].index.tolist()) & set(held[0])
+    # the running generator draws a new split each fit: most held-out trajectories were trained on before
+    fresh = ModelTrainer(model, ModelTrainConfig(val_fraction=0.2))
+    assert _held_out(fresh, [first]) != _held_out(fresh, [first])
 
 
 def test_multistep_loss_trains_and_mixed_designs():

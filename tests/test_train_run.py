@@ -57,6 +57,10 @@ def test_kill_9_then_resume_loses_at_most_the_iteration_in_progress(tmp_path):
     assert [int(r["iteration"]) for r in rows] == [1, 2, 3]
     assert float(rows[0]["eval_distance"]) == pytest.approx(done_before[0]["eval_distance"])
     assert float(rows[0]["loss_weight_lwllwl"]) == 1.0  # equal weights unless design_balance_m is set
+    model_steps = yaml.safe_load((run_dir / "config.yaml").read_text())["model"]["steps"]
+    for row in rows[1:]:  # later fits start from the last iteration's model and keep their best validation
+        assert float(row["model_val_loss"]) <= float(row["model_val_loss_before"])
+        assert 0 <= float(row["model_best_step"]) <= model_steps
     steps = list(csv.DictReader(open(run_dir / "policy_steps.csv")))
     assert float(steps[0]["reward_lwllwl"]) == pytest.approx(float(steps[0]["reward"]))  # the only design
     last_steps = [s for s in steps if s["iteration"] == "1"][-20:]

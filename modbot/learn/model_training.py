@@ -7,8 +7,10 @@ where L_k is the error of the predicted change from the (predicted) state k to t
 the one-step targets. L_0 starts from a true state: it is the one-step loss. Heightmaps are the recorded ones
 (those at the true poses). With H = 1 (or weight 0) only the one-step loss is used; the cost is H model passes.
 Errors are the model's weighted mean squared error of normalised state changes (``ModularDynamics.weighted_error``,
-as in ``ModularDynamics.loss``). A held-out share of whole trajectories per design gives
-the validation loss; the best-validation parameters are kept (``keep_best``). A NaN/inf loss raises
+as in ``ModularDynamics.loss``). A held-out share of whole trajectories per design gives the validation loss; the
+best-validation parameters are kept (``keep_best``). A training run gives every fit all data so far: with a fresh
+split each fit, most held-out trajectories were trained on by earlier fits and the validation loss reads close to a
+training loss; ``stable_split`` holds each dataset's held-out part fixed. A NaN/inf loss raises
 :class:`~modbot.learn.errors.NonFiniteLossError`.
 
 ``recent_share`` draws that share of each design's windows from its newest ``recent_transitions`` transitions (the
@@ -28,6 +30,7 @@ from __future__ import annotations
 import copy
 import math
 import time
+import zlib
 from collections import defaultdict
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -66,6 +69,9 @@ class ModelTrainConfig(BaseModel):
                                 "newest data only (0 = all data alike)")
     recent_transitions: int = Field(6000, ge=1, description="how much data per design counts as newest, in "
                                     "transitions (whole datasets, newest first, until this many)")
+    stable_split: bool = Field(False, description="hold out the same trajectories of each dataset in every fit "
+                               "(seeded by seed, design and the dataset's place in the list), so that no fit "
+                               "validates on trajectories an earlier fit trained on; False: a fresh split each fit")
 
 
 @dataclass(frozen=True)
@@ -214,23 +220,34 @@ class ModelTrainer:
         finally:
             self.model.train(was)
 
+    def split(self, groups: dict[str, list[TrajectoryData]]
+              ) -> tuple[dict[str, list[_Trajectories]], dict[str, list[_Trajectories]]]:
+        """Each design's datasets (in the order given) cut by whole trajectories into training and held-out parts."""
+        cfg = self.config
+        train, val = {}, {}
+        for d, chunks in groups.items():
+            train[d], val[d] = [], []
+            for position, c in enumerate(chunks):
+                # a dataset's own generator keeps its held-out part fixed as later fits add datasets after it
+                gen = (torch.Generator().manual_seed(zlib.crc32(f"{cfg.seed}:{d}:{position}".encode()))
+                       if cfg.stable_split else self.generator)
+                fit_rows, val_rows = c.split_indices(cfg.val_fraction, gen)
+                train[d].append(_Trajectories(c, fit_rows))
+                if val_rows is not None:
+                    val[d].append(_Trajectories(c, val_rows))
+        return train, val
+
     def fit(self, datasets: Sequence[TrajectoryData], steps: int | None = None,
             callback: Callable[[dict], None] | None = None) -> dict:
-        """Train; returns ``{"train_loss": [...per step], "val_loss": [(step, loss), ...], "best_val", ...}``."""
+        """Train; returns ``{"train_loss": [...per step], "val_loss": [(step, loss), ...], "best_val", "best_step",
+        ...}``: ``val_loss[0]`` is the model as given (step 0), ``best_step`` the step of ``best_val``."""
         cfg = self.config
         steps = cfg.steps if steps is None else steps
         H = cfg.multistep_horizon
         groups = _group(datasets)
         if not groups:
             raise ValueError("ModelTrainer.fit: no datasets given")
-        train, val = {}, {}
-        for d, chunks in groups.items():
-            train[d], val[d] = [], []
-            for c in chunks:
-                fit_rows, val_rows = c.split_indices(cfg.val_fraction, self.generator)
-                train[d].append(_Trajectories(c, fit_rows))
-                if val_rows is not None:
-                    val[d].append(_Trajectories(c, val_rows))
+        train, val = self.split(groups)
         newest = _newest(train, cfg.recent_transitions) if cfg.recent_share > 0 else {}
         if cfg.mirror_data:
             twins = {id(c): mirror_trajectories(c) for chunks in groups.values() for c in chunks}
@@ -253,7 +270,7 @@ class ModelTrainer:
         self.model.train()
         b = max(1, cfg.batch_size // len(designs))
         b_new = [round(b * cfg.recent_share) if len(w) else 0 for w in newest_w]
-        history: dict = {"train_loss": [], "val_loss": [], "best_val": None, "seconds": 0.0}
+        history: dict = {"train_loss": [], "val_loss": [], "best_val": None, "best_step": None, "seconds": 0.0}
         best_state, best_val = None, math.inf
         t0 = time.perf_counter()
 
@@ -267,6 +284,7 @@ class ModelTrainer:
                 raise NonFiniteLossError(f"model training: non-finite validation loss at step {step}")
             if v < best_val:
                 best_val = v
+                history["best_step"] = step
                 if cfg.keep_best:
                     best_state = copy.deepcopy(self.model.state_dict())
 

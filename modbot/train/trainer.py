@@ -235,8 +235,14 @@ class Trainer:
         bar = self.log.bar(steps * len(self.models), f"it {self.iteration} model")
         results = [t.fit(datasets, steps=steps, callback=lambda s: bar.update()) for t in self.model_trainers]
         bar.close()
-        vals = [r["best_val"] for r in results if r["best_val"] is not None]
-        return {"best_val": float(np.mean(vals)) if vals else None}
+        fitted = [r for r in results if r["best_val"] is not None]
+        if not fitted:
+            return {"best_val": None}
+        # the loss before the fit is last iteration's model on this iteration's data; a best step at the end of the
+        # fit says the step budget, not the data, limited the model
+        return {"best_val": float(np.mean([r["best_val"] for r in fitted])),
+                "val_before": float(np.mean([r["val_loss"][0][1] for r in fitted])),
+                "best_step": float(np.mean([r["best_step"] for r in fitted]))}
 
     def policy_start_states(self) -> list[StartStates]:
         """Each design's pool of simulated start states, turned as ``config.data`` asks, for policy optimisation."""
@@ -390,7 +396,9 @@ class Trainer:
         recent = opt.history[-20:]
         row = {
             "iteration": self.iteration,
-            "model_val_loss": float(model_result.get("best_val") or float("nan")),
+            **{column: float("nan") if model_result.get(key) is None else model_result[key]
+               for column, key in (("model_val_loss", "best_val"), ("model_val_loss_before", "val_before"),
+                                   ("model_best_step", "best_step"))},
             "imagined_reward": float(np.mean([h["reward"] for h in recent])) if recent else float("nan"),
             # the entropy bonus is there to keep this above policy.min_std (the paper: exploration for climbing)
             "action_std": geometric_mean_std(float(np.mean([h["entropy"] for h in recent])))
