@@ -238,8 +238,8 @@ class Trainer:
         fitted = [r for r in results if r["best_val"] is not None]
         if not fitted:
             return {"best_val": None}
-        # the loss before the fit is last iteration's model on this iteration's data; a best step at the end of the
-        # fit says the step budget, not the data, limited the model
+        # the loss before the fit is last iteration's model on this fit's held-out trajectories (the newest data
+        # among them); a best step at the end of the fit says the step budget, not the data, limited the model
         return {"best_val": float(np.mean([r["best_val"] for r in fitted])),
                 "val_before": float(np.mean([r["val_loss"][0][1] for r in fitted])),
                 "best_step": float(np.mean([r["best_step"] for r in fitted]))}
