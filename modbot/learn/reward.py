@@ -17,7 +17,7 @@ from torch import Tensor
 from modbot.design.catalog import CATALOG
 from modbot.learn.dynamics import ANGLE_LIMITS
 from modbot.learn.foot_clearance import tyre_slip
-from modbot.learn.frames import PITCH, ROLL, WZ, X, Y, YAW, wrap_angle
+from modbot.learn.frames import PITCH, ROLL, WZ, X, Y, YAW, Z, wrap_angle
 from modbot.learn.graph import GraphBatch, NodeTensors
 from modbot.sim.layout import ACTION_FIELDS, STATE_FIELDS
 
@@ -33,6 +33,8 @@ class RewardConfig(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     forward: float = Field(1.0, ge=0, description="per metre of +x progress of the body in one step")
+    climb: float = Field(0.0, ge=0, description="per metre the body rises in one step (negative when it sinks): "
+                         "over a rollout it sums to the height gained")
     roll: float = Field(0.05, ge=0, description="penalty per rad² of roll after the step")
     pitch: float = Field(0.05, ge=0, description="penalty per rad² of pitch after the step")
     yaw: float = Field(0.05, ge=0, description="penalty per rad² of heading error (yaw vs +x) after the step")
@@ -63,6 +65,12 @@ def nominal_joints(device: torch.device | str | None = None) -> dict[str, Tensor
 def forward_progress(graph, state, next_state, action, nominal) -> Tensor:
     """Metres moved along +x in this step."""
     return next_state["body"][:, X] - state["body"][:, X]
+
+
+def climb_progress(graph, state, next_state, action, nominal) -> Tensor:
+    """Metres the body rose in this step. Where a riser stalls the robot, x barely answers the actions and gives
+    the policy little gradient, while the body's height still does (docs/results.md, Session 41)."""
+    return next_state["body"][:, Z] - state["body"][:, Z]
 
 
 def roll_penalty(graph, state, next_state, action, nominal) -> Tensor:
@@ -162,6 +170,7 @@ def wheel_slip_penalty(graph, state, next_state, action, nominal) -> Tensor:
 
 REWARD_TERMS: dict[str, RewardTerm] = {
     "forward": forward_progress,
+    "climb": climb_progress,
     "roll": roll_penalty,
     "pitch": pitch_penalty,
     "yaw": yaw_penalty,
