@@ -464,15 +464,15 @@ def test_reward_terms():
     a = gb.pack_action([torch.zeros(2, 18), torch.ones(1, 4)])
     a["leg"][6:12] = 0.5
     s2["body"][2, 11] = 0.5  # yaw rate of sample 2
-    s2["body"][0, 2] = 0.07  # sample 0 rises onto a 7 cm step
+    ground = (torch.zeros(3), torch.tensor([0.07, 0.0, -0.02]))  # sample 0 steps up 7 cm, sample 2 down 2 cm
     cfg = RewardConfig(climb=1.0, joint_limits=1.0, stop_push=1.0, yaw_rate=1.0, speed_change=1.0,
                        wheel_slip=1.0)  # all on
-    r, terms = total_reward(gb, s, s2, a, cfg)
+    r, terms = total_reward(gb, s, s2, a, cfg, ground=ground)
     assert set(terms) == set(REWARD_TERMS)
     f = REWARD_TERMS["forward"](gb, s, s2, a, nominal)
     torch.testing.assert_close(f, torch.tensor([0.1, -0.05, 0.2]))
-    torch.testing.assert_close(REWARD_TERMS["climb"](gb, s, s2, a, nominal), torch.tensor([0.07, 0.0, 0.0]))
-    torch.testing.assert_close(REWARD_TERMS["climb"](gb, s2, s, a, nominal), torch.tensor([-0.07, 0.0, 0.0]))
+    torch.testing.assert_close(REWARD_TERMS["climb"](gb, s, s2, a, nominal, ground=ground),
+                               torch.tensor([0.07, 0.0, -0.02]))
     torch.testing.assert_close(REWARD_TERMS["stance"](gb, s, s2, a, nominal), torch.tensor([0.0, -0.03, 0.0]))
     torch.testing.assert_close(REWARD_TERMS["effort"](gb, s, s2, a, nominal), torch.tensor([0.0, -0.25, -1.0]))
     torch.testing.assert_close(REWARD_TERMS["roll"](gb, s, s2, a, nominal), torch.tensor([0.0, -0.04, 0.0]))
@@ -488,7 +488,7 @@ def test_reward_terms():
     slip = REWARD_TERMS["wheel_slip"](gb, s, s2, a, nominal)
     torch.testing.assert_close(slip, torch.tensor([0.0, 0.0, -(0.5 * arm) ** 2]))
     expected = 0.1 + cfg.climb * 0.07
-    assert float(r[2]) == pytest.approx(0.2 - 0.25 - (cfg.effort + cfg.speed_change) * 1.0 + float(slip[2]))
+    assert float(r[2]) == pytest.approx(0.2 - 0.02 - 0.25 - (cfg.effort + cfg.speed_change) * 1.0 + float(slip[2]))
     assert float(r[0]) == pytest.approx(expected)
     assert float(r[1]) == pytest.approx(-0.05 - cfg.roll * 0.04 - cfg.stance * 0.03
                                         - (cfg.effort + cfg.speed_change) * 0.25)

@@ -25,9 +25,11 @@ from modbot.learn import (
     observe,
     rollout,
     route_heightmaps,
+    total_reward,
 )
 from modbot.learn.data import standing_states
 from modbot.learn.frames import WZ, YAW
+from modbot.learn.model_rollout import ground_height
 from modbot.learn.policy import gaussian_entropy, geometric_mean_std
 from modbot.sim.layout import BODY_OBS
 
@@ -223,6 +225,28 @@ def test_bptt_gradient_reaches_policy_through_model_and_heightmap():
         assert slope.grad.abs() > 0  # the heightmap values stay in the graph either way
         through_pose = x0.grad.abs().max()
         assert (through_pose == 0) if detach else (through_pose > 1e-8), (detach, through_pose)
+
+
+def test_climb_term_pays_for_the_terrain_gained_not_for_the_body_rising():
+    """On a plane rising 0.3 m per m of x, the climb term of a rollout sums to 0.3 × the distance travelled; a
+    body that only rises (z up, x still) earns nothing; without the terrain heights the term is refused."""
+    gb = compile_batch(["llnlln"], 4)
+    s0 = gb.pack_state([standing_states("llnlln", 4, 0)])
+    climb_only = RewardConfig(forward=0, climb=1.0, roll=0, pitch=0, yaw=0, lateral=0, effort=0, stance=0)
+    res = rollout(ToyDynamics(), tiny_policy(), gb, sloped_heightmap(0.3), s0, None, 6, reward_config=climb_only,
+                  keep_states=True)
+    travelled = res.final_state["body"][:, 0] - s0["body"][:, 0]
+    assert travelled.abs().min() > 1e-4
+    torch.testing.assert_close(res.returns(), 0.3 * travelled)
+    risen = {**s0, "body": s0["body"].clone()}
+    risen["body"][:, 2] += 0.05
+    hm_fn = sloped_heightmap(0.3)
+    hm0, hm1 = hm_fn(*(s0["body"][:, i] for i in (0, 1, 5, 2))), hm_fn(*(risen["body"][:, i] for i in (0, 1, 5, 2)))
+    action = gb.pack_action([torch.zeros(4, 12)])
+    r, _ = total_reward(gb, s0, risen, action, climb_only, ground=(ground_height(s0, hm0), ground_height(risen, hm1)))
+    torch.testing.assert_close(r, torch.zeros(4))
+    with pytest.raises(ValueError, match="reward.climb > 0 needs the terrain height"):
+        total_reward(gb, s0, risen, action, climb_only)
 
 
 def test_route_heightmaps_dispatches_per_sample():

@@ -58,6 +58,12 @@ def sample_heightmap(heightmap_fn: HeightmapFn, body: Tensor, detach_pose: bool 
     return hm
 
 
+def ground_height(state: NodeTensors, heightmap: Tensor) -> Tensor:
+    """Terrain height ``(N_body,)`` under each body's centre: its z plus the middle point of its heightmap."""
+    middle = HEIGHTMAP_POINTS // 2
+    return state["body"][:, Z] + heightmap[:, middle, middle]
+
+
 def route_heightmaps(fns: Sequence[HeightmapFn], env: Tensor) -> HeightmapFn:
     """One heightmap function over a batch whose sample i lies on terrain ``fns[env[i]]``."""
     if len(fns) == 1:
@@ -120,6 +126,7 @@ def rollout(model: DynamicsLike, policy: ModularPolicy, graph: GraphBatch, heigh
         raise ValueError(f"horizon must be >= 1, got {horizon}")
     mid = horizon // 2 if mid_step is None else mid_step
     nominal = nominal_joints(state["body"].device)
+    needs_ground = reward_config is not None and reward_config.climb > 0
     if hidden is None:
         hidden = policy.initial_hidden(None, graph)
     s, h = state, hidden
@@ -145,15 +152,16 @@ def rollout(model: DynamicsLike, policy: ModularPolicy, graph: GraphBatch, heigh
         if yaw_drift is not None:
             body = s_next["body"]
             s_next = {**s_next, "body": turn_to_heading(body, body[:, YAW] + yaw_drift * control_dt)}
-        r, terms = total_reward(graph, s, s_next, a, reward_config, nominal)
+        hm_next = sample_heightmap(heightmap_fn, s_next["body"], detach_heightmap_pose) \
+            if t < horizon - 1 or needs_ground else None
+        ground = (ground_height(s, hm), ground_height(s_next, hm_next)) if needs_ground else None
+        r, terms = total_reward(graph, s, s_next, a, reward_config, nominal, ground)
         rewards.append(r)
         entropies.append(policy.entropy(graph, std))
         for k, v in terms.items():
             term_sums[k] = term_sums.get(k, 0.0) + v
         prev, hm_prev = s, hm
-        s = s_next
-        if t < horizon - 1:
-            hm = sample_heightmap(heightmap_fn, s["body"], detach_heightmap_pose)
+        s, hm = s_next, hm_next
         if keep_states:
             states.append(s)
             actions.append(a)

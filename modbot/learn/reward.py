@@ -17,7 +17,7 @@ from torch import Tensor
 from modbot.design.catalog import CATALOG
 from modbot.learn.dynamics import ANGLE_LIMITS
 from modbot.learn.foot_clearance import tyre_slip
-from modbot.learn.frames import PITCH, ROLL, WZ, X, Y, YAW, Z, wrap_angle
+from modbot.learn.frames import PITCH, ROLL, WZ, X, Y, YAW, wrap_angle
 from modbot.learn.graph import GraphBatch, NodeTensors
 from modbot.sim.layout import ACTION_FIELDS, STATE_FIELDS
 
@@ -33,8 +33,8 @@ class RewardConfig(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     forward: float = Field(1.0, ge=0, description="per metre of +x progress of the body in one step")
-    climb: float = Field(0.0, ge=0, description="per metre the body rises in one step (negative when it sinks): "
-                         "over a rollout it sums to the height gained")
+    climb: float = Field(0.0, ge=0, description="per metre the ground under the body's centre rises in one step "
+                         "(negative where it falls): over a rollout it sums to the terrain height gained")
     roll: float = Field(0.05, ge=0, description="penalty per rad² of roll after the step")
     pitch: float = Field(0.05, ge=0, description="penalty per rad² of pitch after the step")
     yaw: float = Field(0.05, ge=0, description="penalty per rad² of heading error (yaw vs +x) after the step")
@@ -67,10 +67,15 @@ def forward_progress(graph, state, next_state, action, nominal) -> Tensor:
     return next_state["body"][:, X] - state["body"][:, X]
 
 
-def climb_progress(graph, state, next_state, action, nominal) -> Tensor:
-    """Metres the body rose in this step. Where a riser stalls the robot, x barely answers the actions and gives
-    the policy little gradient, while the body's height still does (docs/results.md, Session 41)."""
-    return next_state["body"][:, Z] - state["body"][:, Z]
+def climb_progress(graph, state, next_state, action, nominal, ground: tuple[Tensor, Tensor] | None = None) -> Tensor:
+    """Metres the terrain under the body's centre rose in this step; ``ground`` holds that height ``(N_body,)``
+    before and after it. The terrain, not the body's own height: a body-height term paid the policy for standing
+    up at every start state, and it gave up walking for it on flat ground (docs/results.md, Session 41)."""
+    if ground is None:
+        raise ValueError("reward.climb > 0 needs the terrain height under the body before and after the step: "
+                         "pass ground=(before, after) to total_reward (model_rollout.rollout does)")
+    before, after = ground
+    return after - before
 
 
 def roll_penalty(graph, state, next_state, action, nominal) -> Tensor:
@@ -186,20 +191,21 @@ REWARD_TERMS: dict[str, RewardTerm] = {
 """Term name (= the RewardConfig field holding its weight) -> function."""
 
 
-def _term_options(cfg: RewardConfig) -> dict[str, dict[str, float]]:
-    """Keyword arguments of the terms that have a shape parameter besides their weight."""
-    return {"stance": {"band": cfg.stance_band}}
+def _term_options(cfg: RewardConfig, ground: tuple[Tensor, Tensor] | None) -> dict[str, dict]:
+    """Keyword arguments of the terms that need more than the states and the action."""
+    return {"stance": {"band": cfg.stance_band}, "climb": {"ground": ground}}
 
 
 def total_reward(graph: GraphBatch, state: NodeTensors, next_state: NodeTensors, action: NodeTensors,
-                 config: RewardConfig | None = None,
-                 nominal: dict[str, Tensor] | None = None) -> tuple[Tensor, dict[str, Tensor]]:
-    """-> (per-sample reward ``(N_body,)``, ``{term: detached mean of its weighted value}``)."""
+                 config: RewardConfig | None = None, nominal: dict[str, Tensor] | None = None,
+                 ground: tuple[Tensor, Tensor] | None = None) -> tuple[Tensor, dict[str, Tensor]]:
+    """-> (per-sample reward ``(N_body,)``, ``{term: detached mean of its weighted value}``). ``ground``: the
+    terrain height under each body ``(N_body,)`` before and after the step, needed only by the climb term."""
     cfg = config or RewardConfig()
     nominal = nominal if nominal is not None else nominal_joints(state["body"].device)
     reward = state["body"].new_zeros(state["body"].shape[0])
     terms: dict[str, Tensor] = {}
-    options = _term_options(cfg)
+    options = _term_options(cfg, ground)
     for name, fn in REWARD_TERMS.items():
         w = getattr(cfg, name)
         if w == 0:
