@@ -5,7 +5,7 @@ Step t (t = 0..T-1), with one-step latency:
     o      = O(s_{t-1}, hm_{t-1})                       the policy sees the previous step's observation
     a_t, h = policy.act(o, h)
     s_{t+1} = model.predict(s_t, a_t, hm_t)
-    r_t    = reward(s_t, s_{t+1}, a_t)
+    r_t    = reward(s_t, s_{t+1}, a_t)                  the climb term also gets the ground under s_t and s_{t+1}
 At t = 0 the "previous" state is ``prev_state`` (default: the initial state itself).
 
 With ``yaw_drift`` (rad/s per sample), each imagined body turns at that rate on top of the model's prediction
