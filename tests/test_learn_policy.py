@@ -29,7 +29,7 @@ from modbot.learn import (
 )
 from modbot.learn.data import standing_states
 from modbot.learn.frames import WZ, YAW
-from modbot.learn.model_rollout import ground_height
+from modbot.learn.model_rollout import ground_height, sample_heightmap
 from modbot.learn.policy import gaussian_entropy, geometric_mean_std
 from modbot.sim.layout import BODY_OBS
 
@@ -233,15 +233,13 @@ def test_climb_term_pays_for_the_terrain_gained_not_for_the_body_rising():
     gb = compile_batch(["llnlln"], 4)
     s0 = gb.pack_state([standing_states("llnlln", 4, 0)])
     climb_only = RewardConfig(forward=0, climb=1.0, roll=0, pitch=0, yaw=0, lateral=0, effort=0, stance=0)
-    res = rollout(ToyDynamics(), tiny_policy(), gb, sloped_heightmap(0.3), s0, None, 6, reward_config=climb_only,
-                  keep_states=True)
+    res = rollout(ToyDynamics(), tiny_policy(), gb, sloped_heightmap(0.3), s0, None, 6, reward_config=climb_only)
     travelled = res.final_state["body"][:, 0] - s0["body"][:, 0]
     assert travelled.abs().min() > 1e-4
     torch.testing.assert_close(res.returns(), 0.3 * travelled)
     risen = {**s0, "body": s0["body"].clone()}
     risen["body"][:, 2] += 0.05
-    hm_fn = sloped_heightmap(0.3)
-    hm0, hm1 = hm_fn(*(s0["body"][:, i] for i in (0, 1, 5, 2))), hm_fn(*(risen["body"][:, i] for i in (0, 1, 5, 2)))
+    hm0, hm1 = (sample_heightmap(sloped_heightmap(0.3), x["body"]) for x in (s0, risen))
     action = gb.pack_action([torch.zeros(4, 12)])
     r, _ = total_reward(gb, s0, risen, action, climb_only, ground=(ground_height(s0, hm0), ground_height(risen, hm1)))
     torch.testing.assert_close(r, torch.zeros(4))
