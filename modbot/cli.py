@@ -183,6 +183,14 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def user_errors() -> tuple[type[Exception], ...]:
+    """The errors that bad input (a design, terrain, config, path) raises: reported in one line, not a traceback."""
+    from modbot.design.design import DesignError
+    from modbot.terrain import TerrainError
+
+    return DesignError, TerrainError, ValueError, FileNotFoundError, FileExistsError
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -196,12 +204,9 @@ def main(argv: list[str] | None = None) -> int:
                 setattr(args, key, value)
     if args.command == "model-report" and args.terrain is None:
         args.terrain = ["flat"]
-    from modbot.design.design import DesignError
-    from modbot.terrain import TerrainError
-
     try:
         return args.func(args)
-    except (DesignError, TerrainError, ValueError, FileNotFoundError, FileExistsError) as err:
+    except user_errors() as err:
         print(f"modbot {args.command}: error: {err}", file=sys.stderr)
         return 2
 

@@ -238,6 +238,29 @@ def test_top_level_share_redraws_start_states_towards_the_newest_level(tmp_path)
     assert t.policy_start_states()[0].env.eq(top).sum() == 5
 
 
+def test_seed_option_reseeds_every_part_of_a_preset_and_refuses_a_conflicting_set():
+    from modbot.train.cli import parse_overrides, with_seed
+
+    paper = load_config("paper")
+    assert (paper.seed, paper.model.seed, paper.policy_opt.seed) == (2, 2, 2)
+    config = load_config("paper", with_seed(parse_overrides(["iterations=3"]), 5))
+    assert (config.seed, config.model.seed, config.policy_opt.seed, config.iterations) == (5, 5, 5, 3)
+    assert load_config("paper", with_seed({}, None)) == paper
+    with pytest.raises(ValueError, match=r"--seed 5 and --set model.seed=1: --seed sets seed, model.seed, "
+                                         r"policy_opt.seed"):
+        with_seed(parse_overrides(["model.seed=1"]), 5)
+
+
+def test_the_trainer_reports_bad_input_in_one_line(tmp_path, capsys):
+    from modbot.train.cli import main
+
+    assert main(["--config", "nonexistent", "--quiet"]) == 2
+    assert capsys.readouterr().err.strip().startswith("modbot train: error: config 'nonexistent': no such preset")
+    load_config("smoke").dump(tmp_path / "config.yaml")
+    assert main(["--resume", str(tmp_path), "--seed", "4", "--quiet"]) == 2
+    assert "--seed 4 with --resume: a resumed run keeps the seeds it started with" in capsys.readouterr().err
+
+
 def test_a_resumed_run_may_change_only_its_length_and_selection(tmp_path):
     from modbot.train.config import resume_config
 

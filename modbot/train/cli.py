@@ -20,6 +20,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="override a config field, e.g. --set iterations=3 --set policy_opt.batch_size=64; "
                         "with --resume only iterations, select_*, workers and torch_threads (go on longer, pick the "
                         "final policy anew)")
+    parser.add_argument("--seed", type=int, metavar="N",
+                        help="run the recipe on seed N: sets seed, model.seed and policy_opt.seed together, so that "
+                        "a second seed of a preset differs in every random choice, e.g. --config paper --seed 3")
     parser.add_argument("--export", metavar="FILE.pt",
                         help="copy the run's best policy (policy-best.pt) here, e.g. checkpoints/NAME.pt")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
@@ -39,16 +42,39 @@ def parse_overrides(items: list[str]) -> dict:
     return out
 
 
+SEED_FIELDS = ("seed", "model.seed", "policy_opt.seed")
+
+
+def with_seed(overrides: dict, seed: int | None) -> dict:
+    """``overrides`` with every field of ``SEED_FIELDS`` set to ``seed`` (``--seed``; None leaves them as they are).
+    A ``--set`` of one of those fields beside ``--seed`` is refused rather than silently overwritten."""
+    if seed is None:
+        return overrides
+    for field in SEED_FIELDS:
+        *parents, leaf = field.split(".")
+        node = overrides
+        for p in parents:
+            node = node.setdefault(p, {})
+        if leaf in node:
+            raise ValueError(f"--seed {seed} and --set {field}={node[leaf]}: --seed sets {', '.join(SEED_FIELDS)}; "
+                             "give either --seed or --set for them")
+        node[leaf] = seed
+    return overrides
+
+
 def run(args: argparse.Namespace) -> int:
     from modbot.train.config import load_config, resume_config
     from modbot.train.trainer import BEST_POLICY, Trainer
 
     if args.resume:
+        if args.seed is not None:
+            raise ValueError(f"--seed {args.seed} with --resume: a resumed run keeps the seeds it started with (its "
+                             "config.yaml); start a new run for another seed")
         run_dir = Path(args.resume)
         config = resume_config(run_dir, parse_overrides(args.set))
         trainer = Trainer(config, run_dir, resume=True, progress=not args.quiet)
     else:
-        config = load_config(args.config, parse_overrides(args.set))
+        config = load_config(args.config, with_seed(parse_overrides(args.set), args.seed))
         run_dir = Path(args.run_dir) if args.run_dir else paths.home() / "runs" / config.name
         trainer = Trainer(config, run_dir, progress=not args.quiet)
     final = trainer.run()
@@ -63,9 +89,16 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The trainer on its own (``modbot-serve --train``); ``modbot train`` reaches ``run`` through ``modbot.cli``."""
+    from modbot.cli import user_errors
+
     parser = argparse.ArgumentParser(prog="modbot train", description=__doc__)
     add_arguments(parser)
-    return run(parser.parse_args(argv))
+    try:
+        return run(parser.parse_args(argv))
+    except user_errors() as err:
+        print(f"modbot train: error: {err}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -81,7 +81,9 @@ class TrainConfig(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     name: str = Field("run", description="run name, used for the run directory and checkpoint names")
-    seed: int = Field(0, description="seed of every random choice in the run")
+    seed: int = Field(0, description="seed of the initial weights, the terrains, the simulated episodes' starts and "
+                      "noise, and the buffer's draws (model.seed and policy_opt.seed seed the model fit and the policy "
+                      "optimiser; `modbot train --seed N` sets all three)")
     designs: list[str] = Field(default_factory=lambda: ["wllllw", "lwllwl", "llwwll"],
                                description="training designs: names, groups or port strings")
     terrains: list[str] = Field(default_factory=lambda: ["stairs", "curbs"], description="training terrain specs")
