@@ -55,6 +55,8 @@ def with_seed(overrides: dict, seed: int | None) -> dict:
         node = overrides
         for p in parents:
             node = node.setdefault(p, {})
+        if not isinstance(node, dict):
+            continue  # e.g. --set model=3: load_config reports that section with its field name
         if leaf in node:
             raise ValueError(f"--seed {seed} and --set {field}={node[leaf]}: --seed sets {', '.join(SEED_FIELDS)}; "
                              "give either --seed or --set for them")
