@@ -243,12 +243,12 @@ def test_seed_option_reseeds_every_part_of_a_preset_and_refuses_a_conflicting_se
 
     paper = load_config("paper")
     assert (paper.seed, paper.model.seed, paper.policy_opt.seed) == (2, 2, 2)
-    config = load_config("paper", with_seed(parse_overrides(["iterations=3"]), 5))
+    config = load_config("paper", parse_overrides(with_seed(["iterations=3"], 5)))
     assert (config.seed, config.model.seed, config.policy_opt.seed, config.iterations) == (5, 5, 5, 3)
-    assert load_config("paper", with_seed({}, None)) == paper
+    assert load_config("paper", parse_overrides(with_seed([], None))) == paper
     with pytest.raises(ValueError, match=r"--seed 5 and --set model.seed=1: --seed sets seed, model.seed, "
                                          r"policy_opt.seed"):
-        with_seed(parse_overrides(["model.seed=1"]), 5)
+        with_seed(["model.seed=1"], 5)
 
 
 def test_the_trainer_reports_bad_input_in_one_line(tmp_path, capsys):

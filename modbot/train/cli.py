@@ -45,23 +45,16 @@ def parse_overrides(items: list[str]) -> dict:
 SEED_FIELDS = ("seed", "model.seed", "policy_opt.seed")
 
 
-def with_seed(overrides: dict, seed: int | None) -> dict:
-    """``overrides`` with every field of ``SEED_FIELDS`` set to ``seed`` (``--seed``; None leaves them as they are).
-    A ``--set`` of one of those fields beside ``--seed`` is refused rather than silently overwritten."""
+def with_seed(items: list[str], seed: int | None) -> list[str]:
+    """The ``--set`` items with ``--seed``'s put first: every field of ``SEED_FIELDS`` set to ``seed`` (None adds
+    nothing). A ``--set`` of one of those fields beside ``--seed`` is refused rather than silently overwritten."""
     if seed is None:
-        return overrides
-    for field in SEED_FIELDS:
-        *parents, leaf = field.split(".")
-        node = overrides
-        for p in parents:
-            node = node.setdefault(p, {})
-        if not isinstance(node, dict):
-            continue  # e.g. --set model=3: load_config reports that section with its field name
-        if leaf in node:
-            raise ValueError(f"--seed {seed} and --set {field}={node[leaf]}: --seed sets {', '.join(SEED_FIELDS)}; "
-                             "give either --seed or --set for them")
-        node[leaf] = seed
-    return overrides
+        return items
+    clash = next((item for item in items if item.split("=", 1)[0] in SEED_FIELDS), None)
+    if clash is not None:
+        raise ValueError(f"--seed {seed} and --set {clash}: --seed sets {', '.join(SEED_FIELDS)}; "
+                         "give either --seed or --set for them")
+    return [f"{field}={seed}" for field in SEED_FIELDS] + items
 
 
 def run(args: argparse.Namespace) -> int:
@@ -76,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
         config = resume_config(run_dir, parse_overrides(args.set))
         trainer = Trainer(config, run_dir, resume=True, progress=not args.quiet)
     else:
-        config = load_config(args.config, with_seed(parse_overrides(args.set), args.seed))
+        config = load_config(args.config, parse_overrides(with_seed(args.set, args.seed)))
         run_dir = Path(args.run_dir) if args.run_dir else paths.home() / "runs" / config.name
         trainer = Trainer(config, run_dir, progress=not args.quiet)
     final = trainer.run()
