@@ -6,10 +6,9 @@ docs/results.md. A recipe change read on one seed is only as good as this spread
 """
 
 import argparse
-import json
 from pathlib import Path
 
-from table1_summary import row_key
+from table1_summary import read_tables
 
 
 def main() -> None:
@@ -19,11 +18,7 @@ def main() -> None:
     missing = [str(path) for path in args.tables if not path.is_file()]
     if missing:
         parser.error(f"tables: no such file: {', '.join(missing)}")
-    tables = {path: json.loads(path.read_text())["table"] for path in args.tables}
-    keys = [row_key(r) for r in next(iter(tables.values()))]
-    for path, rows in tables.items():
-        if [row_key(r) for r in rows] != keys:
-            raise SystemExit(f"{path}: its rows are not in the order {keys}")
+    tables, keys = read_tables(args.tables)
     names = [path.parent.name if path.name == "table1.json" else str(path) for path in tables]
     print("| row | " + " | ".join(names) + " | mean (m) | spread (m) | tripod (m) |")
     print("|---" * (len(names) + 4) + "|")
