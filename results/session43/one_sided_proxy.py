@@ -16,7 +16,23 @@ import numpy as np
 SIDES = {"left": (1, 2, 3), "right": (4, 5, 6)}
 
 
+class OneSided:
+    """A policy whose commands reach the joints scaled per joint (1 on the strong side, GAIN on the weak one)."""
+
+    name = "one-sided"
+
+    def __init__(self, inner, scale: np.ndarray):
+        self.inner, self.scale = inner, scale
+
+    def reset(self, seed=None):
+        self.inner.reset(seed)
+
+    def act(self, state, heightmap):
+        return self.inner.act(state, heightmap) * self.scale
+
+
 def episode(job: tuple) -> float:
+    """One episode of one candidate with one side weakened; its forward distance, m."""
     import torch
 
     from modbot.design.catalog import CATALOG
@@ -31,19 +47,8 @@ def episode(job: tuple) -> float:
     design = Design.from_string(design_name)
     scale = np.concatenate([np.full(len(CATALOG.module(n.type).joints), gain if n.port in SIDES[side] else 1.0)
                             for n in design.modules])
-    inner = load_policy_controller(policy, design)
-
-    class OneSided:
-        name = "one-sided"
-
-        def reset(self, seed=None):
-            inner.reset(seed)
-
-        def act(self, state, heightmap):
-            return inner.act(state, heightmap) * scale
-
     sim = Simulator(design, make_terrain(terrain, height_cm, 0))
-    return run_episode(sim, OneSided(), steps, seed).distance
+    return run_episode(sim, OneSided(load_policy_controller(policy, design), scale), steps, seed).distance
 
 
 def main() -> None:
@@ -52,10 +57,10 @@ def main() -> None:
     parser.add_argument("kept", type=Path, help="its kept files: selection.json and the candidates' Table 1 files")
     parser.add_argument("--gain", type=float, default=0.6, help="command scale of the weakened side")
     parser.add_argument("--episodes", type=int, default=5, help="episodes per design, terrain and side")
-    parser.add_argument("--height-cm", type=float, default=2.0)
+    parser.add_argument("--height-cm", type=float, default=2.0, help="feature height of the terrains, cm")
     args = parser.parse_args()
     selection = json.loads((args.kept / "selection.json").read_text())
-    designs = [d for d in selection["height_cm"]]
+    designs = list(selection["height_cm"])
     jobs, owners = [], []
     for c in selection["candidates"]:
         it = c["iteration"]
