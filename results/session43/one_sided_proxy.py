@@ -14,6 +14,8 @@ from pathlib import Path
 import numpy as np
 
 SIDES = {"left": (1, 2, 3), "right": (4, 5, 6)}
+_SIMULATORS: dict = {}  # per worker process, as in modbot.sim.parallel: a reset rebuilds the world, so reuse is safe
+_POLICIES: dict = {}
 
 
 class OneSided:
@@ -47,8 +49,13 @@ def episode(job: tuple) -> float:
     design = Design.from_string(design_name)
     scale = np.concatenate([np.full(len(CATALOG.module(n.type).joints), gain if n.port in SIDES[side] else 1.0)
                             for n in design.modules])
-    sim = Simulator(design, make_terrain(terrain, height_cm, 0))
-    return run_episode(sim, OneSided(load_policy_controller(policy, design), scale), steps, seed).distance
+    sim = _SIMULATORS.get((design_name, terrain, height_cm))
+    if sim is None:
+        sim = _SIMULATORS[design_name, terrain, height_cm] = Simulator(design, make_terrain(terrain, height_cm, 0))
+    inner = _POLICIES.get((policy, design_name))
+    if inner is None:
+        inner = _POLICIES[policy, design_name] = load_policy_controller(policy, design)
+    return run_episode(sim, OneSided(inner, scale), steps, seed).distance
 
 
 def main() -> None:
