@@ -116,12 +116,14 @@ def rollout(model: DynamicsLike, policy: ModularPolicy, graph: GraphBatch, heigh
             reward_config: RewardConfig | None = None, mid_step: int | None = None,
             detach_heightmap_pose: bool = False, keep_states: bool = False,
             action_gain: NodeTensors | None = None, yaw_drift: Tensor | None = None,
-            control_dt: float = CONTROL_DT) -> RolloutResult:
+            policy_graph: GraphBatch | None = None, control_dt: float = CONTROL_DT) -> RolloutResult:
     """Roll ``horizon`` steps (see the module docstring). ``mid_step`` defaults to ``horizon // 2``.
 
     ``action_gain``: per limb type, ``(rows, 1)`` factors on the commands the model receives, as if those modules
     were that much weaker; the policy, its hidden state and the reward see the commands it gave.
-    ``yaw_drift``: ``(N_body,)`` turn rates, rad/s, applied every ``control_dt`` seconds (module docstring)."""
+    ``yaw_drift``: ``(N_body,)`` turn rates, rad/s, applied every ``control_dt`` seconds (module docstring).
+    ``policy_graph``: the design graph the policy sees, when not ``graph`` (same rows, other ports:
+    ``modbot.learn.port_swap``); the model and the reward always use ``graph``."""
     if horizon < 1:
         raise ValueError(f"horizon must be >= 1, got {horizon}")
     mid = horizon // 2 if mid_step is None else mid_step
@@ -144,8 +146,8 @@ def rollout(model: DynamicsLike, policy: ModularPolicy, graph: GraphBatch, heigh
     for t in range(horizon):
         if t == mid:
             mid_state, mid_prev, mid_hidden = s, prev, h
-        obs = observe(graph, prev if yaw_drift is None else with_gyro_offset(prev, yaw_drift), hm_prev, noise_std,
-                      generator)
+        seen = prev if yaw_drift is None else with_gyro_offset(prev, yaw_drift)
+        obs = observe(graph if policy_graph is None else policy_graph, seen, hm_prev, noise_std, generator)
         a, h, (_, std) = policy.act(obs, h, deterministic=deterministic, generator=generator)
         applied = a if action_gain is None else {k: v * action_gain[k] for k, v in a.items()}
         s_next = model.predict(graph, s, applied, hm)

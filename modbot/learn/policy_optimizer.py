@@ -5,7 +5,9 @@ One :meth:`PolicyOptimizer.step`:
 2. roll the policy through the model for ``horizon`` steps (``model_rollout.rollout``: sampled actions,
    observation noise, one-step latency, heightmaps at the predicted poses; with ``action_gain_spread``, each
    module's commands reach the model weakened by a gain of its own, and with ``yaw_drift_spread`` each imagined
-   body turns at a rate of its own that its gyro reads: one-sided pulls to steer against);
+   body turns at a rate of its own that its gyro reads: one-sided pulls to steer against; with
+   ``port_swap_fraction``, some samples' policy sees its design with a leg and a wheel trading ports,
+   ``modbot.learn.port_swap``, so that it meets left-right asymmetric compositions);
 3. loss = -(mean over designs of the mean summed reward) - entropy_coef · mean entropy; Adam step with gradient
    norm clipping. The mean over designs is eq. 2 of the paper; :meth:`PolicyOptimizer.set_design_weights` can
    weigh some designs more (the trainer uses it for designs that lag behind in simulation). A NaN/inf loss or
@@ -43,9 +45,10 @@ from torch import Tensor, nn
 
 from modbot.design.design import Design
 from modbot.learn.errors import NonFiniteLossError
-from modbot.learn.graph import LIMB_TYPES, compile_batch, compile_design
+from modbot.learn.graph import LIMB_TYPES, GraphBatch, compile_batch, compile_design
 from modbot.learn.model_rollout import DynamicsLike, HeightmapFn, RolloutResult, rollout, route_heightmaps
 from modbot.learn.policy import ModularPolicy, NoiseLike
+from modbot.learn.port_swap import swap_leg_and_wheel_ports
 from modbot.learn.reward import RewardConfig
 from modbot.sim.layout import CONTROL_DT
 
@@ -78,6 +81,10 @@ class PolicyOptConfig(BaseModel):
                                     "rate, uniform in ± this, rad/s, fixed over the rollout, on top of the model's "
                                     "prediction, and its gyro reads that rate, so the policy learns to steer "
                                     "against the pull an asymmetric design has (0: off; validation rollouts never)")
+    port_swap_fraction: float = Field(0.0, ge=0, le=1, description="share of each training rollout's samples "
+                                      "whose policy sees its design with one leg and one wheel trading ports, "
+                                      "drawn per rollout; the model and the reward keep the true design (0: off; "
+                                      "validation rollouts never)")
     max_nonfinite: int = Field(5, ge=1, description="consecutive NaN/inf steps tolerated before raising")
     seed: int = Field(0, description="seed of the buffer sampling, action and observation noise")
 
@@ -224,13 +231,14 @@ class PolicyOptimizer:
 
     # --- rollouts -----------------------------------------------------------------------------------------
     def _rollout(self, graph, buffers, deterministic: bool, noise, action_gain=None,
-                 yaw_drift=None) -> RolloutResult:
+                 yaw_drift=None, policy_graph=None) -> RolloutResult:
         state, prev, hidden, env = self._pack(graph, buffers)
         hm_fn = route_heightmaps(self.heightmap_fns, env)
         return rollout(self.model, self.policy, graph, hm_fn, state, hidden, self.config.horizon,
                        prev_state=prev, noise_std=noise, deterministic=deterministic, generator=self.generator,
                        reward_config=self.reward_config, detach_heightmap_pose=self.config.detach_heightmap_pose,
-                       action_gain=action_gain, yaw_drift=yaw_drift, control_dt=self.control_dt)
+                       action_gain=action_gain, yaw_drift=yaw_drift, policy_graph=policy_graph,
+                       control_dt=self.control_dt)
 
     def _action_gains(self, graph) -> dict[str, Tensor] | None:
         """One gain per limb of every sample for one training rollout (``action_gain_spread``)."""
@@ -246,6 +254,13 @@ class PolicyOptimizer:
         if not spread:
             return None
         return spread * (2 * torch.rand(graph.batch_size, generator=self.generator) - 1).to(self.device)
+
+    def _policy_view(self, graph) -> GraphBatch | None:
+        """The graph the policy sees in one training rollout (``port_swap_fraction``); None: the true one."""
+        fraction = self.config.port_swap_fraction
+        if not fraction:
+            return None
+        return swap_leg_and_wheel_ports(graph, fraction, self.generator)
 
     def validate(self) -> float:
         """Validation reward: (weighted) mean over designs of the mean summed reward, deterministic, no noise."""
@@ -316,7 +331,8 @@ class PolicyOptimizer:
         self.policy.train()
         with frozen(self.model):
             res = self._rollout(self.graph, self.buffers, deterministic=False, noise=self.noise,
-                                action_gain=self._action_gains(self.graph), yaw_drift=self._yaw_drifts(self.graph))
+                                action_gain=self._action_gains(self.graph), yaw_drift=self._yaw_drifts(self.graph),
+                                policy_graph=self._policy_view(self.graph))
         per_design = self.graph.design_mean(res.returns())
         reward = per_design.mean()
         entropy = res.entropies.mean()
