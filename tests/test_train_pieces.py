@@ -336,3 +336,21 @@ def test_tripod_episodes_are_model_data_on_every_level_and_start_states_only_whe
     before = len(trainer.starts["wllllw"])
     trainer._add_starts([run(j) for j in jobs if j.controller == "tripod"])
     assert len(trainer.starts["wllllw"]) == before + 4 * 8  # four tripod episodes, eight states picked from each
+
+
+@pytest.mark.parametrize("per_iteration", [False, True])
+def test_policy_noise_per_iteration_gives_each_iteration_draws_of_its_own(tmp_path, per_iteration):
+    from modbot.learn.data import standing_states
+    from modbot.train.trainer import Trainer
+
+    config = load_config("smoke", {"designs": ["lwllwl"], "policy_noise_per_iteration": per_iteration})
+    t = Trainer(config, tmp_path, progress=False)
+    flat = t.env("flat", 0.0).index
+    t.starts["lwllwl"] = [(s.numpy(), flat) for s in standing_states("lwllwl", 64, seed=0)]
+
+    def first_draws(iteration):
+        t.iteration = iteration
+        return torch.randn(8, generator=t.policy_optimizer().generator)
+
+    assert torch.equal(first_draws(1), first_draws(1))  # a resumed iteration repeats itself
+    assert torch.equal(first_draws(1), first_draws(2)) != per_iteration

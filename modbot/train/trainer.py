@@ -276,18 +276,28 @@ class Trainer:
         weights = np.where(on_top, share / on_top.sum(), (1 - share) / (~on_top).sum())
         return [pool[i] for i in self.rng.choice(len(pool), size=len(pool), p=weights)]
 
-    def optimise_policy(self) -> PolicyOptimizer:
+    def policy_optimizer(self) -> PolicyOptimizer:
+        """This iteration's policy optimiser: its start states, the model (or ensemble), the design weights and the
+        Adam state carried over from the last iteration."""
         starts = self.policy_start_states()
         fns = [g.sample for g in self._grids]
         model = self.model if len(self.models) == 1 else DynamicsEnsemble(
             self.models, seed=self.config.seed + self.iteration, draw=self.config.ensemble_draw)
-        opt = PolicyOptimizer(self.policy, model, starts, fns, self.config.policy_opt, self.config.reward,
-                              noise=self.config.policy_opt.obs_noise, control_dt=self.config.sim.control_dt)
+        config = self.config.policy_opt
+        if self.config.policy_noise_per_iteration:
+            stream = np.random.SeedSequence([config.seed, self.iteration]).generate_state(1)[0]
+            config = config.model_copy(update={"seed": int(stream)})
+        opt = PolicyOptimizer(self.policy, model, starts, fns, config, self.config.reward,
+                              noise=config.obs_noise, control_dt=self.config.sim.control_dt)
         opt.set_design_weights(self.design_weights())
         if self.policy_opt_state is not None:
             opt.optimizer.load_state_dict(self.policy_opt_state)
             for group in opt.optimizer.param_groups:
                 group["lr"] = opt.lr
+        return opt
+
+    def optimise_policy(self) -> PolicyOptimizer:
+        opt = self.policy_optimizer()
         bar = self.log.bar(self.config.policy_steps, f"it {self.iteration} policy")
 
         names = [d.to_string() for d in self.designs]
