@@ -99,9 +99,9 @@ class TrainConfig(BaseModel):
     model_steps_first: int = Field(1000, ge=0, description="model gradient steps in iteration 1 (later: model.steps)")
     policy_steps: int = Field(200, ge=1, description="policy optimisation steps per iteration")
     policy_noise_per_iteration: bool = Field(False, description="seed each iteration's policy optimiser (buffer "
-                                             "draws, action and observation noise) from policy_opt.seed and the "
-                                             "iteration; off, every iteration replays the draws of policy_opt.seed, "
-                                             "as the shipped checkpoint was trained")
+                                             "and validation draws, action and observation noise, port trades) from "
+                                             "policy_opt.seed and the iteration; off, every iteration replays the "
+                                             "draws of policy_opt.seed, as the shipped checkpoint was trained")
     design_balance_m: float | None = Field(None, gt=0, description="weigh each design's policy loss by "
                                            "exp(-d / this) of its last eval distance d (m), scaled to mean 1, so "
                                            "designs that lag behind pull harder (None: equal weights, eq. 2)")
