@@ -9,6 +9,7 @@ a paired comparison.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import platform
 from importlib import metadata
@@ -16,7 +17,7 @@ from pathlib import Path
 
 import torch
 
-from modbot import __version__
+import modbot
 from modbot.cores import usable_cores
 
 ENVIRONMENT = "environment.json"
@@ -52,6 +53,17 @@ def machine() -> dict[str, str]:
     }
 
 
+def source_digest(package: Path | None = None) -> str:
+    """sha256 (first 16 hex digits) of the package's code and presets: its ``.py`` and ``.yaml`` files, paths
+    and bytes. The version string stays the same from commit to commit; this tells whether two runs ran the same
+    code, so a paired comparison can be checked rather than assumed."""
+    root = package or Path(modbot.__file__).parent
+    digest = hashlib.sha256()
+    for path in sorted(p for p in root.rglob("*") if p.suffix in (".py", ".yaml") and p.is_file()):
+        digest.update(path.relative_to(root).as_posix().encode() + b"\0" + path.read_bytes() + b"\0")
+    return digest.hexdigest()[:16]
+
+
 def bench_machine() -> dict[str, str | int]:
     """The machine a benchmark ran on: :func:`machine` and the cores this process may use, which a benchmark's
     figures (parallel speed-up, iteration time) depend on and a run's results do not."""
@@ -59,8 +71,10 @@ def bench_machine() -> dict[str, str | int]:
 
 
 def current_environment(seed: int) -> dict[str, str | int]:
-    """The machine, the modbot version, the run's seed and the torch threads it trains with."""
-    return {"modbot": __version__, "seed": seed, **machine(), "torch_threads": torch.get_num_threads()}
+    """The machine, the modbot version and its source digest, the run's seed and the torch threads it trains
+    with."""
+    return {"modbot": modbot.__version__, "modbot_source": source_digest(), "seed": seed, **machine(),
+            "torch_threads": torch.get_num_threads()}
 
 
 def write_environment(run_dir: Path, seed: int) -> None:
