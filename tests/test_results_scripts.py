@@ -1,11 +1,15 @@
-"""The scripts that turn kept Table 1 files into the tables of docs/results.md."""
+"""The scripts that turn the kept result files into the tables of docs/results.md, and the page's references to them."""
 
+import csv
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
 
-RESULTS = Path(__file__).resolve().parents[1] / "results"
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "results"
+PAGE = ROOT / "docs" / "results.md"
 
 
 def table1(path: Path, controller: list[float], baseline: float = 1.0) -> Path:
@@ -24,36 +28,82 @@ def run(script: str, *args: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, str(RESULTS / script), *args], capture_output=True, text=True)
 
 
-def test_table1_seeds_gives_mean_and_spread_per_row(tmp_path):
+def cells(line: str) -> list[str]:
+    return [cell.strip() for cell in line.split("|")[1:-1]]
+
+
+def test_table1_seeds_gives_mean_sd_and_spread_per_row_and_for_the_eight_row_mean(tmp_path):
     a = table1(tmp_path / "a.json", [1, 2, 3, 4, 5, 6, 7, 8])
     b = table1(tmp_path / "b.json", [3, 2, 1, 4, 5, 6, 7, -8])
     proc = run("table1_seeds.py", str(a), str(b))
     assert proc.returncode == 0, proc.stderr
     lines = proc.stdout.splitlines()
-    assert len(lines) == 2 + 8
-    first = [cell.strip() for cell in lines[2].split("|")[1:-1]]
-    assert first == ["seen designs, seen terrains, 2 cm", "1.00", "3.00", "2.00", "1.00 to 3.00", "1.00"]
-    last = [cell.strip() for cell in lines[-1].split("|")[1:-1]]
-    assert last[-3:] == ["0.00", "-8.00 to 8.00", "1.00"]
+    assert len(lines) == 2 + 8 + 1
+    assert cells(lines[0])[1:3] == ["a", "b"]
+    assert cells(lines[2]) == ["seen designs, seen terrains, 2 cm", "1.00", "3.00", "2.00", "1.41", "1.00 to 3.00",
+                               "1.00"]
+    assert cells(lines[-2])[-4:] == ["0.00", "11.31", "-8.00 to 8.00", "1.00"]
+    assert cells(lines[-1]) == ["mean of the eight rows", "4.50", "2.50", "3.50", "1.41", "2.50 to 4.50", "1.00"]
 
 
 def test_table1_seeds_refuses_missing_files_and_rows_out_of_order(tmp_path):
     proc = run("table1_seeds.py", str(tmp_path / "nope.json"))
-    assert proc.returncode != 0 and "no such file" in proc.stderr and "nope.json" in proc.stderr
+    assert proc.returncode == 2 and "no such file" in proc.stderr and "nope.json" in proc.stderr
     good = table1(tmp_path / "good.json", [1] * 8)
     bad = table1(tmp_path / "bad.json", [1] * 8)
     rows = json.loads(bad.read_text())["table"]
     bad.write_text(json.dumps({"table": rows[::-1]}))
     proc = run("table1_seeds.py", str(good), str(bad))
-    assert proc.returncode != 0 and "not in the order" in proc.stderr
+    assert proc.returncode == 2 and "not in the order" in proc.stderr
 
 
 def test_table1_summary_splits_training_and_held_out_designs():
     proc = run("table1_summary.py")
     assert proc.returncode == 0, proc.stderr
-    shipped = json.loads((RESULTS / "table1.json").read_text())["table"]
+    shipped = json.loads((RESULTS / "table1" / "shipped.json").read_text())["table"]
     seen = sum(r["controller"] for r in shipped if r["designs"] == "seen") / 4
     unseen = sum(r["controller"] for r in shipped if r["designs"] == "unseen") / 4
-    line = next(line for line in proc.stdout.splitlines() if line.startswith("| `table1.json`"))
-    cells = [cell.strip() for cell in line.split("|")[1:-1]]
-    assert cells[2:4] == [f"{seen:.2f}", f"{unseen:.2f}"]
+    lines = proc.stdout.splitlines()
+    assert cells(lines[2])[0] == "tripod" and cells(lines[3])[0] == "`shipped`"
+    assert cells(lines[3])[2:4] == [f"{seen:.2f}", f"{unseen:.2f}"]
+    assert {cells(line)[0] for line in lines[3:]} == {f"`{p.stem}`" for p in (RESULTS / "table1").glob("*.json")}
+
+
+def test_table1_summary_refuses_a_file_that_is_not_a_table(tmp_path):
+    junk = tmp_path / "junk.json"
+    junk.write_text(json.dumps({"rows": []}))
+    proc = run("table1_summary.py", str(junk))
+    assert proc.returncode == 2 and "junk.json" in proc.stderr and "not a Table 1 file" in proc.stderr
+
+
+def test_the_page_shows_the_ablation_table_that_ablations_csv_gives():
+    proc = run("ablations.py")
+    assert proc.returncode == 0, proc.stderr
+    table = proc.stdout.strip()
+    assert table.count("\n") + 1 == 2 + len(list(csv.DictReader((RESULTS / "ablations.csv").open())))
+    assert table in PAGE.read_text()
+
+
+def test_ablations_refuses_a_row_whose_effect_its_figures_do_not_give(tmp_path):
+    rows = list(csv.DictReader((RESULTS / "ablations.csv").open()))
+    measured = next(i for i, row in enumerate(rows) if row["table1_mean_m"])
+    rows[measured]["effect_table1_mean_m"] = "+9.99"
+    bad = tmp_path / "ablations.csv"
+    with bad.open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    proc = run("ablations.py", str(bad))
+    assert proc.returncode == 2
+    assert f"row {measured + 1}" in proc.stderr and "effect_table1_mean_m" in proc.stderr and "+9.99" in proc.stderr
+
+
+def test_every_kept_result_file_is_cited_by_the_page_and_every_cited_file_exists():
+    page = PAGE.read_text()
+    readme = (ROOT / "README.md").read_text()
+    kept = {p.relative_to(ROOT).as_posix() for p in RESULTS.rglob("*")
+            if p.is_file() and p.suffix in {".json", ".csv"}}
+    assert kept and all(path in page for path in kept), sorted(p for p in kept if p not in page)
+    for text in (page, readme):
+        for cited in set(re.findall(r"(?<![\w/])results/[\w./-]+\.(?:json|csv|py)", text)):
+            assert (ROOT / cited).is_file(), cited
