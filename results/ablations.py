@@ -8,8 +8,8 @@ Table 1 means beside them; a row whose figures do not add up is refused, naming 
 import argparse
 import csv
 import sys
-from typing import NoReturn
 from pathlib import Path
+from typing import NoReturn
 
 HERE = Path(__file__).resolve().parent
 COLUMNS = ["idea", "setting", "seeds", "control", "table1_mean_m", "control_table1_mean_m", "effect_table1_mean_m",
@@ -33,12 +33,15 @@ def mean_difference(with_cell: str, without_cell: str) -> str:
         raise ValueError(f"{len(with_)} figures with the change against {len(without)} without")
     if not with_:
         return ""
-    return f"{sum(a - b for a, b in zip(with_, without)) / len(with_):+.2f}"
+    return f"{sum(a - b for a, b in zip(with_, without, strict=True)) / len(with_):+.2f}"
 
 
 def check(row: dict, number: int) -> None:
     """Exits naming the row when its effect columns are not what its per-seed figures give."""
     try:
+        figured = figures(row["table1_mean_m"])
+        if figured and len(figured) != len(row["seeds"].split()):
+            raise ValueError(f"{len(figured)} Table 1 means for the seeds {row['seeds']!r}")
         for effect, with_, without in (("effect_table1_mean_m", "table1_mean_m", "control_table1_mean_m"),
                                        ("effect_held_out_m", "held_out_mean_m", "control_held_out_mean_m")):
             expected = mean_difference(row[with_], row[without])
@@ -64,7 +67,7 @@ def read(path: Path) -> list[dict]:
 def pairs(row: dict) -> str:
     """Per seed, the Table 1 mean with the change / without it."""
     with_, without = row["table1_mean_m"].split(), row["control_table1_mean_m"].split()
-    return "; ".join(f"{a} / {b}" for a, b in zip(with_, without)) or "–"
+    return "; ".join(f"{a} / {b}" for a, b in zip(with_, without, strict=True)) or "–"
 
 
 def markdown(rows: list[dict]) -> str:

@@ -9,8 +9,8 @@ tripod, the baseline of the shipped policy's table (table1/shipped.json).
 import argparse
 import json
 import sys
-from typing import NoReturn
 from pathlib import Path
+from typing import NoReturn
 
 HERE = Path(__file__).resolve().parent
 SHIPPED = HERE / "table1" / "shipped.json"
