@@ -107,3 +107,15 @@ def test_every_kept_result_file_is_cited_by_the_page_and_every_cited_file_exists
     for text in (page, readme):
         for cited in set(re.findall(r"(?<![\w/])results/[\w./-]+\.(?:json|csv|py)", text)):
             assert (ROOT / cited).is_file(), cited
+
+
+def test_the_page_shows_the_seed_and_summary_tables_that_the_kept_files_give():
+    page = PAGE.read_text()
+    summary = run("table1_summary.py")
+    assert summary.returncode == 0, summary.stderr
+    assert summary.stdout.strip() in page
+    seeds = re.search(r"`python results/table1_seeds.py\s+((?:results/\S+\.json\s*)+)`", page)
+    assert seeds, "the page names the files of its seed table"
+    proc = run("table1_seeds.py", *[str(ROOT / name) for name in seeds.group(1).split()])
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() in page
