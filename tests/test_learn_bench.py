@@ -9,7 +9,6 @@ import torch
 
 from modbot.bench.learn import (
     PHASES,
-    bench_ensemble_policy_opt,
     bench_inference,
     bench_model,
     bench_policy_opt,
@@ -49,9 +48,6 @@ def test_model_and_policy_opt_figures(smoke):
     opt = bench_policy_opt(smoke, batches=(8, 4), horizon=3, steps={8: 1, 4: 1})
     assert [r["batch"] for r in opt] == [8, 4] and all(r["seconds_per_step"] > 0 for r in opt)
     assert opt[1]["per_sample_cost_vs_batch_4"] == 1.0
-    ens = bench_ensemble_policy_opt(smoke, batch=4, horizon=3, repeats=1)
-    assert ens["one_model"]["ratio_to_one_model"] == 1.0
-    assert all(ens[k]["seconds_per_step"] > 0 for k in ("ensemble_random", "ensemble_least_progress"))
 
 
 def test_read_phases(tmp_path):

@@ -28,7 +28,7 @@ from modbot.design.catalog import CATALOG
 from modbot.learn.data import standing_states
 from modbot.learn.dynamics import apply_delta, clamp_joint_angles, state_delta
 from modbot.learn.frames import face_forward, turn_to_heading
-from modbot.learn.reward import REWARD_TERMS, SOFT_LIMIT, nominal_joints
+from modbot.learn.reward import REWARD_TERMS, nominal_joints
 from modbot.sim.layout import DesignLayout
 
 torch.set_num_threads(1)
@@ -114,10 +114,8 @@ def test_mixed_batch_pack_round_trip():
 
 
 # --- network -----------------------------------------------------------------------------------------------
-def _net(port_aware: bool = True, update: str = "mlp", heightmap: bool = True,
-         port_position: bool = False) -> ModularGNN:
-    cfg = TINY.model_copy(update={"port_aware": port_aware, "update": update, "heightmap": heightmap,
-                                  "port_position": port_position})
+def _net(port_aware: bool = True, update: str = "mlp", heightmap: bool = True) -> ModularGNN:
+    cfg = TINY.model_copy(update={"port_aware": port_aware, "update": update, "heightmap": heightmap})
     torch.manual_seed(0)
     return ModularGNN({"body": 4, "leg": 5, "wheel": 3}, {"body": 2, "leg": 3, "wheel": 1}, cfg).eval()
 
@@ -189,27 +187,6 @@ def test_outputs_depend_on_own_input_and_port():
     same = {**x, "leg": x["leg"][:1].expand(6, -1).contiguous()}
     o, _ = net(gb, same, hm)
     assert (o["leg"] - o["leg"][:1]).abs().max() > 1e-4
-
-
-def test_port_position_tells_limbs_apart_as_geometry_without_port_slots():
-    net = _net(port_aware=False, port_position=True)
-    gen = torch.Generator().manual_seed(7)
-    gb = compile_batch(["llllll"], 1)
-    x = _inputs(gb, gen)
-    hm = torch.randn(1, 21, 21, generator=gen)
-    same = {**x, "leg": x["leg"][:1].expand(6, -1).contiguous()}
-    o, _ = net(gb, same, hm)
-    assert (o["leg"] - o["leg"][:1]).abs().max() > 1e-4  # identical legs, told apart by where they sit
-    # a lone wheel on port 1 and on port 6, same inputs: with one broadcast body message and no per-port maps,
-    # only the port's position can tell the two apart
-    plain = _net(port_aware=False)
-    for n, expect_equal in ((plain, True), (net, False)):
-        outs = []
-        for design in ("wnnnnn", "nnnnnw"):
-            g1 = compile_batch([design], 1)
-            xs = {"body": x["body"], "leg": x["leg"][:0], "wheel": torch.ones(1, 3)}
-            outs.append(n(g1, xs, hm)[0]["wheel"])
-        assert torch.allclose(outs[0], outs[1]) == expect_equal
 
 
 def test_heightmap_changes_outputs_and_is_optional():
@@ -318,22 +295,6 @@ def test_model_shapes_flat_and_packed():
     torch.testing.assert_close(again.predict(gb, s, a, flat_heightmap(5))["body"], out["body"])
 
 
-def test_body_field_weights_weigh_up_one_body_error_only():
-    graph = compile_batch(["lwllwl"], 4)
-    target = {"body": torch.zeros(4, 12), "leg": torch.zeros(16, 6), "wheel": torch.zeros(8, 3)}
-    yaw_off = {**target, "body": target["body"].clone()}
-    yaw_off["body"][:, 5] = 1.0  # only the yaw change is wrong
-    plain = ModularDynamics(DynamicsConfig(gnn=TINY)).weighted_error(graph, yaw_off, target)
-    weighted = ModularDynamics(DynamicsConfig(gnn=TINY, body_field_weights={"yaw": 5.0}))
-    ratio = weighted.weighted_error(graph, yaw_off, target) / plain
-    assert float(ratio) == pytest.approx(5.0 / (16 / 12))  # weights are scaled to mean 1 over the 12 fields
-    assert float(weighted.weighted_error(graph, target, target)) == 0.0
-    again = ModularDynamics.from_checkpoint(weighted.to_checkpoint())
-    assert float(again.weighted_error(graph, yaw_off, target)) == pytest.approx(float(ratio * plain))
-    with pytest.raises(ValueError, match="unknown body field 'heading'"):
-        DynamicsConfig(body_field_weights={"heading": 2.0})
-
-
 # --- model training ----------------------------------------------------------------------------------------
 DT = 1 / 12
 
@@ -388,21 +349,6 @@ def _held_out(trainer: ModelTrainer, chunks: list) -> list[list[int]]:
     return [sorted(part.index.tolist()) for part in val["llnlln"]]
 
 
-def test_stable_split_holds_out_the_same_trajectories_in_every_fit():
-    first, second = (synthetic_trajectories("llnlln", 20, 4, seed=s) for s in (1, 2))
-    model = ModularDynamics(DynamicsConfig(gnn=GNNConfig(hidden=8, cnn_channels=(2, 2))))
-    stable = ModelTrainer(model, ModelTrainConfig(val_fraction=0.2, stable_split=True))
-    held = _held_out(stable, [first])
-    assert len(held[0]) == 4
-    again = _held_out(stable, [first, second])  # a later fit of a run: a dataset more, after the first
-    assert again[0] == held[0] and len(again[1]) == 4
-    train, _ = stable.split({"llnlln": [first]})
-    assert not set(train["llnlln"][0].index.tolist()) & set(held[0])
-    # the running generator draws a new split each fit: most held-out trajectories were trained on before
-    fresh = ModelTrainer(model, ModelTrainConfig(val_fraction=0.2))
-    assert _held_out(fresh, [first]) != _held_out(fresh, [first])
-
-
 def test_multistep_loss_trains_and_mixed_designs():
     torch.manual_seed(0)
     data = [synthetic_trajectories("llnlln", 6, 8, seed=2), synthetic_trajectories("lwllwl", 6, 8, seed=3)]
@@ -413,28 +359,6 @@ def test_multistep_loss_trains_and_mixed_designs():
     losses = hist["train_loss"]
     assert all(math.isfinite(v) for v in losses)
     assert sum(losses[-5:]) < sum(losses[:5])
-
-
-def test_recent_share_trains_on_the_newest_data():
-    """Old data: hips drive the body forward; newest: the same commands drive it back. All of each batch from the
-    newest data learns the new motion; uniform sampling over twice as much old data does not."""
-    old = synthetic_trajectories("llnlln", 24, 16, seed=1)
-    new = synthetic_trajectories("llnlln", 12, 16, seed=5)
-    for i in (0, 6):  # body x and forward speed
-        new.states[..., i] = -new.states[..., i]
-    g = compile_design("llnlln")
-    a = torch.zeros(4, g.action_dim)
-    a[:, g.action_index["leg"][:, 0]] = 1.0
-    speed = {}
-    for share in (0.0, 1.0):
-        torch.manual_seed(0)
-        model = ModularDynamics(DynamicsConfig(gnn=GNNConfig(hidden=32, cnn_channels=(2, 4))))
-        ModelTrainer(model, ModelTrainConfig(steps=250, batch_size=64, lr=3e-3, val_fraction=0.0, recent_share=share,
-                                             recent_transitions=new.num_trajectories * new.horizon)).fit([old, new])
-        with torch.no_grad():
-            speed[share] = model.predict("llnlln", new.states[:4, 3], a, flat_heightmap(4))[:, 6].mean().item()
-    assert speed[1.0] < -0.3, speed  # the newest data's -0.45 m/s
-    assert speed[0.0] > 0.0, speed  # two parts old data to one part new
 
 
 def test_nonfinite_loss_raises_clear_error():
@@ -463,205 +387,27 @@ def test_reward_terms():
     s2["leg"][6:12, 0] += 0.3  # sample 1's hips off nominal
     a = gb.pack_action([torch.zeros(2, 18), torch.ones(1, 4)])
     a["leg"][6:12] = 0.5
-    s2["body"][2, 11] = 0.5  # yaw rate of sample 2
-    ground = (torch.zeros(3), torch.tensor([0.07, 0.0, -0.02]))  # sample 0 steps up 7 cm, sample 2 down 2 cm
-    cfg = RewardConfig(climb=1.0, joint_limits=1.0, stop_push=1.0, yaw_rate=1.0, speed_change=1.0,
-                       wheel_slip=1.0)  # all on
-    r, terms = total_reward(gb, s, s2, a, cfg, ground=ground)
+    cfg = RewardConfig()
+    r, terms = total_reward(gb, s, s2, a, cfg)
     assert set(terms) == set(REWARD_TERMS)
     f = REWARD_TERMS["forward"](gb, s, s2, a, nominal)
     torch.testing.assert_close(f, torch.tensor([0.1, -0.05, 0.2]))
-    torch.testing.assert_close(REWARD_TERMS["climb"](gb, s, s2, a, nominal, ground=ground),
-                               torch.tensor([0.07, 0.0, -0.02]))
     torch.testing.assert_close(REWARD_TERMS["stance"](gb, s, s2, a, nominal), torch.tensor([0.0, -0.03, 0.0]))
     torch.testing.assert_close(REWARD_TERMS["effort"](gb, s, s2, a, nominal), torch.tensor([0.0, -0.25, -1.0]))
     torch.testing.assert_close(REWARD_TERMS["roll"](gb, s, s2, a, nominal), torch.tensor([0.0, -0.04, 0.0]))
-    torch.testing.assert_close(REWARD_TERMS["joint_limits"](gb, s, s2, a, nominal), torch.zeros(3))
-    torch.testing.assert_close(REWARD_TERMS["stop_push"](gb, s, s2, a, nominal), torch.zeros(3))
-    torch.testing.assert_close(REWARD_TERMS["yaw_rate"](gb, s, s2, a, nominal), torch.tensor([0.0, 0.0, -0.25]))
-    # joints at rest: the command is the whole speed change, so the term equals the effort term here
-    torch.testing.assert_close(REWARD_TERMS["speed_change"](gb, s, s2, a, nominal),
-                               REWARD_TERMS["effort"](gb, s, s2, a, nominal))
-    # sample 2 turns at 0.5 rad/s with its wheels at rest: each tyre's contact skids at 0.5 rad/s × its arm
-    arm = math.hypot(CATALOG.body.ports[0].x - CATALOG.body.com_x + CATALOG.wheel.axle_offset * math.cos(math.pi / 6),
-                     CATALOG.body.ports[0].y + CATALOG.wheel.axle_offset * math.sin(math.pi / 6))
-    slip = REWARD_TERMS["wheel_slip"](gb, s, s2, a, nominal)
-    torch.testing.assert_close(slip, torch.tensor([0.0, 0.0, -(0.5 * arm) ** 2]))
-    expected = 0.1 + cfg.climb * 0.07
-    assert float(r[2]) == pytest.approx(0.2 - 0.02 - 0.25 - (cfg.effort + cfg.speed_change) * 1.0 + float(slip[2]))
-    assert float(r[0]) == pytest.approx(expected)
-    assert float(r[1]) == pytest.approx(-0.05 - cfg.roll * 0.04 - cfg.stance * 0.03
-                                        - (cfg.effort + cfg.speed_change) * 0.25)
-    only_forward = RewardConfig(roll=0, pitch=0, yaw=0, lateral=0, effort=0, stance=0, joint_limits=0,
-                                stop_push=0, yaw_rate=0, speed_change=0, wheel_slip=0)
+    assert float(r[2]) == pytest.approx(0.2 - cfg.effort * 1.0)
+    assert float(r[0]) == pytest.approx(0.1)
+    assert float(r[1]) == pytest.approx(-0.05 - cfg.roll * 0.04 - cfg.stance * 0.03 - cfg.effort * 0.25)
+    only_forward = RewardConfig(roll=0, pitch=0, yaw=0, lateral=0, effort=0, stance=0)
     r2, terms2 = total_reward(gb, s, s2, a, only_forward)
     assert set(terms2) == {"forward"} and torch.allclose(r2, f)
 
 
-def test_wheel_slip_term_is_zero_for_a_rolling_wheel_and_the_squared_skid_otherwise():
-    """A middle-right wheel at steer 0 rolls along the body's x axis: spun to match the body's speed it costs
-    nothing, at rest it costs the speed squared, sideways motion costs its square; in any heading alike."""
-    gb = compile_batch(["nnnnwn"], [4])
-    s = gb.pack_state([torch.zeros(4, 15)])
-    yaw = torch.tensor([0.0, 0.0, 1.2, 0.0])
-    s["body"][:, 5] = yaw
-    along = torch.tensor([0.3, 0.3, 0.3, 0.0])
-    side = torch.tensor([0.0, 0.0, 0.0, 0.2])
-    s["body"][:, 6] = along * torch.cos(yaw) - side * torch.sin(yaw)
-    s["body"][:, 7] = along * torch.sin(yaw) + side * torch.cos(yaw)
-    s["wheel"][:, 2] = torch.tensor([-0.3, 0.0, -0.3, 0.0]) / CATALOG.wheel.radius  # drive speed, rad/s
-    a = gb.pack_action([torch.zeros(4, 2)])
-    torch.testing.assert_close(REWARD_TERMS["wheel_slip"](gb, s, s, a, None),
-                               torch.tensor([0.0, -0.09, 0.0, -0.04]))
-    legs = compile_batch(["lnnnnl"], [1])
-    legged = legs.pack_state([torch.full((1, 24), 0.3)])
-    assert float(REWARD_TERMS["wheel_slip"](legs, legged, legged, legs.pack_action([torch.zeros(1, 6)]), None)) == 0
-
-
-def test_stance_band_leaves_small_leg_excursions_free():
-    """Inside the band a leg joint costs nothing; beyond it only the excess is squared; band 0 is the plain term."""
-    gb = compile_batch(["lnnnnn"], [3])
-    nominal = nominal_joints()
-    s = gb.pack_state([torch.zeros(3, 18)])
-    s["leg"][:, :3] = nominal["leg"]
-    s2 = {t: v.clone() for t, v in s.items()}
-    s2["leg"][:, 1] += torch.tensor([0.2, -0.5, 0.8])  # shoulder lifted / lowered by that much
-    a = gb.pack_action([torch.zeros(3, 3)])
-    plain = REWARD_TERMS["stance"](gb, s, s2, a, nominal)
-    torch.testing.assert_close(plain, -torch.tensor([0.04, 0.25, 0.64]) / 3)
-    banded = REWARD_TERMS["stance"](gb, s, s2, a, nominal, band=0.3)
-    torch.testing.assert_close(banded, -torch.tensor([0.0, 0.04, 0.25]) / 3)
-    cfg = RewardConfig(forward=0, roll=0, pitch=0, yaw=0, lateral=0, effort=0, stance=1.0, stance_band=0.3)
-    r, _ = total_reward(gb, s, s2, a, cfg)
-    torch.testing.assert_close(r, banded)
-    torch.testing.assert_close(total_reward(gb, s, s2, a, cfg.model_copy(update={"stance_band": 0.0}))[0], plain)
-
-
-def test_joint_limit_term_pushes_back_into_the_range():
-    """Zero inside the soft limits; beyond them a squared excursion whose gradient points back into the range."""
-    gb = compile_batch(["lnnnnn"], [1])
-    lower, upper = CATALOG.leg.joints[2].lower, CATALOG.leg.joints[2].upper
-    middle, half = (lower + upper) / 2, (upper - lower) / 2
-    s = gb.pack_state([torch.zeros(1, 18)])
-    s["leg"][0, :3] = torch.tensor([(j.lower + j.upper) / 2 for j in CATALOG.leg.joints])
-    a = gb.pack_action([torch.zeros(1, 3)])
-    assert float(REWARD_TERMS["joint_limits"](gb, s, s, a, None)) == 0.0
-    inside = {t: v.clone() for t, v in s.items()}
-    inside["leg"][0, 2] = middle + 0.95 * SOFT_LIMIT * half
-    assert float(REWARD_TERMS["joint_limits"](gb, s, inside, a, None)) == 0.0
-    beyond = {t: v.clone() for t, v in s.items()}
-    knee = torch.tensor(upper, requires_grad=True)
-    beyond["leg"] = torch.cat([beyond["leg"][:, :2], knee.reshape(1, 1), beyond["leg"][:, 3:]], 1)
-    excess = (1 - SOFT_LIMIT) * half
-    penalty = REWARD_TERMS["joint_limits"](gb, s, beyond, a, None)
-    assert float(penalty.detach()) == pytest.approx(-excess**2 / 3)
-    penalty.sum().backward()
-    assert float(knee.grad) < 0  # raising the reward means moving the knee back down
-
-
-def test_stop_push_term_penalises_commands_into_the_stop_only():
-    """A joint at its upper stop: a command driving it further up costs its square, one easing it off costs
-    nothing, and the same command away from the stop costs nothing."""
-    gb = compile_batch(["lnnnnn"], [1])
-    s = gb.pack_state([torch.zeros(1, 18)])
-    s["leg"][0, :3] = torch.tensor([(j.lower + j.upper) / 2 for j in CATALOG.leg.joints])
-    at_stop = {t: v.clone() for t, v in s.items()}
-    at_stop["leg"][0, 2] = CATALOG.leg.joints[2].upper
-    knee = torch.tensor(0.5, requires_grad=True)
-    a = {"leg": torch.cat([torch.zeros(1, 2), knee.reshape(1, 1)], 1), "wheel": torch.zeros(0, 2)}
-    penalty = REWARD_TERMS["stop_push"](gb, at_stop, at_stop, a, None)
-    assert float(penalty.detach()) == pytest.approx(-0.25 / 3)
-    penalty.sum().backward()
-    assert float(knee.grad) < 0  # raising the reward means easing the command
-    easing = {"leg": torch.tensor([[0.0, 0.0, -0.5]]), "wheel": torch.zeros(0, 2)}
-    assert float(REWARD_TERMS["stop_push"](gb, at_stop, at_stop, easing, None)) == 0.0
-    assert float(REWARD_TERMS["stop_push"](gb, s, s, {"leg": a["leg"].detach(), "wheel": a["wheel"]}, None)) == 0.0
-
-
-def test_speed_change_term_is_zero_when_commands_hold_the_current_speeds():
-    """A leg and a wheel running at known speeds: commands equal to those speeds (as fractions of max speed) cost
-    nothing; a full reversal of the leg's knee costs (2)² over the design's five action entries."""
-    gb = compile_batch(["lwnnnn"], [1])
-    s = gb.pack_state([torch.zeros(1, 12 + 6 + 3)])
-    leg_max = [j.max_speed for j in CATALOG.leg.joints]
-    wheel_max = [j.max_speed for j in CATALOG.wheel.joints]
-    s["leg"][0, 3:6] = torch.tensor([0.5 * leg_max[0], -0.2 * leg_max[1], leg_max[2]])
-    s["wheel"][0, 1:3] = torch.tensor([0.0, 0.8 * wheel_max[1]])
-    holding = {"leg": torch.tensor([[0.5, -0.2, 1.0]]), "wheel": torch.tensor([[0.0, 0.8]])}
-    torch.testing.assert_close(REWARD_TERMS["speed_change"](gb, s, s, holding, None), torch.zeros(1))
-    reversing = {"leg": torch.tensor([[0.5, -0.2, -1.0]]), "wheel": holding["wheel"]}
-    torch.testing.assert_close(REWARD_TERMS["speed_change"](gb, s, s, reversing, None), torch.tensor([-4.0 / 5]))
-
-
-# --- model ensemble ----------------------------------------------------------------------------------------
-def test_ensemble_draws_a_member_per_step_and_repeats_its_draws_inside_fixed_draws():
-    """Two members that move the body by different amounts: a long rollout uses both; ``fixed_draws`` gives the
-    same sequence every time and leaves the running sequence where it was."""
-    from modbot.learn import DynamicsEnsemble
-
-    class Shift(ModularDynamics):
-        def __init__(self, dx):
-            super().__init__(DynamicsConfig(gnn=GNNConfig(hidden=8, cnn_channels=(2,))))
-            self.dx = dx
-
-        def predict(self, graph, state, action, heightmap):
-            out = {t: v.clone() for t, v in state.items()}
-            out["body"][:, 0] += self.dx
-            return out
-
-    ens = DynamicsEnsemble([Shift(1.0), Shift(10.0)], seed=3)
-    gb = compile_batch(["lwllwl"], [1])
-    s = gb.pack_state([torch.zeros(1, 42)])
-
-    def steps(n):
-        state, moves = s, []
-        for _ in range(n):
-            nxt = ens.predict(gb, state, None, None)
-            moves.append(float(nxt["body"][0, 0] - state["body"][0, 0]))
-            state = nxt
-        return moves
-
-    running = steps(40)
-    assert set(running) == {1.0, 10.0}
-    with ens.fixed_draws():
-        first = steps(20)
-    after = ens.generator.get_state()
-    with ens.fixed_draws():
-        second = steps(20)
-    assert first == second and set(first) == {1.0, 10.0}
-    assert torch.equal(ens.generator.get_state(), after)
-    assert len(list(ens.parameters())) == 2 * len(list(Shift(1.0).parameters()))  # frozen() reaches every member
-
-
-def test_least_progress_draw_takes_per_sample_the_member_that_moves_the_body_least():
-    """Two members that each favour one of two samples: every sample gets the slower member's whole answer (body
-    and limbs alike), so the batch moves 1 m per step, and the answer stays differentiable in the state."""
-    from modbot.learn import DynamicsEnsemble
-
-    class Favour(ModularDynamics):
-        def __init__(self, moves, tag):
-            super().__init__(DynamicsConfig(gnn=GNNConfig(hidden=8, cnn_channels=(2,))))
-            self.moves, self.tag = torch.tensor(moves), tag
-
-        def predict(self, graph, state, action, heightmap):
-            out = {t: v + self.tag for t, v in state.items() if t != "body"}
-            out["body"] = state["body"].clone()
-            out["body"][:, 0] = out["body"][:, 0] + self.moves
-            return out
-
-    ens = DynamicsEnsemble([Favour([1.0, 10.0], tag=100.0), Favour([10.0, 1.0], tag=200.0)], draw="least_progress")
-    gb = compile_batch(["lwllwl"], [2])
-    s = gb.pack_state([torch.zeros(2, 42)])
-    s["body"].requires_grad_(True)
-    nxt = ens.predict(gb, s, None, None)
-    torch.testing.assert_close(nxt["body"][:, 0], torch.tensor([1.0, 1.0]))
-    for node_type in ("leg", "wheel"):
-        sample = gb.limb_body[node_type]
-        torch.testing.assert_close(nxt[node_type][:, 0], torch.where(sample == 0, 100.0, 200.0))
-    nxt["body"][:, 0].sum().backward()
-    torch.testing.assert_close(s["body"].grad[:, 0], torch.ones(2))
-    with pytest.raises(ValueError, match="draw: 'pessimistic' is not one of"):
-        DynamicsEnsemble([Favour([1.0, 1.0], 0.0)], draw="pessimistic")
+def test_removed_reward_terms_load_when_off_and_are_refused_when_on():
+    """Configs written before a rejected term was removed carry its weight: 0 loads, anything else is refused."""
+    assert RewardConfig.model_validate({"stance": 0.2, "wheel_slip": 0.0, "climb": 0}) == RewardConfig(stance=0.2)
+    with pytest.raises(ValueError, match=r"reward.climb = 1.0: this option was removed"):
+        RewardConfig.model_validate({"climb": 1.0})
 
 
 # --- the two phases together -------------------------------------------------------------------------------

@@ -17,11 +17,10 @@ ATOL = 1e-5
 TINY = dict(hidden=16, message=8, cnn_channels=(2, 4), update="gru")
 
 
-def make_policy(seed: int = 0, mirror: bool = False, contact_probes: tuple[float, ...] = (), **gnn) -> ModularPolicy:
+def make_policy(seed: int = 0, mirror: bool = False, **gnn) -> ModularPolicy:
     """A fresh policy with non-trivial batch-norm statistics and decoder weights (so every path matters)."""
     torch.manual_seed(seed)
-    policy = ModularPolicy(PolicyConfig(gnn=GNNConfig(**{**TINY, **gnn}), mirror=mirror,
-                                        contact_probes=contact_probes))
+    policy = ModularPolicy(PolicyConfig(gnn=GNNConfig(**{**TINY, **gnn}), mirror=mirror))
     with torch.no_grad():
         for m in policy.modules():
             if isinstance(m, torch.nn.BatchNorm1d):
@@ -88,11 +87,9 @@ def test_fast_path_matches_act(design, batch):
 
 @pytest.mark.parametrize("design", ["lwllwl", "wlllwl", "lnlnwn", "lnnnnn"])
 @pytest.mark.parametrize("batch", [1, 3])
-@pytest.mark.parametrize(("limb_patch", "contact_probes", "port_position"),
-                         [(0, (), False), (5, (), False), (0, (0.075, 0.15), False), (0, (), True)])
-def test_fast_path_matches_act_for_mirror_policies(design, batch, limb_patch, contact_probes, port_position):
-    policy = make_policy(4, mirror=True, limb_patch=limb_patch, contact_probes=contact_probes,
-                         port_position=port_position, port_aware=not port_position)
+@pytest.mark.parametrize("port_aware", [True, False])
+def test_fast_path_matches_act_for_mirror_policies(design, batch, port_aware):
+    policy = make_policy(4, mirror=True, port_aware=port_aware)
     s, hm = states(design, 6, batch, seed=2)
     ctrl = PolicyController(policy, design, batch=batch)
     assert ctrl._step is not None
@@ -138,10 +135,6 @@ def test_mirror_step_carries_the_policys_hidden_vectors_stacked():
     dict(cnn_channels=(3,)),
     dict(cnn_channels=(2, 3, 4)),
     dict(update="mlp"),
-    dict(limb_patch=5),
-    dict(limb_patch=3, port_aware=False),
-    dict(port_position=True, port_aware=False),
-    dict(port_position=True, limb_patch=3),
 ])
 @pytest.mark.parametrize("design", ["llllll", "lwllwl"])
 def test_fast_path_matches_act_across_architectures(gnn, design):

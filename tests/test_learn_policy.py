@@ -25,13 +25,9 @@ from modbot.learn import (
     observe,
     rollout,
     route_heightmaps,
-    total_reward,
 )
 from modbot.learn.data import standing_states
-from modbot.learn.frames import WZ, YAW
-from modbot.learn.model_rollout import ground_height, sample_heightmap
 from modbot.learn.policy import gaussian_entropy, geometric_mean_std
-from modbot.sim.layout import BODY_OBS
 
 torch.set_num_threads(1)
 
@@ -227,26 +223,6 @@ def test_bptt_gradient_reaches_policy_through_model_and_heightmap():
         assert (through_pose == 0) if detach else (through_pose > 1e-8), (detach, through_pose)
 
 
-def test_climb_term_pays_for_the_terrain_gained_not_for_the_body_rising():
-    """On a plane rising 0.3 m per m of x, the climb term of a rollout sums to 0.3 × the distance travelled; a
-    body that only rises (z up, x still) earns nothing; without the terrain heights the term is refused."""
-    gb = compile_batch(["llnlln"], 4)
-    s0 = gb.pack_state([standing_states("llnlln", 4, 0)])
-    climb_only = RewardConfig(forward=0, climb=1.0, roll=0, pitch=0, yaw=0, lateral=0, effort=0, stance=0)
-    res = rollout(ToyDynamics(), tiny_policy(), gb, sloped_heightmap(0.3), s0, None, 6, reward_config=climb_only)
-    travelled = res.final_state["body"][:, 0] - s0["body"][:, 0]
-    assert travelled.abs().min() > 1e-4
-    torch.testing.assert_close(res.returns(), 0.3 * travelled)
-    risen = {**s0, "body": s0["body"].clone()}
-    risen["body"][:, 2] += 0.05
-    hm0, hm1 = (sample_heightmap(sloped_heightmap(0.3), x["body"]) for x in (s0, risen))
-    action = gb.pack_action([torch.zeros(4, 12)])
-    r, _ = total_reward(gb, s0, risen, action, climb_only, ground=(ground_height(s0, hm0), ground_height(risen, hm1)))
-    torch.testing.assert_close(r, torch.zeros(4))
-    with pytest.raises(ValueError, match="reward.climb > 0 needs the terrain height"):
-        total_reward(gb, s0, risen, action, climb_only)
-
-
 def test_route_heightmaps_dispatches_per_sample():
     fns = [sloped_heightmap(0.0), sloped_heightmap(1.0)]
     env = torch.tensor([1, 0, 1])
@@ -274,90 +250,6 @@ class RecordingDynamics(ToyDynamics):
     def predict(self, graph, state, action, heightmap):
         self.received.append({k: v.detach().clone() for k, v in action.items()})
         return super().predict(graph, state, action, heightmap)
-
-
-def test_action_gains_weaken_what_the_model_receives_in_training_rollouts_only():
-    torch.manual_seed(0)
-    policy, model = tiny_policy(), RecordingDynamics()
-    model.received = []
-    gb = compile_batch(["lwllwl"], 3)
-    s0 = gb.pack_state([standing_states("lwllwl", 3)])
-    gain = {"leg": torch.rand(gb.rows["leg"], 1), "wheel": torch.rand(gb.rows["wheel"], 1)}
-    res = rollout(model, policy, gb, flat, s0, None, 4, action_gain=gain, keep_states=True,
-                  generator=torch.Generator().manual_seed(0))
-    for given, received in zip(res.actions, model.received, strict=True):
-        for t in ("leg", "wheel"):
-            torch.testing.assert_close(received[t], given[t].detach() * gain[t])
-
-    opt, _ = make_optimizer(action_gain_spread=0.4)
-    gains = [opt._action_gains(opt.graph) for _ in range(2)]
-    for g in gains:
-        assert g["leg"].shape == (opt.graph.rows["leg"], 1) and "wheel" in g
-        assert float(g["leg"].min()) >= 0.6 and float(g["leg"].max()) <= 1.0 and g["leg"].std() > 0.05
-    assert not torch.equal(gains[0]["leg"], gains[1]["leg"])  # a new draw for every rollout
-    assert make_optimizer()[0]._action_gains(opt.graph) is None
-    # validation is the policy's own: the same value with or without gains in training
-    assert opt.validate() == make_optimizer()[0].validate()
-    passed = []
-    inner = opt._rollout
-    opt._rollout = lambda *a, **k: passed.append(k.get("action_gain")) or inner(*a, **k)
-    opt.step()  # the first step validates (without gains), then rolls out for its gradient (with)
-    assert len(passed) == 2 and passed[0] is None and passed[1]["leg"].shape == (opt.graph.rows["leg"], 1)
-    assert math.isfinite(opt.history[-1]["reward"])
-
-
-def test_yaw_drift_turns_imagined_bodies_and_the_gyro_reads_it_in_training_rollouts_only():
-    policy, model = tiny_policy(), ToyDynamics()
-    gb = compile_batch(["lwllwl"], 3)
-    s0 = gb.pack_state([standing_states("lwllwl", 3)])
-    drift = torch.tensor([0.3, -0.2, 0.0])
-    seen = []
-    act = policy.act
-    policy.act = lambda obs, h, **k: seen.append(obs.nodes["body"].detach()) or act(obs, h, **k)
-    res = rollout(model, policy, gb, flat, s0, None, 6, yaw_drift=drift, keep_states=True, deterministic=True)
-    yaw0, wz0 = s0["body"][:, YAW], s0["body"][:, WZ]
-    for t, s in enumerate(res.states):  # ToyDynamics never turns: all the turning is the drift's
-        torch.testing.assert_close(s["body"][:, YAW], yaw0 + drift * t / 12)
-    gyro = BODY_OBS.index("wz")
-    for obs in seen:
-        torch.testing.assert_close(obs[:, gyro], wz0 + drift)
-
-    opt, _ = make_optimizer(yaw_drift_spread=0.3)
-    drifts = [opt._yaw_drifts(opt.graph) for _ in range(2)]
-    for d in drifts:
-        assert d.shape == (opt.graph.batch_size,) and float(d.abs().max()) <= 0.3 and d.std() > 0.05
-        assert float(d.min()) < 0 < float(d.max())  # both ways
-    assert not torch.equal(drifts[0], drifts[1])  # a new draw for every rollout
-    assert make_optimizer()[0]._yaw_drifts(opt.graph) is None
-    assert opt.validate() == make_optimizer()[0].validate()  # validation never drifts
-    passed = []
-    inner = opt._rollout
-    opt._rollout = lambda *a, **k: passed.append(k.get("yaw_drift")) or inner(*a, **k)
-    opt.step()  # the first step validates (without drift), then rolls out for its gradient (with)
-    assert len(passed) == 2 and passed[0] is None and passed[1].shape == (opt.graph.batch_size,)
-    assert math.isfinite(opt.history[-1]["reward"])
-
-
-def test_design_weights_shape_the_loss_and_the_validation_reward():
-    opt, _ = make_optimizer(entropy_coef=0.0)
-    equal = opt.validate()
-    opt.set_design_weights([1.0, 1e-9])
-    first = opt.validate()
-    opt.set_design_weights([1e-9, 1.0])
-    second = opt.validate()
-    assert first != pytest.approx(second)  # the two designs walk differently: the test can tell them apart
-    assert equal == pytest.approx((first + second) / 2, rel=1e-4)
-
-    opt.set_design_weights([3.0, 1.0])
-    torch.testing.assert_close(opt.design_weights, torch.tensor([1.5, 0.5]))  # mean 1: lr keeps its meaning
-    stats = opt.step()
-    r = stats["design_rewards"]
-    assert stats["loss"] == pytest.approx(-(1.5 * r[0] + 0.5 * r[1]) / 2, rel=1e-5)
-    assert stats["reward"] == pytest.approx((r[0] + r[1]) / 2, rel=1e-5)  # logged unweighted
-    with pytest.raises(ValueError, match="one per design"):
-        opt.set_design_weights([1.0])
-    with pytest.raises(ValueError, match="> 0"):
-        opt.set_design_weights([1.0, 0.0])
 
 
 def test_buffer_mixes_fresh_and_imagined_states():

@@ -82,9 +82,8 @@ def _actions(policy, design, s, hm):
 
 @pytest.mark.parametrize("design", ["lwllwl", "wlllwl"])
 @pytest.mark.parametrize("train_mode", [False, True])
-@pytest.mark.parametrize(("contact_probes", "port_position"), [((), False), ((0.1,), False), ((), True)])
-def test_mirror_policy_answers_a_mirrored_history_with_mirrored_actions(design, train_mode, contact_probes,
-                                                                        port_position):
+@pytest.mark.parametrize("port_aware", [True, False])
+def test_mirror_policy_answers_a_mirrored_history_with_mirrored_actions(design, train_mode, port_aware):
     g = compile_design(design)
     gen = torch.Generator().manual_seed(0)
     s = 0.3 * torch.randn((5, 3, g.state_dim), generator=gen)
@@ -96,9 +95,8 @@ def test_mirror_policy_answers_a_mirrored_history_with_mirrored_actions(design, 
     for mirror in (True, False):
         torch.manual_seed(1)
         policy = ModularPolicy(PolicyConfig(gnn=GNNConfig(hidden=16, message=8, cnn_channels=(2, 4), update="gru",
-                                                          out_init_scale=3.0, port_position=port_position,
-                                                          port_aware=not port_position), mirror=mirror,
-                                            contact_probes=contact_probes))
+                                                          out_init_scale=3.0, port_aware=port_aware),
+                                            mirror=mirror))
         policy.train(train_mode)
         a = _actions(policy, design, s, hm)
         a_twin = _actions(policy, twin, mirror_flat(design, s), mirror_heightmap(hm))
@@ -153,9 +151,8 @@ def test_model_fit_mirrors_each_dataset_once_and_copies_none(monkeypatch):
     monkeypatch.setattr(model_training._Windows, "__init__",
                         lambda self, p, h: parts.extend(p) or real_windows(self, p, h))
     ModelTrainer(ModularDynamics(DynamicsConfig(gnn=GNNConfig(hidden=8, cnn_channels=(2, 2)))),
-                 ModelTrainConfig(steps=2, batch_size=8, val_fraction=0.2, mirror_data=True, recent_share=0.5,
-                                  recent_transitions=8)).fit(data)
-    assert sorted(map(id, mirrored)) == sorted(map(id, data))  # train, validation and newest share one twin each
+                 ModelTrainConfig(steps=2, batch_size=8, val_fraction=0.2, mirror_data=True)).fit(data)
+    assert sorted(map(id, mirrored)) == sorted(map(id, data))  # train and validation share one twin each
     storage = {d.heightmaps.data_ptr() for d in data} | {t.heightmaps.data_ptr() for t in twins}
     assert {p.data.heightmaps.data_ptr() for p in parts} <= storage
     assert len({p.data.heightmaps.data_ptr() for p in parts}) == 4  # two datasets and their two twins

@@ -1,6 +1,5 @@
 """Training pieces without a full run: configs, the curriculum, checkpoint safety and self-description."""
 
-import math
 import pickle
 
 import pytest
@@ -44,13 +43,11 @@ def test_config_errors_name_the_field(tmp_path):
         load_config(bad)
     with pytest.raises(ConfigError, match=r"no such preset .*smoke"):
         load_config("nonexistent")
-    bad.write_text("ensemble_draw: least_progress\n")
-    with pytest.raises(ConfigError, match=r"least_progress compares the members' answers, so it needs ensemble_size "
-                                          r">= 2 \(got 1\)"):
+    bad.write_text("ensemble_size: 2\n")  # a removed option: its off value loads, any other is refused
+    with pytest.raises(ConfigError, match=r"ensemble_size = 2: this option was removed .* only its off value 1"):
         load_config(bad)
-    bad.write_text("ensemble_draw: best\n")
-    with pytest.raises(ConfigError, match=r"field ensemble_draw: .*'random' or 'least_progress'"):
-        load_config(bad)
+    bad.write_text("ensemble_size: 1\ndata: {tripod_episodes: 0}\n")
+    assert load_config(bad) == TrainConfig()
 
 
 def test_config_round_trips_through_its_dump(tmp_path):
@@ -78,19 +75,8 @@ def test_curriculum_rises_only_when_all_designs_pass_and_stays_bounded():
         c.update({"a": 5.0})
 
 
-def test_per_design_curriculum_lets_each_design_rise_on_its_own():
-    c = Curriculum(CurriculumConfig(step_cm=2, max_cm=4, threshold_m=1.0, per_design=True), ["a", "b"])
-    assert c.update({"a": 2.0, "b": 0.5}) == ["a"]
-    assert c.levels == {"a": 1, "b": 0} and c.level == 0 and c.progress == 1
-    assert c.heights("a") == [0.0, 2.0] and c.heights("b") == [0.0]
-    for _ in range(5):
-        c.update({"a": 2.0, "b": 0.5})
-    assert c.levels == {"a": 2, "b": 0}  # a is bounded by max_cm, b still waits for its pass
-    assert c.update({"a": 0.0, "b": 1.0}) == ["b"]
-    late = Curriculum(CurriculumConfig(step_cm=2, max_cm=6, start_cm=4), ["a"])
-    assert late.heights("a") == [0.0, 2.0, 4.0]  # starts higher, with every lower level in the mix
-    with pytest.raises(ValueError, match="start_cm"):
-        CurriculumConfig(step_cm=2, max_cm=6, start_cm=8)
+def test_curriculum_loads_run_states_saved_with_one_level_for_all():
+    c = Curriculum(CurriculumConfig(step_cm=2, max_cm=4, threshold_m=1.0), ["a", "b"])
     old_format = Curriculum(c.config, ["a", "b"])  # run states saved before levels were per design
     old_format.load_state_dict({"level": 2, "history": []})
     assert old_format.levels == {"a": 2, "b": 2}
@@ -103,8 +89,6 @@ def test_curriculum_with_allowed_lagging_rises_once_all_but_that_many_pass():
     assert c.levels == {"a": 1, "b": 1, "c": 1} and c.heights("c") == [0.0, 2.0]
     with pytest.raises(ValueError, match="allowed_lagging \\(3\\) must be below the number of designs \\(3\\)"):
         Curriculum(CurriculumConfig(allowed_lagging=3), ["a", "b", "c"])
-    with pytest.raises(ValueError, match="with per_design each design goes up on its own pass"):
-        CurriculumConfig(per_design=True, allowed_lagging=1)
 
 
 def _tiny_policy_file(tmp_path, designs):
@@ -153,49 +137,6 @@ def test_pickles_with_code_are_refused(tmp_path):
         load_policy_file(other)
 
 
-def test_restart_from_best_only_after_a_clear_loss_on_the_same_level(tmp_path):
-    from modbot.train.trainer import BEST_POLICY, Trainer
-
-    trainer = Trainer(load_config("smoke", {"restart_margin_m": 0.3}), tmp_path / "run", progress=False)
-    trainer.export_policy(trainer.run_dir / BEST_POLICY)
-    best_params = {k: v.clone() for k, v in trainer.policy.state_dict().items()}
-    trainer.best = (1, 2.0)
-    with torch.no_grad():
-        for p in trainer.policy.parameters():
-            p.add_(0.5)
-    trainer.policy_opt_state = {"state": {}, "param_groups": []}
-
-    assert not trainer._maybe_restart_from_best(1, 1.8)  # within the margin
-    assert not trainer._maybe_restart_from_best(0, 0.1)  # another curriculum level: not comparable
-    assert trainer.policy_opt_state is not None
-    assert trainer._maybe_restart_from_best(1, 1.6)
-    for k, v in trainer.policy.state_dict().items():
-        torch.testing.assert_close(v, best_params[k])
-    assert trainer.policy_opt_state is None
-    assert [e["kind"] for e in trainer.log.events] == ["restart_from_best"]
-
-    off = Trainer(load_config("smoke"), tmp_path / "off", progress=False)
-    off.best = (0, 2.0)
-    assert not off._maybe_restart_from_best(0, 0.0)
-
-
-def test_design_balance_weighs_the_designs_behind_more(tmp_path):
-    from modbot.train.trainer import Trainer
-
-    designs = ["wllllw", "lwllwl"]
-    last_eval = {"eval_distance_wllllw": 3.0, "eval_distance_lwllwl": 0.5}
-    trainer = Trainer(load_config("smoke", {"designs": designs, "design_balance_m": 1.0}), tmp_path / "on",
-                      progress=False)
-    assert trainer.design_weights() == [1.0, 1.0]  # nothing evaluated yet
-    trainer.log.rows.append(last_eval)
-    ahead, behind = trainer.design_weights()
-    assert behind / ahead == pytest.approx(math.exp(2.5))
-
-    off = Trainer(load_config("smoke", {"designs": designs}), tmp_path / "off", progress=False)
-    off.log.rows.append(last_eval)
-    assert off.design_weights() == [1.0, 1.0]
-
-
 def test_start_states_turn_by_at_most_the_yaw_spread(tmp_path):
     from modbot.learn.frames import YAW
     from modbot.learn.data import standing_states
@@ -214,28 +155,6 @@ def test_start_states_turn_by_at_most_the_yaw_spread(tmp_path):
     assert turned[:, YAW].abs().max() <= 0.3 and turned[:, YAW].std() > 0.1
     kept = trainer("kept", face_forward=False, start_yaw_spread=0.3).policy_start_states()[0].states
     assert torch.all((kept[:, YAW] - 0.8).abs() <= 0.3)
-
-
-def test_top_level_share_redraws_start_states_towards_the_newest_level(tmp_path):
-    from modbot.learn.data import standing_states
-    from modbot.train.trainer import Trainer
-
-    def trainer(name, share):
-        config = load_config("smoke", {"designs": ["wllllw"], "terrains": ["stairs"],
-                                       "curriculum": {"threshold_m": 1.0}, "data": {"top_level_share": share}})
-        t = Trainer(config, tmp_path / name, progress=False)
-        flat, top = t.env("flat", 0.0).index, t.env("stairs", 2.0).index
-        states = standing_states("wllllw", 100, seed=0).numpy()
-        t.starts["wllllw"] = [(s, top if k < 5 else flat) for k, s in enumerate(states)]
-        return t, top
-
-    t, top = trainer("on", 0.5)
-    t.curriculum.update({"wllllw": 3.0})
-    on_top = t.policy_start_states()[0].env.eq(top).float().mean()
-    assert 0.35 < on_top < 0.65  # half of 100 draws, against 5 % as collected
-    t, top = trainer("off", 0.0)
-    t.curriculum.update({"wllllw": 3.0})
-    assert t.policy_start_states()[0].env.eq(top).sum() == 5
 
 
 def test_seed_option_reseeds_every_part_of_a_preset_and_refuses_a_conflicting_set():
@@ -274,83 +193,3 @@ def test_a_resumed_run_may_change_only_its_length_and_selection(tmp_path):
         resume_config(tmp_path / "nothing")
 
 
-@pytest.mark.parametrize("design, why", [("wllllw", "a training design"), ("lwlwll", "a test design"),
-                                         ("lwlllw", "the mirror image of test design wlllwl"),
-                                         ("lllllw", "the mirror image of training design wlllll")])
-def test_validation_designs_keep_out_of_training_and_test_designs(tmp_path, design, why):
-    from modbot.train.trainer import Trainer
-
-    config = load_config("smoke", {"designs": ["wllllw", "wlllll"], "select_designs": ["val", design],
-                                   "select_height_cm": 2.0})
-    with pytest.raises(ConfigError, match=f"field select_designs: {design} is {why}; allowed"):
-        Trainer(config, tmp_path / "run", progress=False)
-    with pytest.raises(ConfigError, match="field select_designs: needs select_height_cm"):
-        Trainer(load_config("smoke", {"select_designs": ["val"]}), tmp_path / "run", progress=False)
-    assert not (tmp_path / "run").exists()
-
-
-def test_each_design_trains_and_is_evaluated_on_its_own_levels(tmp_path):
-    from modbot.train.trainer import Trainer
-
-    config = load_config("smoke", {"designs": ["wllllw", "lwllwl"], "terrains": ["stairs"],
-                                   "curriculum": {"step_cm": 2.0, "threshold_m": 1.0, "per_design": True}})
-    trainer = Trainer(config, tmp_path / "run", progress=False)
-    trainer.curriculum.update({"wllllw": 3.0, "lwllwl": 0.2})
-    data = {(j.design, j.height_cm) for j in trainer._jobs("policy.pt", trainer.current_envs, 1, 10)}
-    assert data == {("wllllw", 0.0), ("wllllw", 2.0), ("lwllwl", 0.0)}
-    evals = {(j.design, j.height_cm) for j in trainer._jobs("policy.pt", trainer._top_envs, 1, 10)}
-    assert evals == {("wllllw", 2.0), ("lwllwl", 0.0)}
-
-
-def test_tripod_episodes_are_model_data_on_every_level_and_start_states_only_when_asked(tmp_path):
-    import numpy as np
-
-    from modbot.learn.data import standing_states
-    from modbot.sim.rollout import Trajectory
-    from modbot.train.trainer import Trainer
-
-    config = load_config("smoke", {"designs": ["wllllw"], "terrains": ["stairs"], "curriculum": {"threshold_m": 1.0},
-                                   "data": {"tripod_episodes": 2, "policy_episodes": 1, "noisy_episodes": 0}})
-    trainer = Trainer(config, tmp_path / "run", progress=False)
-    trainer.curriculum.update({"wllllw": 3.0})
-    trainer._simulate = lambda jobs, desc: [(j, None) for j in jobs]
-    jobs = [j for j, _ in trainer.collect_on_policy(tmp_path / "policy.pt")]
-    tripod = sorted(j.height_cm for j in jobs if j.controller == "tripod")
-    assert tripod == [0.0, 0.0, 2.0, 2.0]  # flat ground and the new level, two episodes each
-    assert len(jobs) == 6
-
-    states = standing_states("wllllw", 11, seed=0).numpy()
-    joints = Design.from_string("wllllw").num_joints
-
-    def run(job):
-        return job, Trajectory("wllllw", "stairs", job.height_cm, 0, states, np.zeros((10, joints)),
-                               np.zeros((10, joints)), np.zeros((11, 21, 21), dtype=np.float32), False)
-
-    before = len(trainer.starts["wllllw"])
-    trainer._add_starts([run(j) for j in jobs if j.controller == "tripod"])
-    assert len(trainer.starts["wllllw"]) == before
-    trainer._add_starts([run(j) for j in jobs if j.controller != "tripod"])
-    assert len(trainer.starts["wllllw"]) > before
-
-    trainer.config.data.tripod_start_states = True
-    before = len(trainer.starts["wllllw"])
-    trainer._add_starts([run(j) for j in jobs if j.controller == "tripod"])
-    assert len(trainer.starts["wllllw"]) == before + 4 * 8  # four tripod episodes, eight states picked from each
-
-
-@pytest.mark.parametrize("per_iteration", [False, True])
-def test_policy_noise_per_iteration_gives_each_iteration_draws_of_its_own(tmp_path, per_iteration):
-    from modbot.learn.data import standing_states
-    from modbot.train.trainer import Trainer
-
-    config = load_config("smoke", {"designs": ["lwllwl"], "policy_noise_per_iteration": per_iteration})
-    t = Trainer(config, tmp_path, progress=False)
-    flat = t.env("flat", 0.0).index
-    t.starts["lwllwl"] = [(s.numpy(), flat) for s in standing_states("lwllwl", 64, seed=0)]
-
-    def first_draws(iteration):
-        t.iteration = iteration
-        return torch.randn(8, generator=t.policy_optimizer().generator)
-
-    assert torch.equal(first_draws(1), first_draws(1))  # a resumed iteration repeats itself
-    assert torch.equal(first_draws(1), first_draws(2)) != per_iteration

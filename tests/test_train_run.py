@@ -56,7 +56,6 @@ def test_kill_9_then_resume_loses_at_most_the_iteration_in_progress(tmp_path):
     rows = list(csv.DictReader(open(run_dir / "metrics.csv")))
     assert [int(r["iteration"]) for r in rows] == [1, 2, 3]
     assert float(rows[0]["eval_distance"]) == pytest.approx(done_before[0]["eval_distance"])
-    assert float(rows[0]["loss_weight_lwllwl"]) == 1.0  # equal weights unless design_balance_m is set
     model_steps = yaml.safe_load((run_dir / "config.yaml").read_text())["model"]["steps"]
     for row in rows[1:]:  # later fits start from the last iteration's model and keep their best validation
         assert float(row["model_val_loss"]) <= float(row["model_val_loss_before"])
@@ -109,24 +108,6 @@ def test_a_second_fresh_run_into_the_same_directory_is_refused(tmp_path):
 
 
 @pytest.mark.slow
-def test_an_ensemble_run_trains_every_member_and_resumes_them(tmp_path):
-    from modbot.train.config import load_config
-    from modbot.train.trainer import Trainer
-
-    run_dir = tmp_path / "run"
-    config = load_config("smoke", {"ensemble_size": 2, "iterations": 1})
-    Trainer(config, run_dir, progress=False).run()
-    state = torch.load(run_dir / "run-state.pt", weights_only=True)
-    assert len(state["ensemble"]) == 1
-    first, second = state["model"]["state_dict"], state["ensemble"][0]["state_dict"]
-    assert any(not torch.equal(first[k], second[k]) for k in first)  # two models, not one copied
-    resumed = Trainer(config, run_dir, resume=True, progress=False)
-    assert len(resumed.models) == 2
-    for k, v in resumed.models[1].state_dict().items():
-        torch.testing.assert_close(v, second[k])
-
-
-@pytest.mark.slow
 def test_final_selection_reevaluates_the_front_runners_and_keeps_the_winner(tmp_path):
     from modbot.train.config import load_config
     from modbot.train.trainer import BEST_POLICY, Trainer
@@ -143,19 +124,17 @@ def test_final_selection_reevaluates_the_front_runners_and_keeps_the_winner(tmp_
     events = list(csv.reader(open(run_dir / "events.csv")))
     assert any(row[2] == "select_best" for row in events)
 
-    # A finished run goes on for one more iteration and picks its policy anew, on flat ground and 2 cm features,
-    # with a validation design beside the training design.
+    # A finished run goes on for one more iteration and picks its policy anew, on flat ground and 2 cm features.
     result = subprocess.run(_train_cmd("--resume", str(run_dir), "--set", f"iterations={config.iterations + 1}",
-                                       "--set", "select_height_cm=[0, 2]", "--set", "select_designs=[wwllll]"),
+                                       "--set", "select_height_cm=[0, 2]"),
                             capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stdout + result.stderr
     assert len(list(csv.DictReader(open(run_dir / "metrics.csv")))) == config.iterations + 1
     reselection = json.loads((run_dir / "selection.json").read_text())
     assert all(h == [0.0, 2.0] for h in reselection["height_cm"].values()) and len(reselection["candidates"]) == 2
-    assert reselection["validation_designs"] == ["wwllll"]
     for candidate in reselection["candidates"]:  # the score weighs the heights alike (flat: 1 terrain, 2 cm: 2)
         assert set(candidate["per_height"]) == {"0.0", "2.0"}
-        assert set(candidate["per_design"]) == {*config.designs, "wwllll"}
+        assert set(candidate["per_design"]) == set(config.designs)
         assert candidate["distance"] == pytest.approx(np.mean(list(candidate["per_height"].values())))
     saved = yaml.safe_load((run_dir / "config.yaml").read_text())
     assert saved["iterations"] == config.iterations + 1 and saved["select_height_cm"] == [0.0, 2.0]

@@ -17,9 +17,6 @@ load from other processes hits both alike:
 - policy optimisation: ``PolicyOptimizer.step`` (T-step rollout through model + policy, backward, Adam) at batch
   256 and 64, T = 20, the ``paper`` preset's networks, hexapod on a stairs height grid; per-sample cost relative
   to batch 64;
-- ensembles: the same step at batch 64 through one model, a two-member ensemble drawing one member per imagined
-  step, and one whose least-progress member answers (every member evaluated), in interleaved rounds, as ratios to
-  the one model;
 - MBRL iteration: the ``seconds_*`` columns of a run's ``metrics.csv`` (``--run-dir``), or of a tiny one-iteration
   run of the ``smoke`` preset made here (tiny networks: it shows the phase split, not the paper-scale cost).
 
@@ -214,26 +211,6 @@ def bench_policy_opt(train_config, design: str = "llllll", batches=(256, 64), ho
     return rows
 
 
-def bench_ensemble_policy_opt(train_config, design: str = "llllll", batch: int = 64, horizon: int = 20,
-                              calls: int = 1, repeats: int = 5) -> dict:
-    """``PolicyOptimizer.step`` through one model and through two-member ensembles (both draws), interleaved."""
-    from modbot.learn import DynamicsEnsemble, ModularDynamics
-
-    grid = _stairs()
-    torch.manual_seed(0)
-    members = [ModularDynamics(train_config.dynamics) for _ in range(2)]
-    models = {"one_model": members[0], "ensemble_random": DynamicsEnsemble(members, draw="random"),
-              "ensemble_least_progress": DynamicsEnsemble(members, draw="least_progress")}
-    steps = {name: _policy_optimizer(train_config, model, design, batch, horizon, grid).step
-             for name, model in models.items()}
-    timed = timed_rounds(steps, calls, repeats)
-    base = timed["one_model"]["wall_ms"]
-    return {"design": design, "batch": batch, "horizon": horizon, "members": 2,
-            **{name: {"seconds_per_step": round(t["wall_ms"] / 1e3, 4), "ratio_to_one_model": round(
-                t["wall_ms"] / base, 3), "seconds_rounds": [round(x / 1e3, 4) for x in t["wall_ms_rounds"]]}
-               for name, t in timed.items()}}
-
-
 def read_phases(run_dir: Path) -> dict:
     """Per-iteration ``seconds_*`` of a run's ``metrics.csv``, their means and each phase's share of the total."""
     path = Path(run_dir) / "metrics.csv"
@@ -301,10 +278,6 @@ def benchmark_learn(run_dir: str | Path | None = None, inference_calls: int = IN
         for r in opt:
             print(f"policy-optimisation step batch {r['batch']}, T {r['horizon']}: {r['seconds_per_step']:.3f} s "
                   f"({r['imagined_steps_per_s']:.0f} imagined steps/s)")
-        ens = bench_ensemble_policy_opt(paper)
-        print(f"policy-optimisation step batch {ens['batch']}, T {ens['horizon']}, two-member ensemble: random draw "
-              f"x{ens['ensemble_random']['ratio_to_one_model']:.2f}, least-progress draw "
-              f"x{ens['ensemble_least_progress']['ratio_to_one_model']:.2f} the cost through one model")
         phases = read_phases(Path(run_dir)) if run_dir is not None else tiny_training_phases()
         m = phases["mean_seconds"]
         print("MBRL iteration (mean): " + ", ".join(f"{c.removeprefix('seconds_')} {m[c]:.2f} s" for c in PHASES))
@@ -319,7 +292,6 @@ def benchmark_learn(run_dir: str | Path | None = None, inference_calls: int = IN
         "inference_paper_preset": preset_key,
         "model_predict": model,
         "policy_optimisation": opt,
-        "policy_optimisation_ensembles": ens,
         "mbrl_iteration": phases,
         "seconds_benchmark": round(time.perf_counter() - t_start, 1),
         "goal": {"inference_ms_per_step_below": 1.0, "robot_control_budget_ms": 1000 / 12},

@@ -6,7 +6,6 @@ Simulator-free core of the paper's Algorithm 1 (model learning and policy optimi
 - ``networks``: the modular GNN (one MLP set per node type, heightmap CNN on the body);
 - ``normalizer``: per-type mean/std normalisers stored as buffers;
 - ``dynamics`` / ``data`` / ``model_training``: the model f(s, a, heightmap), datasets and ``ModelTrainer``;
-- ``ensemble``: several models behind one ``predict`` (a member drawn per imagined step);
 - ``policy`` / ``controller``: the recurrent Gaussian policy, the observation function, closed-loop use;
 - ``reward``: the weighted locomotion reward terms;
 - ``model_rollout``: differentiable rollouts of the policy through the model;
@@ -16,7 +15,6 @@ Simulator-free core of the paper's Algorithm 1 (model learning and policy optimi
 from modbot.learn.controller import PolicyController
 from modbot.learn.data import TrajectoryData
 from modbot.learn.dynamics import DynamicsConfig, ModularDynamics
-from modbot.learn.ensemble import DynamicsEnsemble, EnsembleDraw
 from modbot.learn.errors import NonFiniteLossError
 from modbot.learn.graph import DesignGraph, GraphBatch, NodeTensors, as_batch, compile_batch, compile_design
 from modbot.learn.model_rollout import RolloutResult, route_heightmaps, rollout
@@ -28,7 +26,7 @@ from modbot.learn.policy_optimizer import PolicyOptConfig, PolicyOptimizer, Star
 from modbot.learn.reward import REWARD_TERMS, RewardConfig, total_reward
 
 __all__ = [
-    "DesignGraph", "DynamicsConfig", "DynamicsEnsemble", "EnsembleDraw", "GNNConfig", "GraphBatch", "HEIGHTMAP_POINTS",
+    "DesignGraph", "DynamicsConfig", "GNNConfig", "GraphBatch", "HEIGHTMAP_POINTS",
     "ModelTrainConfig", "ModelTrainer", "ModularDynamics", "ModularGNN", "ModularPolicy", "NodeTensors",
     "NonFiniteLossError", "Normalizer", "Observation", "PolicyConfig", "PolicyController", "PolicyOptConfig",
     "PolicyOptimizer", "REWARD_TERMS", "RewardConfig", "RolloutResult", "StartStates", "TrajectoryData",

@@ -6,8 +6,6 @@ Inputs per node (before normalisation):
   to them (the terrain enters only through the heightmap).
 - leg (9): 3 joint angles, 3 joint velocities, 3 actions.
 - wheel (5): steer angle, steer velocity, drive velocity, 2 actions (no drive angle exists in the state).
-- with ``contact_probes``, each limb also gets its contact point and clearances over the terrain
-  (``modbot.learn.foot_clearance``), appended after normalisation (they are geometry in fixed units).
 
 Outputs per node: the change of that node's state. For the body, position and linear-velocity changes are
 predicted in the yaw frame at time t and rotated back to the world; roll and yaw changes are wrapped targets and
@@ -23,17 +21,18 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 import torch
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 from torch import Tensor, nn
 
 from modbot.design.catalog import CATALOG
 from modbot.design.design import Design
-from modbot.learn.foot_clearance import ContactProbes, check_probes_have_heightmap, contact_input_size, contact_inputs
 from modbot.learn.frames import PITCH, ROLL, VX, VZ, WX, WZ, X, YAW, Z, wrap_angle, world_to_yaw, yaw_to_world
 from modbot.learn.graph import DesignGraph, GraphBatch, NodeTensors, as_batch
 from modbot.learn.networks import GNNConfig, ModularGNN
 from modbot.learn.normalizer import TypeNormalizers
-from modbot.sim.layout import BODY_STATE
+from modbot.retired import drop_retired
 
 MODEL_INPUT_SIZES = {"body": 11, "leg": 9, "wheel": 5}
 MODEL_OUTPUT_SIZES = {"body": 12, "leg": 6, "wheel": 3}
@@ -50,27 +49,11 @@ class DynamicsConfig(BaseModel):
     output_min_std: float = Field(1e-5, gt=0, description="floor of predicted-change std (units of the state)")
     loss_weights: dict[str, float] = Field(default_factory=lambda: {"body": 1.0, "leg": 1.0, "wheel": 1.0},
                                            description="relative weight of each node type's mean squared error")
-    body_field_weights: dict[str, float] = Field(default_factory=dict,
-                                                 description="weight of named body state changes in the body's "
-                                                 "error (e.g. {yaw: 5, wz: 5}; unnamed fields 1; scaled to mean 1)")
-    contact_probes: ContactProbes = Field((), description="distances ahead (+x, m) of each limb's contact "
-                                              "point at which its clearance over the terrain is also an input, "
-                                              "besides the one at the contact point; () = no contact inputs")
 
-    @field_validator("body_field_weights")
+    @model_validator(mode="before")
     @classmethod
-    def _known_body_fields(cls, weights: dict[str, float]) -> dict[str, float]:
-        for name, w in weights.items():
-            if name not in BODY_STATE:
-                raise ValueError(f"unknown body field {name!r}; the body state has {', '.join(BODY_STATE)}")
-            if not w >= 0:
-                raise ValueError(f"weight of body field {name!r} must be >= 0, got {w}")
-        return weights
-
-    @model_validator(mode="after")
-    def _probes_need_heightmap(self) -> DynamicsConfig:
-        check_probes_have_heightmap(self.contact_probes, self.gnn.heightmap, "")
-        return self
+    def _drop_retired(cls, data: Any) -> Any:
+        return drop_retired(data, {"body_field_weights": {}, "contact_probes": ()}, "dynamics.")
 
 
 def model_features(state: NodeTensors, action: NodeTensors) -> NodeTensors:
@@ -132,16 +115,9 @@ class ModularDynamics(nn.Module):
     def __init__(self, config: DynamicsConfig | None = None):
         super().__init__()
         self.config = config or DynamicsConfig()
-        extra = contact_input_size(self.config.contact_probes)
-        net_inputs = {t: n + (extra if t != "body" else 0) for t, n in MODEL_INPUT_SIZES.items()}
-        self.net = ModularGNN(net_inputs, MODEL_OUTPUT_SIZES, self.config.gnn)
+        self.net = ModularGNN(MODEL_INPUT_SIZES, MODEL_OUTPUT_SIZES, self.config.gnn)
         self.input_norm = TypeNormalizers(MODEL_INPUT_SIZES, self.config.input_min_std)
         self.output_norm = TypeNormalizers(MODEL_OUTPUT_SIZES, self.config.output_min_std)
-        weights = torch.tensor([self.config.body_field_weights.get(f, 1.0) for f in BODY_STATE])
-        if weights.sum() <= 0:
-            raise ValueError("body_field_weights: at least one body field needs a weight above 0")
-        # the model's heading error is what costs the policy its distance: it can be weighed up on its own
-        self.register_buffer("body_field_weights", weights / weights.mean(), persistent=False)
 
     # --- normalisation ------------------------------------------------------------------------------------
     @torch.no_grad()
@@ -154,12 +130,7 @@ class ModularDynamics(nn.Module):
     def forward(self, graph: GraphBatch, state: NodeTensors, action: NodeTensors,
                 heightmap: Tensor | None) -> NodeTensors:
         """Normalised predicted state changes ``{type: (rows, state size)}``."""
-        x = self.input_norm.normalize(model_features(state, action))
-        probes = self.config.contact_probes
-        if probes:
-            contact = contact_inputs(graph, state, heightmap, probes, self.config.gnn.heightmap_clip)
-            x = {t: torch.cat([v, contact[t]], -1) if t in contact else v for t, v in x.items()}
-        out, _ = self.net(graph, x, heightmap)
+        out, _ = self.net(graph, self.input_norm.normalize(model_features(state, action)), heightmap)
         return out
 
     def predict(self, graph: GraphBatch | DesignGraph | Design | str, state: NodeTensors | Tensor,
@@ -185,10 +156,7 @@ class ModularDynamics(nn.Module):
         total, weight = pred["body"].new_zeros(()), 0.0
         for t, w in self.config.loss_weights.items():
             if graph.rows.get(t, 0) > 0 and w > 0:
-                squared = (pred[t] - target[t]).pow(2)
-                if t == "body":
-                    squared = squared * self.body_field_weights
-                total = total + w * squared.mean()
+                total = total + w * (pred[t] - target[t]).pow(2).mean()
                 weight += w
         return total / weight
 

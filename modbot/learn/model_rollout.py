@@ -5,13 +5,8 @@ Step t (t = 0..T-1), with one-step latency:
     o      = O(s_{t-1}, hm_{t-1})                       the policy sees the previous step's observation
     a_t, h = policy.act(o, h)
     s_{t+1} = model.predict(s_t, a_t, hm_t)
-    r_t    = reward(s_t, s_{t+1}, a_t)                  the climb term also gets the ground under s_t and s_{t+1}
+    r_t    = reward(s_t, s_{t+1}, a_t)
 At t = 0 the "previous" state is ``prev_state`` (default: the initial state itself).
-
-With ``yaw_drift`` (rad/s per sample), each imagined body turns at that rate on top of the model's prediction
-(s_{t+1} is turned about its vertical by drift · dt, world velocity with it) and its gyro reads the rate (the
-policy observes body yaw rate + drift): the exact one-sided pull of a left-right asymmetric design, which the
-policy must steer against, without asking the model to predict it.
 
 Everything stays in the autograd graph (unless called under ``torch.no_grad()``), so ``-rewards.sum()`` can be
 back-propagated to the policy parameters through states, actions and heightmap lookups. The model should be in
@@ -30,12 +25,11 @@ from collections.abc import Callable, Sequence
 import torch
 from torch import Tensor
 
-from modbot.learn.frames import WZ, X, Y, YAW, Z, turn_to_heading
+from modbot.learn.frames import X, Y, YAW, Z
 from modbot.learn.graph import GraphBatch, NodeTensors
 from modbot.learn.networks import HEIGHTMAP_POINTS
 from modbot.learn.policy import ModularPolicy, NoiseLike, observe
 from modbot.learn.reward import RewardConfig, nominal_joints, total_reward
-from modbot.sim.layout import CONTROL_DT
 
 HeightmapFn = Callable[[Tensor, Tensor, Tensor, Tensor], Tensor]
 """``(x, y, yaw, z)`` each ``(B,)`` -> ``(B, 21, 21)`` terrain height minus body z, m."""
@@ -56,12 +50,6 @@ def sample_heightmap(heightmap_fn: HeightmapFn, body: Tensor, detach_pose: bool 
     if tuple(hm.shape) != expected:
         raise ValueError(f"heightmap_fn returned shape {tuple(hm.shape)}, expected {expected}")
     return hm
-
-
-def ground_height(state: NodeTensors, heightmap: Tensor) -> Tensor:
-    """Terrain height ``(N_body,)`` under each body's centre: its z plus the middle point of its heightmap."""
-    middle = HEIGHTMAP_POINTS // 2
-    return state["body"][:, Z] + heightmap[:, middle, middle]
 
 
 def route_heightmaps(fns: Sequence[HeightmapFn], env: Tensor) -> HeightmapFn:
@@ -114,21 +102,12 @@ def rollout(model: DynamicsLike, policy: ModularPolicy, graph: GraphBatch, heigh
             prev_state: NodeTensors | None = None, noise_std: float | NoiseLike | None = 0.0,
             deterministic: bool = False, generator: torch.Generator | None = None,
             reward_config: RewardConfig | None = None, mid_step: int | None = None,
-            detach_heightmap_pose: bool = False, keep_states: bool = False,
-            action_gain: NodeTensors | None = None, yaw_drift: Tensor | None = None,
-            policy_graph: GraphBatch | None = None, control_dt: float = CONTROL_DT) -> RolloutResult:
-    """Roll ``horizon`` steps (see the module docstring). ``mid_step`` defaults to ``horizon // 2``.
-
-    ``action_gain``: per limb type, ``(rows, 1)`` factors on the commands the model receives, as if those modules
-    were that much weaker; the policy, its hidden state and the reward see the commands it gave.
-    ``yaw_drift``: ``(N_body,)`` turn rates, rad/s, applied every ``control_dt`` seconds (module docstring).
-    ``policy_graph``: the design graph the policy sees, when not ``graph`` (same rows, other ports:
-    ``modbot.learn.port_swap``); the model and the reward always use ``graph``."""
+            detach_heightmap_pose: bool = False, keep_states: bool = False) -> RolloutResult:
+    """Roll ``horizon`` steps (see the module docstring). ``mid_step`` defaults to ``horizon // 2``."""
     if horizon < 1:
         raise ValueError(f"horizon must be >= 1, got {horizon}")
     mid = horizon // 2 if mid_step is None else mid_step
     nominal = nominal_joints(state["body"].device)
-    needs_ground = reward_config is not None and reward_config.climb > 0
     if hidden is None:
         hidden = policy.initial_hidden(None, graph)
     s, h = state, hidden
@@ -146,18 +125,12 @@ def rollout(model: DynamicsLike, policy: ModularPolicy, graph: GraphBatch, heigh
     for t in range(horizon):
         if t == mid:
             mid_state, mid_prev, mid_hidden = s, prev, h
-        seen = prev if yaw_drift is None else with_gyro_offset(prev, yaw_drift)
-        obs = observe(graph if policy_graph is None else policy_graph, seen, hm_prev, noise_std, generator)
+        obs = observe(graph, prev, hm_prev, noise_std, generator)
         a, h, (_, std) = policy.act(obs, h, deterministic=deterministic, generator=generator)
-        applied = a if action_gain is None else {k: v * action_gain[k] for k, v in a.items()}
-        s_next = model.predict(graph, s, applied, hm)
-        if yaw_drift is not None:
-            body = s_next["body"]
-            s_next = {**s_next, "body": turn_to_heading(body, body[:, YAW] + yaw_drift * control_dt)}
-        hm_next = sample_heightmap(heightmap_fn, s_next["body"], detach_heightmap_pose) \
-            if t < horizon - 1 or needs_ground else None
-        ground = (ground_height(s, hm), ground_height(s_next, hm_next)) if needs_ground else None
-        r, terms = total_reward(graph, s, s_next, a, reward_config, nominal, ground)
+        s_next = model.predict(graph, s, a, hm)
+        # the last step's heightmap would only be observed at step T, which is not rolled
+        hm_next = sample_heightmap(heightmap_fn, s_next["body"], detach_heightmap_pose) if t < horizon - 1 else None
+        r, terms = total_reward(graph, s, s_next, a, reward_config, nominal)
         rewards.append(r)
         entropies.append(policy.entropy(graph, std))
         for k, v in terms.items():
@@ -173,9 +146,3 @@ def rollout(model: DynamicsLike, policy: ModularPolicy, graph: GraphBatch, heigh
                          final_hidden=h, mid_state=mid_state, mid_prev_state=mid_prev, mid_hidden=mid_hidden,
                          terms={k: v / horizon for k, v in term_sums.items()}, states=states, actions=actions)
 
-
-def with_gyro_offset(state: NodeTensors, yaw_rate: Tensor) -> NodeTensors:
-    """``state`` with ``yaw_rate`` (rad/s, ``(N_body,)``) added to the body's yaw rate, as a gyro would read it."""
-    body = state["body"].clone()
-    body[:, WZ] = body[:, WZ] + yaw_rate
-    return {**state, "body": body}

@@ -8,19 +8,13 @@ the one-step targets. L_0 starts from a true state: it is the one-step loss. Hei
 (those at the true poses). With H = 1 (or weight 0) only the one-step loss is used; the cost is H model passes.
 Errors are the model's weighted mean squared error of normalised state changes (``ModularDynamics.weighted_error``,
 as in ``ModularDynamics.loss``). A held-out share of whole trajectories per design gives the validation loss; the
-best-validation parameters are kept (``keep_best``). A training run gives every fit all data so far: with a fresh
-split each fit, most held-out trajectories were trained on by earlier fits and the validation loss reads close to a
-training loss; ``stable_split`` holds each dataset's held-out part fixed. A NaN/inf loss raises
+best-validation parameters are kept (``keep_best``). A NaN/inf loss raises
 :class:`~modbot.learn.errors.NonFiniteLossError`.
-
-``recent_share`` draws that share of each design's windows from its newest ``recent_transitions`` transitions (the
-datasets given last, in the order given) and the rest from all its data, so that the states the current policy
-reaches (e.g. standing at a riser it cannot climb) are not outweighed by the flat-ground data of early iterations.
 
 ``mirror_data`` adds the left-right mirror image of every trajectory (``modbot.learn.mirror``) after the split,
 to the training and to the validation part alike, so no held-out trajectory has its twin among the training ones.
 
-The split, the newest share and the mirror images refer to the given datasets' trajectories by index, and each
+The split and the mirror images refer to the given datasets' trajectories by index, and each
 dataset is mirrored once: with ``mirror_data`` a fit holds the data set twice (its own and the mirror image), not
 three times (a 50-iteration ``paper`` run gathers 3 GB of data).
 """
@@ -30,13 +24,14 @@ from __future__ import annotations
 import copy
 import math
 import time
-import zlib
 from collections import defaultdict
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import torch
-from pydantic import BaseModel, ConfigDict, Field
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 from torch import Tensor
 
 from modbot.learn.data import TrajectoryData
@@ -44,6 +39,7 @@ from modbot.learn.dynamics import ModularDynamics, apply_delta, state_delta
 from modbot.learn.errors import NonFiniteLossError
 from modbot.learn.graph import compile_batch
 from modbot.learn.mirror import mirror_trajectories
+from modbot.retired import drop_retired
 
 
 class ModelTrainConfig(BaseModel):
@@ -65,13 +61,12 @@ class ModelTrainConfig(BaseModel):
     refit_normalizers: bool = Field(True, description="fit the model's normalisers on the training data first")
     seed: int = Field(0, description="seed of the split and the minibatch sampling")
     mirror_data: bool = Field(False, description="also train on each trajectory's left-right mirror image")
-    recent_share: float = Field(0.0, ge=0, le=1, description="share of each design's windows drawn from its "
-                                "newest data only (0 = all data alike)")
-    recent_transitions: int = Field(6000, ge=1, description="how much data per design counts as newest, in "
-                                    "transitions (whole datasets, newest first, until this many)")
-    stable_split: bool = Field(False, description="hold out the same trajectories of each dataset in every fit "
-                               "(seeded by seed, design and the dataset's place in the list), so that no fit "
-                               "validates on trajectories an earlier fit trained on; False: a fresh split each fit")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _drop_retired(cls, data: Any) -> Any:
+        return drop_retired(data, {"recent_share": 0.0, "recent_transitions": 6000, "stable_split": False},
+                            "model.")
 
 
 @dataclass(frozen=True)
@@ -138,24 +133,6 @@ def _with_mirror_images(groups: dict[str, list[_Trajectories]], twins: dict[int,
             twin = twins[id(p.data)]
             out.setdefault(twin.design.to_string(), []).append(_Trajectories(twin, p.index))
     return out
-
-
-def _newest(groups: dict[str, list[_Trajectories]], transitions: int) -> dict[str, list[_Trajectories]]:
-    """Each design's last parts (in the order given) until they hold ``transitions`` transitions."""
-    out = {}
-    for d, parts in groups.items():
-        picked, total = [], 0
-        for p in reversed(parts):
-            if total >= transitions:
-                break
-            picked.append(p)
-            total += p.transitions
-        out[d] = picked[::-1]
-    return out
-
-
-def _concat(parts: Sequence[tuple[Tensor, Tensor, Tensor]]) -> tuple[Tensor, Tensor, Tensor]:
-    return tuple(torch.cat(xs) for xs in zip(*parts))
 
 
 class ModelTrainer:
@@ -227,11 +204,8 @@ class ModelTrainer:
         train, val = {}, {}
         for d, chunks in groups.items():
             train[d], val[d] = [], []
-            for position, c in enumerate(chunks):
-                # a dataset's own generator keeps its held-out part fixed as later fits add datasets after it
-                gen = (torch.Generator().manual_seed(zlib.crc32(f"{cfg.seed}:{d}:{position}".encode()))
-                       if cfg.stable_split else self.generator)
-                fit_rows, val_rows = c.split_indices(cfg.val_fraction, gen)
+            for c in chunks:
+                fit_rows, val_rows = c.split_indices(cfg.val_fraction, self.generator)
                 train[d].append(_Trajectories(c, fit_rows))
                 if val_rows is not None:
                     val[d].append(_Trajectories(c, val_rows))
@@ -248,13 +222,11 @@ class ModelTrainer:
         if not groups:
             raise ValueError("ModelTrainer.fit: no datasets given")
         train, val = self.split(groups)
-        newest = _newest(train, cfg.recent_transitions) if cfg.recent_share > 0 else {}
         if cfg.mirror_data:
             twins = {id(c): mirror_trajectories(c) for chunks in groups.values() for c in chunks}
-            train, val, newest = (_with_mirror_images(x, twins) for x in (train, val, newest))
+            train, val = (_with_mirror_images(x, twins) for x in (train, val))
         designs = list(train)
         train_w = [_Windows(train[d], H) for d in designs]
-        newest_w = [_Windows(newest.get(d, []), H) for d in designs]
         for d, w in zip(designs, train_w):
             if len(w) == 0:
                 raise ValueError(f"ModelTrainer.fit: design {d} has no trajectory with at least {H} steps")
@@ -269,7 +241,6 @@ class ModelTrainer:
         self.model.requires_grad_(True)
         self.model.train()
         b = max(1, cfg.batch_size // len(designs))
-        b_new = [round(b * cfg.recent_share) if len(w) else 0 for w in newest_w]
         history: dict = {"train_loss": [], "val_loss": [], "best_val": None, "best_step": None, "seconds": 0.0}
         best_state, best_val = None, math.inf
         t0 = time.perf_counter()
@@ -290,11 +261,7 @@ class ModelTrainer:
 
         check_val(0)
         for step in range(1, steps + 1):
-            batches = []
-            for w, w_new, n_new in zip(train_w, newest_w, b_new):
-                parts = [x.gather(torch.randint(len(x), (n,), generator=self.generator))
-                         for x, n in ((w, b - n_new), (w_new, n_new)) if n]
-                batches.append(parts[0] if len(parts) == 1 else _concat(parts))
+            batches = [w.gather(torch.randint(len(w), (b,), generator=self.generator)) for w in train_w]
             loss = self.window_loss(designs, batches)
             if not torch.isfinite(loss):
                 raise NonFiniteLossError(

@@ -4,9 +4,7 @@ One set of MLPs per node type (body, leg, wheel), shared by every module of that
 is ONE internal propagation step over the design graph (a star: body <-> limbs):
 
 1. encode: ``e_v = Enc_type(v)(x_v)``; the body input is first extended with the heightmap features
-   (21 × 21 grid -> conv layers -> flatten -> BatchNorm1d, appended to the body input vector), and with
-   ``limb_patch`` each limb's with the heightmap cells around its own ground contact (``modbot.learn.limb_patch``),
-   and with ``port_position`` each limb's with its port's position (:func:`port_directions`);
+   (21 × 21 grid -> conv layers -> flatten -> BatchNorm1d, appended to the body input vector);
 2. up: each limb sends a message ``Up_type(e_limb)`` (``message`` wide); the body sums (or averages) them per
    port slot and reads the slots through one linear layer;
 3. body update: ``h'_body = Update_body(e_body + agg, h_body)`` (``combine="concat"``: ``[e_body, agg]``);
@@ -22,10 +20,7 @@ Port awareness (``port_aware=True``, the default): the body emits one message pe
 messages; each limb takes its port's), and the body reads a 6-slot vector of limb messages (zeros at empty
 ports), i.e. a per-port linear map before the sum. This is what lets the same leg network
 behave differently at the front and the rear. With ``port_aware=False`` the network is permutation-equivariant
-over same-type modules (plain sum/mean aggregation, one broadcast body message). ``port_position`` gives each limb
-its port's position on the plate as an input, so that, with ``port_aware=False``, where a limb sits is geometry
-rather than a slot of its own and its behaviour one function of that position, shared by every port (with the
-``paper`` recipe this generalised worse to held-out designs than the slots: docs/results.md, Session 29).
+over same-type modules (plain sum/mean aggregation, one broadcast body message).
 
 All rows of one type, across designs and samples, run as one matmul (see ``modbot.learn.graph``).
 """
@@ -36,15 +31,16 @@ from typing import Literal
 from collections.abc import Callable, Mapping
 
 import torch
+from typing import Any
+
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 from torch import Tensor, nn
 from torch.nn import functional as F
 
-from modbot.design.catalog import CATALOG
 from modbot.design.design import NODE_TYPES, NUM_PORTS
-from modbot.learn.foot_clearance import PORT_X, PORT_Y
 from modbot.learn.graph import LIMB_TYPES, GraphBatch, NodeTensors
-from modbot.learn.limb_patch import HEIGHTMAP_POINTS, flat_patch_index, limb_patches, patch_cells
+from modbot.retired import drop_retired
+from modbot.terrain.heightmap import HEIGHTMAP_POINTS
 
 _ACTIVATIONS = {"elu": nn.ELU, "relu": nn.ReLU, "tanh": nn.Tanh, "silu": nn.SiLU}
 
@@ -67,30 +63,12 @@ class GNNConfig(BaseModel):
     heightmap: bool = Field(True, description="append CNN features of the 21×21 heightmap to the body input")
     cnn_channels: tuple[int, ...] = Field((8, 16), description="output channels of each conv (see HeightmapEncoder)")
     heightmap_clip: float = Field(1.0, gt=0, description="heightmap values are clipped to ± this, m")
-    limb_patch: int = Field(0, ge=0, description="side (odd, in 7.5 cm cells) of the heightmap patch around each "
-                                                 "limb's nominal ground contact appended to its input; 0 = none")
-    port_position: bool = Field(False, description="append to each limb's input the direction of its port from "
-                                                   "the body centre (cos, sin of the port angle)")
     out_init_scale: float = Field(0.1, gt=0, description="scale of the decoders' last-layer initial weights")
 
-    @model_validator(mode="after")
-    def _patch_needs_heightmap(self) -> GNNConfig:
-        if self.limb_patch:
-            if not self.heightmap:
-                raise ValueError("limb_patch: the limb patches are cut from the heightmap; set heightmap: true "
-                                 "or limb_patch: 0")
-            patch_cells("leg", self.limb_patch)  # raises for an even side or one wider than the map
-        return self
-
-
-PORT_FEATURES = 2
-"""Width of the ``port_position`` input: cos and sin of the port's direction from the body centre."""
-
-
-def port_directions() -> Tensor:
-    """``(NUM_PORTS, PORT_FEATURES)``: each port's position on the plate over the ports' radius (the cos and sin of
-    its direction; +x forward, +y left), so a port and its left-right twin differ only in the second column's sign."""
-    return torch.stack([PORT_X, PORT_Y], -1) / CATALOG.body.port_radius
+    @model_validator(mode="before")
+    @classmethod
+    def _drop_retired(cls, data: Any) -> Any:
+        return drop_retired(data, {"limb_patch": 0, "port_position": False}, "gnn.")
 
 
 def mlp(inp: int, hidden: int, out: int, layers: int, activation: str) -> nn.Sequential:
@@ -166,15 +144,9 @@ class ModularGNN(nn.Module):
         self.heightmap_encoder = (HeightmapEncoder(cfg.cnn_channels, cfg.heightmap_clip, act)
                                   if cfg.heightmap else None)
         extra = self.heightmap_encoder.out_features if self.heightmap_encoder is not None else 0
-        # not state: fixed by the module geometry, so old checkpoints load unchanged
-        for t in LIMB_TYPES:
-            self.register_buffer(f"patch_cells_{t}", patch_cells(t, cfg.limb_patch) if cfg.limb_patch else None,
-                                 persistent=False)
-        self.register_buffer("port_direction", port_directions() if cfg.port_position else None, persistent=False)
-        limb_extra = cfg.limb_patch ** 2 + (PORT_FEATURES if cfg.port_position else 0)
         self.encoders = nn.ModuleDict()
         for t in NODE_TYPES:
-            self.encoders[t] = nn.Sequential(mlp(in_sizes[t] + (extra if t == "body" else limb_extra), H, H,
+            self.encoders[t] = nn.Sequential(mlp(in_sizes[t] + (extra if t == "body" else 0), H, H,
                                                  cfg.encoder_layers, act),
                                              _ACTIVATIONS[act]())
         M, slots = cfg.message, (NUM_PORTS if cfg.port_aware else 1)
@@ -198,10 +170,6 @@ class ModularGNN(nn.Module):
     @property
     def hidden_size(self) -> int:
         return self.config.hidden
-
-    def patch_cells(self, limb_type: str) -> Tensor | None:
-        """``(ports, limb_patch²)`` heightmap cells of each port's limb patch, or None without patches."""
-        return getattr(self, f"patch_cells_{limb_type}")
 
     def compile_step(self, graph: GraphBatch) -> GNNStep:
         """Inference-only, eval-mode :meth:`forward` specialised to ``graph`` (see :class:`GNNStep`)."""
@@ -232,13 +200,7 @@ class ModularGNN(nn.Module):
                                                                                    HEIGHTMAP_POINTS))], dim=-1)
         enc = {"body": self.encoders["body"](body_in)}
         for t in limbs:
-            x = inputs[t]
-            if cfg.limb_patch:
-                index = flat_patch_index(graph.limb_body[t], graph.limb_port[t], self.patch_cells(t))
-                x = torch.cat([x, limb_patches(heightmap, index, cfg.heightmap_clip)], dim=-1)
-            if cfg.port_position:
-                x = torch.cat([x, self.port_direction[graph.limb_port[t]]], dim=-1)
-            enc[t] = self.encoders[t](x)
+            enc[t] = self.encoders[t](inputs[t])
         h_in = hidden or {}
 
         # up: limbs -> body
@@ -465,12 +427,6 @@ class GNNStep:
                             _update_fn(net.updates[t]),
                             _functional(net.decoders[t]) if t in net.decoders else None, down_index[t])
                            for t in limbs]
-        # per present limb type with patches: the flat heightmap cells of all its rows' patches
-        self.limb_patch_index = {t: flat_patch_index(graph.limb_body[t], graph.limb_port[t], net.patch_cells(t))
-                                 for t in limbs if cfg.limb_patch}
-        self.patch_clip = cfg.heightmap_clip
-        self.limb_port_features = {t: net.port_direction[graph.limb_port[t].to(dev)] for t in limbs
-                                   if cfg.port_position}
         self.body_decoder = _functional(net.decoders["body"]) if "body" in net.decoders else None
         # constant zero-row / zero-width outputs for absent types (nothing can be written into them)
         p = next(net.parameters())
@@ -493,12 +449,7 @@ class GNNStep:
         concat = self.concat
         encs, ups = [], []
         for step in self.limb_steps:
-            x = inputs[step[0]]
-            if self.limb_patch_index:
-                x = torch.cat([x, limb_patches(heightmap, self.limb_patch_index[step[0]], self.patch_clip)], dim=-1)
-            if self.limb_port_features:
-                x = torch.cat([x, self.limb_port_features[step[0]]], dim=-1)
-            e = step[1](x)
+            e = step[1](inputs[step[0]])
             encs.append(e)
             ups.append(step[2](e))
         if self.port_aware:

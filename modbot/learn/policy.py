@@ -18,11 +18,6 @@ action is the mean of the two answers, the second mirrored back. The policy then
 a mirrored history gives the mirrored action, so a symmetric design on symmetric ground has no preferred side.
 Its hidden vectors are the two halves side by side (``hidden_size`` = 2 × the network's).
 
-Contact inputs (``config.contact_probes``): each limb node also gets its contact point and its clearance over the
-terrain at and ahead of it (``modbot.learn.foot_clearance``, the dynamics model's contact inputs), worked out from
-the observed joint angles, roll, pitch and heightmap, so a leg is told where its foot stands against a riser
-instead of having to find it in the body's heightmap through its own kinematics.
-
 Latency: the policy does not delay anything itself; a caller that wants the paper's one-step latency feeds the
 observation of step t-1 at step t (``model_rollout`` and ``controller`` do).
 """
@@ -34,17 +29,18 @@ from dataclasses import dataclass
 from typing import Protocol
 
 import torch
+from typing import Any
+
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 from torch import Tensor, nn
 
 from modbot.design.catalog import CATALOG
 from modbot.design.design import Design
-from modbot.learn.foot_clearance import (ContactProbes, check_probes_have_heightmap, contact_input_size,
-                                         limb_contact_inputs)
 from modbot.learn.graph import LIMB_TYPES, DesignGraph, GraphBatch, NodeTensors, as_batch
 from modbot.learn.networks import HEIGHTMAP_POINTS, GNNConfig, GNNStep, ModularGNN
 from modbot.learn.mirror import ACTION_MAP, OBSERVATION_MAP, mirror_doubled, mirror_heightmap, mirror_values
 from modbot.learn.normalizer import TypeNormalizers
+from modbot.retired import drop_retired
 from modbot.sim.layout import BODY_OBS, BODY_OBS_INDEX, action_size
 
 POLICY_INPUT_SIZES = {"body": len(BODY_OBS_INDEX), "leg": 6, "wheel": 3}
@@ -64,14 +60,11 @@ class PolicyConfig(BaseModel):
     max_std: float = Field(1.0, gt=0, description="upper clamp of the action std, fraction of max speed")
     mirror: bool = Field(False, description="left-right equivariant: average the network with its mirror image "
                                             "(2× compute; symmetric designs cannot learn a turn)")
-    contact_probes: ContactProbes = Field((), description="distances ahead (+x, m) of each limb's contact point "
-                                          "at which the limb also sees its clearance over the terrain, besides "
-                                          "the one at the contact point (as the model's); () = none")
 
-    @model_validator(mode="after")
-    def _probes_need_heightmap(self) -> PolicyConfig:
-        check_probes_have_heightmap(self.contact_probes, self.gnn.heightmap, "policy.")
-        return self
+    @model_validator(mode="before")
+    @classmethod
+    def _drop_retired(cls, data: Any) -> Any:
+        return drop_retired(data, {"contact_probes": ()}, "policy.")
 
 
 class NoiseLike(Protocol):
@@ -166,9 +159,7 @@ class ModularPolicy(nn.Module):
         super().__init__()
         self.config = config or PolicyConfig()
         out_sizes = {"body": 0, **{t: 2 * action_size(t) for t in LIMB_TYPES}}
-        extra = contact_input_size(self.config.contact_probes)
-        net_inputs = {t: n + (extra if t != "body" else 0) for t, n in POLICY_INPUT_SIZES.items()}
-        self.net = ModularGNN(net_inputs, out_sizes, self.config.gnn)
+        self.net = ModularGNN(POLICY_INPUT_SIZES, out_sizes, self.config.gnn)
         self.input_norm = TypeNormalizers(POLICY_INPUT_SIZES, min_std=1e-3)
         for t, (mean, std) in _catalog_input_stats().items():
             self.input_norm[t].set(torch.tensor(mean), torch.tensor(std))
@@ -190,22 +181,9 @@ class ModularPolicy(nn.Module):
         """-> (mean ``{limb type: (rows, A)}``, std, new hidden)."""
         if self.config.mirror:
             return self._mirrored_distribution(obs, hidden)
-        x = self.network_inputs(obs.graph, obs.nodes, obs.heightmap, self.input_norm.normalize(obs.nodes))
-        out, h = self.net(obs.graph, x, obs.heightmap, hidden)
+        out, h = self.net(obs.graph, self.input_norm.normalize(obs.nodes), obs.heightmap, hidden)
         mean, std = self._heads(out)
         return mean, std, h
-
-    def network_inputs(self, graph: GraphBatch, nodes: NodeTensors, heightmap: Tensor | None,
-                       normalized: NodeTensors) -> NodeTensors:
-        """The network's node inputs: the ``normalized`` observation, with the limbs' contact inputs (from the raw
-        ``nodes``, whose limb rows lead with their joint angles) appended when the config asks for them."""
-        probes = self.config.contact_probes
-        if not probes:
-            return normalized
-        body = nodes["body"]
-        contact = limb_contact_inputs(graph, nodes, body[:, OBS_ROLL], body[:, OBS_PITCH], heightmap, probes,
-                                      self.config.gnn.heightmap_clip)
-        return {t: torch.cat([v, contact[t]], -1) if t in contact else v for t, v in normalized.items()}
 
     def _heads(self, out: NodeTensors) -> tuple[NodeTensors, NodeTensors]:
         lo, hi = self._log_std_bounds
@@ -224,8 +202,7 @@ class ModularPolicy(nn.Module):
         hm = torch.cat([hm, mirror_heightmap(hm)])
         h_in = None if hidden is None else {t: stack_halves(h) for t, h in hidden.items()}
         doubled = mirror_doubled(graph)
-        out, h = self.net(doubled, self.network_inputs(doubled, nodes, hm, self.input_norm.normalize(nodes)), hm,
-                          h_in)
+        out, h = self.net(doubled, self.input_norm.normalize(nodes), hm, h_in)
         mean2, std2 = self._heads(out)
         mean, std = {}, {}
         for t in LIMB_TYPES:
@@ -344,7 +321,7 @@ class PolicyStep:
         normalized = dict(x)
         for t, mean, std in self.norm:
             normalized[t] = (x[t] - mean) / std
-        out, h = self.net(self.policy.network_inputs(self.net_graph, x, heightmap, normalized), heightmap, hidden)
+        out, h = self.net(normalized, heightmap, hidden)
         p = self.policy
         lo, hi = p._log_std_bounds
         action = {}

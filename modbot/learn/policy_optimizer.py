@@ -3,24 +3,17 @@
 One :meth:`PolicyOptimizer.step`:
 1. take the whole buffer (``batch_size`` start states + policy hidden vectors, split evenly over the designs);
 2. roll the policy through the model for ``horizon`` steps (``model_rollout.rollout``: sampled actions,
-   observation noise, one-step latency, heightmaps at the predicted poses; with ``action_gain_spread``, each
-   module's commands reach the model weakened by a gain of its own, and with ``yaw_drift_spread`` each imagined
-   body turns at a rate of its own that its gyro reads: one-sided pulls to steer against; with
-   ``port_swap_fraction``, some samples' policy sees its design with a leg and a wheel trading ports,
-   ``modbot.learn.port_swap``, so that it meets left-right asymmetric compositions);
-3. loss = -(mean over designs of the mean summed reward) - entropy_coef · mean entropy; Adam step with gradient
-   norm clipping. The mean over designs is eq. 2 of the paper; :meth:`PolicyOptimizer.set_design_weights` can
-   weigh some designs more (the trainer uses it for designs that lag behind in simulation). A NaN/inf loss or
-   gradient never reaches the parameters: the policy is reverted to the last checkpoint, the learning rate
-   lowered, the buffer refreshed, and the event logged (too many in a row raise
-   :class:`~modbot.learn.errors.NonFiniteLossError`);
+   observation noise, one-step latency, heightmaps at the predicted poses);
+3. loss = -(mean over designs of the mean summed reward) - entropy_coef · mean entropy (eq. 2 of the paper); Adam
+   step with gradient norm clipping. A NaN/inf loss or gradient never reaches the parameters: the policy is
+   reverted to the last checkpoint, the learning rate lowered, the buffer refreshed, and the event logged (too many
+   in a row raise :class:`~modbot.learn.errors.NonFiniteLossError`);
 4. refill the buffer: a ``imagined_fraction`` share gets mid-rollout (step T/2) states, their previous states and
    hidden vectors from randomly chosen rollouts (truncated BPTT: those robots keep walking in imagination), the
    rest fresh simulation start states with zero hidden vectors.
 
 Adaptive learning rate: a validation reward (deterministic policy, no noise, ``validation_multiplier`` × the batch
-of fixed simulation start states; through a :class:`~modbot.learn.ensemble.DynamicsEnsemble`, the same member
-draws every time) is computed before the first step and every ``validate_every`` steps. If it drops
+of fixed simulation start states) is computed before the first step and every ``validate_every`` steps. If it drops
 below the last checkpointed value (minus ``validation_tolerance``), the policy and Adam state go back to that
 checkpoint and the learning rate is multiplied by ``lr_decay``; otherwise the current policy becomes the
 checkpoint. ``reverts`` counts the reverts.
@@ -40,17 +33,18 @@ from dataclasses import dataclass
 from collections.abc import Callable, Iterator, Sequence
 
 import torch
-from pydantic import BaseModel, ConfigDict, Field
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 from torch import Tensor, nn
 
 from modbot.design.design import Design
 from modbot.learn.errors import NonFiniteLossError
-from modbot.learn.graph import LIMB_TYPES, GraphBatch, compile_batch, compile_design
+from modbot.learn.graph import compile_batch, compile_design
 from modbot.learn.model_rollout import DynamicsLike, HeightmapFn, RolloutResult, rollout, route_heightmaps
 from modbot.learn.policy import ModularPolicy, NoiseLike
-from modbot.learn.port_swap import swap_leg_and_wheel_ports
 from modbot.learn.reward import RewardConfig
-from modbot.sim.layout import CONTROL_DT
+from modbot.retired import drop_retired
 
 log = logging.getLogger(__name__)
 
@@ -73,20 +67,14 @@ class PolicyOptConfig(BaseModel):
     validation_tolerance: float = Field(0.0, ge=0, description="allowed validation-reward drop before a revert")
     obs_noise: float = Field(0.0, ge=0, description="std of observation noise in training rollouts (rad, rad/s, m)")
     detach_heightmap_pose: bool = Field(False, description="no gradient through the heightmap lookup's pose (faster)")
-    action_gain_spread: float = Field(0.0, ge=0, lt=1, description="training rollouts scale each module's "
-                                      "commands by its own gain, uniform in [1 - spread, 1] and fixed over the "
-                                      "rollout, so left-right symmetric designs also meet the one-sided pull that "
-                                      "asymmetric ones have (0: off; validation rollouts never)")
-    yaw_drift_spread: float = Field(0.0, ge=0, description="training rollouts turn each imagined body at its own "
-                                    "rate, uniform in ± this, rad/s, fixed over the rollout, on top of the model's "
-                                    "prediction, and its gyro reads that rate, so the policy learns to steer "
-                                    "against the pull an asymmetric design has (0: off; validation rollouts never)")
-    port_swap_fraction: float = Field(0.0, ge=0, le=1, description="share of each training rollout's samples "
-                                      "whose policy sees its design with one leg and one wheel trading ports, "
-                                      "drawn per rollout; the model and the reward keep the true design (0: off; "
-                                      "validation rollouts never)")
     max_nonfinite: int = Field(5, ge=1, description="consecutive NaN/inf steps tolerated before raising")
     seed: int = Field(0, description="seed of the buffer sampling, action and observation noise")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _drop_retired(cls, data: Any) -> Any:
+        return drop_retired(data, {"action_gain_spread": 0.0, "yaw_drift_spread": 0.0, "port_swap_fraction": 0.0},
+                            "policy_opt.")
 
 
 @dataclass
@@ -144,13 +132,11 @@ class PolicyOptimizer:
 
     def __init__(self, policy: ModularPolicy, model: DynamicsLike, starts: Sequence[StartStates],
                  heightmap_fns: HeightmapFn | Sequence[HeightmapFn], config: PolicyOptConfig | None = None,
-                 reward_config: RewardConfig | None = None, noise: float | NoiseLike | None = None,
-                 control_dt: float = CONTROL_DT):
+                 reward_config: RewardConfig | None = None, noise: float | NoiseLike | None = None):
         self.policy, self.model = policy, model
         self.config = cfg = config or PolicyOptConfig()
         self.reward_config = reward_config or RewardConfig()
         self.noise = cfg.obs_noise if noise is None else noise
-        self.control_dt = control_dt
         self.starts = list(starts)
         if not self.starts:
             raise ValueError("PolicyOptimizer needs start states for at least one design")
@@ -180,20 +166,6 @@ class PolicyOptimizer:
                             for i in range(len(self.starts))]
         self.checkpoint_reward: float | None = None
         self._checkpoint: tuple[dict, dict] | None = None
-        self.design_weights = torch.ones(len(self.starts), device=self.device)
-
-    def set_design_weights(self, weights: Sequence[float]) -> None:
-        """Weights of the designs (in ``starts`` order) in the loss and the validation reward; scaled to mean 1 so
-        the learning rate keeps its meaning. Call before the first step: the validation checkpoint uses them."""
-        w = torch.as_tensor(list(weights), dtype=torch.float32, device=self.device)
-        if w.shape != (len(self.starts),):
-            raise ValueError(f"design weights: expected {len(self.starts)} (one per design), got {w.numel()}")
-        if not torch.isfinite(w).all() or (w <= 0).any():
-            raise ValueError(f"design weights must be finite and > 0, got {w.tolist()}")
-        self.design_weights = w / w.mean()
-
-    def _design_average(self, per_design: Tensor) -> Tensor:
-        return (self.design_weights * per_design).mean()
 
     # --- buffer -------------------------------------------------------------------------------------------
     def _fresh(self, d: int, n: int, generator: torch.Generator | None = None) -> _Buffer:
@@ -230,47 +202,21 @@ class PolicyOptimizer:
                                       torch.cat([fresh.env, buf.env[candidates]]))
 
     # --- rollouts -----------------------------------------------------------------------------------------
-    def _rollout(self, graph, buffers, deterministic: bool, noise, action_gain=None,
-                 yaw_drift=None, policy_graph=None) -> RolloutResult:
+    def _rollout(self, graph, buffers, deterministic: bool, noise) -> RolloutResult:
         state, prev, hidden, env = self._pack(graph, buffers)
         hm_fn = route_heightmaps(self.heightmap_fns, env)
         return rollout(self.model, self.policy, graph, hm_fn, state, hidden, self.config.horizon,
                        prev_state=prev, noise_std=noise, deterministic=deterministic, generator=self.generator,
-                       reward_config=self.reward_config, detach_heightmap_pose=self.config.detach_heightmap_pose,
-                       action_gain=action_gain, yaw_drift=yaw_drift, policy_graph=policy_graph,
-                       control_dt=self.control_dt)
-
-    def _action_gains(self, graph) -> dict[str, Tensor] | None:
-        """One gain per limb of every sample for one training rollout (``action_gain_spread``)."""
-        spread = self.config.action_gain_spread
-        if not spread:
-            return None
-        return {t: 1.0 - spread * torch.rand((graph.rows[t], 1), generator=self.generator).to(self.device)
-                for t in LIMB_TYPES if graph.present(t)}
-
-    def _yaw_drifts(self, graph) -> Tensor | None:
-        """One turn rate per sample for one training rollout (``yaw_drift_spread``), rad/s."""
-        spread = self.config.yaw_drift_spread
-        if not spread:
-            return None
-        return spread * (2 * torch.rand(graph.batch_size, generator=self.generator) - 1).to(self.device)
-
-    def _policy_view(self, graph) -> GraphBatch | None:
-        """The graph the policy sees in one training rollout (``port_swap_fraction``); None: the true one."""
-        fraction = self.config.port_swap_fraction
-        if not fraction:
-            return None
-        return swap_leg_and_wheel_ports(graph, fraction, self.generator)
+                       reward_config=self.reward_config, detach_heightmap_pose=self.config.detach_heightmap_pose)
 
     def validate(self) -> float:
-        """Validation reward: (weighted) mean over designs of the mean summed reward, deterministic, no noise."""
+        """Validation reward: mean over designs of the mean summed reward, deterministic, no noise."""
         was_training = self.policy.training
         self.policy.eval()
         try:
-            fixed = getattr(self.model, "fixed_draws", contextlib.nullcontext)  # an ensemble: same members each time
-            with torch.no_grad(), frozen(self.model), fixed():
+            with torch.no_grad(), frozen(self.model):
                 res = self._rollout(self.val_graph, self.val_buffers, deterministic=True, noise=0.0)
-                return float(self._design_average(self.val_graph.design_mean(res.returns())))
+                return float(self.val_graph.design_mean(res.returns()).mean())
         finally:
             self.policy.train(was_training)
 
@@ -330,13 +276,11 @@ class PolicyOptimizer:
         cfg = self.config
         self.policy.train()
         with frozen(self.model):
-            res = self._rollout(self.graph, self.buffers, deterministic=False, noise=self.noise,
-                                action_gain=self._action_gains(self.graph), yaw_drift=self._yaw_drifts(self.graph),
-                                policy_graph=self._policy_view(self.graph))
+            res = self._rollout(self.graph, self.buffers, deterministic=False, noise=self.noise)
         per_design = self.graph.design_mean(res.returns())
         reward = per_design.mean()
         entropy = res.entropies.mean()
-        loss = -self._design_average(per_design) - cfg.entropy_coef * entropy
+        loss = -per_design.mean() - cfg.entropy_coef * entropy
         stats = {"step": self.steps, "loss": loss.item(), "reward": reward.item(),
                  "design_rewards": per_design.tolist(), "entropy": entropy.item(), "lr": self.lr,
                  "terms": {k: float(v) for k, v in res.terms.items()}, "skipped": False, "reverted": False}

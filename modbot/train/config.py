@@ -5,11 +5,13 @@ it can be reproduced exactly; YAML presets in ``modbot/train/presets/`` are part
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, NonNegativeFloat, ValidationError, model_validator
 
-from modbot.learn import DynamicsConfig, EnsembleDraw, ModelTrainConfig, PolicyConfig, PolicyOptConfig, RewardConfig
+from modbot.learn import DynamicsConfig, ModelTrainConfig, PolicyConfig, PolicyOptConfig, RewardConfig
+from modbot.retired import drop_retired
 from modbot.sim.config import NoiseConfig, SimConfig
 
 PRESETS_DIR = Path(__file__).parent / "presets"
@@ -28,24 +30,23 @@ class DataConfig(BaseModel):
                                 "(large values tumble the robot within a few steps)")
     policy_episodes: int = Field(4, ge=0, description="deterministic policy episodes per design × terrain level")
     noisy_episodes: int = Field(4, ge=0, description="model-planned + correlated-noise episodes per design × level")
-    tripod_episodes: int = Field(0, ge=0, description="hand-made tripod/differential-drive episodes per design × "
-                                 "level each iteration, model data (start states only with tripod_start_states): the "
-                                 "model sees feet and wheels get over features the policy does not yet climb")
-    tripod_start_states: bool = Field(False, description="keep states of the tripod episodes as policy start "
-                                      "states too: BPTT also starts part-way up the steps the tripod climbed")
     policy_steps: int = Field(100, ge=2, description="control steps of each on-policy episode")
     action_noise: float = Field(0.3, ge=0,
                                 description="std of the correlated noise on planned actions (fraction of max speed)")
     start_states_per_design: int = Field(256, ge=1,
                                          description="simulated start states kept per design for policy optimisation")
-    top_level_share: float = Field(0.0, ge=0, lt=1, description="share of each design's policy start states "
-                                   "drawn (with replacement) from its top curriculum level once it has climbed "
-                                   "above flat ground; 0: as collected (every level reached gets as many episodes)")
     face_forward: bool = Field(True, description="turn start states to heading 0 (the policy does not observe "
                                "heading: starts facing every way would cancel the forward reward's gradient)")
     start_yaw_spread: float = Field(0.0, ge=0, le=1.5, description="turn each start state (after face_forward) by "
                                     "a fresh uniform angle in ± this each iteration, rad: on features the heightmap "
-                                    "shows the turn, and the forward and yaw rewards pay for steering back")
+                                    "shows the turn, and the forward and yaw rewards pay for steering back (the "
+                                    "held-out designs, all left-right asymmetric, pull to one side; paper: 0.35)")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _drop_retired(cls, data: Any) -> Any:
+        return drop_retired(data, {"tripod_episodes": 0, "tripod_start_states": False, "top_level_share": 0.0},
+                            "data.")
 
 
 class CurriculumConfig(BaseModel):
@@ -55,26 +56,19 @@ class CurriculumConfig(BaseModel):
     max_cm: float = Field(12.0, ge=0, description="highest level, cm")
     threshold_m: float = Field(2.0, ge=0, description="mean eval distance (top level, all terrains) a design must "
                                "reach to go up a level, m")
-    per_design: bool = Field(False, description="each design goes up on its own pass (the paper's Algorithm 1); "
-                             "False: all together, once every design passes (the paper's text)")
-    allowed_lagging: int = Field(0, ge=0, description="without per_design: designs that may stay below the "
-                                 "threshold while all still go up together (0: every one must pass, the paper's "
-                                 "text), so one design that lags cannot hold the others on a level")
-    start_cm: float = Field(0.0, ge=0, description="level the curriculum starts at, cm (the paper: 0, flat); every "
-                            "level below it is in the mix from the start")
+    allowed_lagging: int = Field(0, ge=0, description="designs that may stay below the threshold while all still "
+                                 "go up together (0: every one must pass, the paper's text), so one design that "
+                                 "lags cannot hold the others on a level (paper preset: 1)")
 
-    @model_validator(mode="after")
-    def _start_within_range(self) -> CurriculumConfig:
-        if self.start_cm > self.max_cm:
-            raise ValueError(f"start_cm ({self.start_cm}) must not exceed max_cm ({self.max_cm})")
-        return self
+    @model_validator(mode="before")
+    @classmethod
+    def _drop_retired(cls, data: Any) -> Any:
+        return drop_retired(data, {"per_design": False, "start_cm": 0.0}, "curriculum.")
 
-    @model_validator(mode="after")
-    def _lagging_only_when_together(self) -> CurriculumConfig:
-        if self.per_design and self.allowed_lagging:
-            raise ValueError(f"allowed_lagging ({self.allowed_lagging}) is for designs going up together; with "
-                             "per_design each design goes up on its own pass, so leave allowed_lagging at 0")
-        return self
+
+RETIRED = {"ensemble_size": 1, "ensemble_draw": "random", "policy_noise_per_iteration": False,
+           "design_balance_m": None, "restart_margin_m": None, "select_designs": []}
+"""Top-level fields that measurement rejected, with their off values (see ``modbot.retired``)."""
 
 
 class TrainConfig(BaseModel):
@@ -91,23 +85,8 @@ class TrainConfig(BaseModel):
     workers: int | None = Field(None, ge=1, description="simulation worker processes (default: one per core)")
     torch_threads: int = Field(1, ge=1, description="torch threads in the trainer (1 while simulation runs beside)")
     init_checkpoint: str | None = Field(None, description="start from this policy/model checkpoint (fine-tuning)")
-    ensemble_size: int = Field(1, ge=1, description="dynamics models trained side by side; policy rollouts draw "
-                               "one per imagined step, so the policy cannot exploit one model's errors")
-    ensemble_draw: EnsembleDraw = Field("random", description="which member answers an imagined step: random (one "
-                                        "per step) or least_progress (every member, each sample taking the one "
-                                        "that moves its body least along +x; needs ensemble_size >= 2)")
     model_steps_first: int = Field(1000, ge=0, description="model gradient steps in iteration 1 (later: model.steps)")
     policy_steps: int = Field(200, ge=1, description="policy optimisation steps per iteration")
-    policy_noise_per_iteration: bool = Field(False, description="seed each iteration's policy optimiser (buffer "
-                                             "and validation draws, action and observation noise, port trades) from "
-                                             "policy_opt.seed and the iteration; off, every iteration replays the "
-                                             "draws of policy_opt.seed, as the shipped checkpoint was trained")
-    design_balance_m: float | None = Field(None, gt=0, description="weigh each design's policy loss by "
-                                           "exp(-d / this) of its last eval distance d (m), scaled to mean 1, so "
-                                           "designs that lag behind pull harder (None: equal weights, eq. 2)")
-    restart_margin_m: float | None = Field(None, ge=0, description="if the iteration's eval distance falls this far "
-                                           "below policy-best.pt's on the same curriculum level, the next "
-                                           "iteration starts from policy-best.pt (None: always from the latest)")
     sim: SimConfig = Field(default_factory=SimConfig)
     noise: NoiseConfig = Field(default_factory=NoiseConfig, description="sensor noise in simulated policy runs")
     data: DataConfig = Field(default_factory=DataConfig)
@@ -125,20 +104,14 @@ class TrainConfig(BaseModel):
                             "(0: keep the iteration with the best single eval); above 0, every iteration's "
                             "policy is kept in policies/")
     select_episodes: int = Field(10, ge=1, description="episodes per design × terrain of that final re-evaluation")
-    select_designs: list[str] = Field(default_factory=list, description="validation designs (names, groups or "
-                                      "port strings) that the final re-evaluation scores beside the training "
-                                      "designs, all alike; neither a training nor a test design nor the mirror "
-                                      "image of one (needs select_height_cm)")
     select_height_cm: NonNegativeFloat | list[NonNegativeFloat] | None = Field(
         None, description="feature height(s) of that re-evaluation, cm; with several, the winner has the best mean "
                           "over all (None: the final curriculum level; Table 1 is at 2 and 10)")
 
-    @model_validator(mode="after")
-    def _least_progress_needs_members(self) -> TrainConfig:
-        if self.ensemble_draw == "least_progress" and self.ensemble_size < 2:
-            raise ValueError(f"ensemble_draw least_progress compares the members' answers, so it needs ensemble_size "
-                             f">= 2 (got {self.ensemble_size})")
-        return self
+    @model_validator(mode="before")
+    @classmethod
+    def _drop_retired(cls, data: Any) -> Any:
+        return drop_retired(data, RETIRED, "")
 
     def dump(self, path: Path) -> None:
         path.write_text(yaml.safe_dump(self.model_dump(mode="json"), sort_keys=False))
@@ -180,14 +153,16 @@ def validate_config(data: dict, source: str) -> TrainConfig:
     except ValidationError as err:
         first = err.errors()[0]
         field = ".".join(str(p) for p in first["loc"])
+        if first["type"] == "value_error":  # a validator's own message names the field and what is allowed
+            where = f" in {field}" if field else ""
+            raise ConfigError(f"config {source}{where}: {first['msg'].removeprefix('Value error, ')}") from None
         raise ConfigError(f"config {source}: field {field}: {first['msg']} (got {first.get('input')!r})") from None
 
 
 # Fields a resumed run may change: how long it goes on, how its final policy is picked and how many processes and
 # threads it uses, nothing that would make the iterations already done and those still to come disagree about what
 # was trained.
-RESUME_OVERRIDES = ("iterations", "select_top", "select_episodes", "select_designs", "select_height_cm", "workers",
-                    "torch_threads")
+RESUME_OVERRIDES = ("iterations", "select_top", "select_episodes", "select_height_cm", "workers", "torch_threads")
 
 
 def resume_config(run_dir: Path, overrides: dict | None = None) -> TrainConfig:

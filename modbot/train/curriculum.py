@@ -1,12 +1,9 @@
-"""The terrain curriculum: start flat (or at ``start_cm``), raise feature heights by a fixed step once the designs
-pass a distance threshold on the hardest level so far, and keep every level reached in the mix to prevent
-forgetting.
+"""The terrain curriculum: start flat, raise feature heights by a fixed step once the designs pass a distance
+threshold on the hardest level so far, and keep every level reached in the mix to prevent forgetting.
 
-Levels are kept per design. By default all designs move together, up when every one passes (the paper's text;
-with ``allowed_lagging`` k, once all but k pass, so one design that lags cannot hold the others); with
-``per_design`` each design goes up on its own pass (the paper's Algorithm 1: "increase environment difficulty for
-designs that have met the performance threshold"), so one design that is behind does not hold the others on flat
-ground.
+All designs move together, up when every one passes (the paper's text; with ``allowed_lagging`` k, once all but k
+pass, so one design that lags cannot hold the others). Levels are stored per design, so that a run state keeps
+which design reached what.
 """
 
 from __future__ import annotations
@@ -29,8 +26,7 @@ class Curriculum:
         if self.config.allowed_lagging >= len(self.designs):
             raise ValueError(f"curriculum.allowed_lagging ({self.config.allowed_lagging}) must be below the number "
                              f"of designs ({len(self.designs)}): otherwise the levels rise with no design passing")
-        start = int(self.config.start_cm // self.config.step_cm)
-        self.levels = {d: int(self.levels.get(d, start)) for d in self.designs}
+        self.levels = {d: int(self.levels.get(d, 0)) for d in self.designs}
 
     @property
     def max_level(self) -> int:
@@ -60,8 +56,7 @@ class Curriculum:
         if missing:
             raise ValueError(f"curriculum update: no eval distance for design {missing[0]}")
         passed = [d for d in self.designs if distances[d] >= self.config.threshold_m]
-        if not self.config.per_design:
-            passed = list(self.designs) if len(passed) >= len(self.designs) - self.config.allowed_lagging else []
+        passed = list(self.designs) if len(passed) >= len(self.designs) - self.config.allowed_lagging else []
         rose = [d for d in passed if self.levels[d] < self.max_level]
         self.history.append({"levels": dict(self.levels), "distances": {d: distances[d] for d in self.designs},
                              "rose": rose})

@@ -8,12 +8,8 @@ Each phase is one small piece (``ModelTrainer``, ``PolicyOptimizer``, ``run_jobs
 keeps the data and start states, logs, and checkpoints after every iteration so ``resume`` loses at most the
 iteration in progress.
 
-Options beyond the paper: several models side by side (``ensemble_size``; rollouts through a ``DynamicsEnsemble``, a
-member drawn per step or, with ``ensemble_draw``, the least progress per sample), restarting from the best policy
-after a clear loss (``restart_margin_m``), weighing the designs that lag more in the policy loss
-(``design_balance_m``), starting the curriculum on features (``curriculum.start_cm``), and a final re-evaluation of
-the best iterations that picks ``policy-best.pt`` (``select_top``, at ``select_height_cm``). ``curriculum.per_design``
-raises each design's level on its own pass, as the paper's Algorithm 1 has it (its text raises all together).
+Beyond the paper: a final re-evaluation of the best iterations that picks ``policy-best.pt`` (``select_top``, at
+``select_height_cm``): each iteration's own eval is too few episodes to rank policies by.
 """
 
 from __future__ import annotations
@@ -31,9 +27,8 @@ import torch
 import yaml
 
 from modbot.design.design import Design
-from modbot.design.library import groups as design_groups, resolve_all
+from modbot.design.library import resolve_all
 from modbot.learn import (
-    DynamicsEnsemble,
     ModelTrainer,
     ModularDynamics,
     ModularPolicy,
@@ -78,11 +73,10 @@ class Trainer:
         torch.set_num_threads(config.torch_threads)
         torch.manual_seed(config.seed)  # before any network is built: the run is reproducible from its config
         self.designs: list[Design] = resolve_all(config.designs)
-        self.select_designs = self._validation_designs()
         self.curriculum = Curriculum(config.curriculum, [d.to_string() for d in self.designs])
-        self.models = [ModularDynamics(config.dynamics) for _ in range(config.ensemble_size)]
+        self.model = ModularDynamics(config.dynamics)
         self.policy = ModularPolicy(config.policy)
-        self._make_model_trainers()
+        self.model_trainer = ModelTrainer(self.model, config.model)
         self.data: dict[str, list[TrajectoryData]] = {d.to_string(): [] for d in self.designs}
         self.chunks: list[str] = []
         self.starts: dict[str, list[tuple[np.ndarray, int]]] = {d.to_string(): [] for d in self.designs}
@@ -100,27 +94,6 @@ class Trainer:
             self._start_fresh()
 
     # --- set-up -------------------------------------------------------------------------------------------------
-    def _validation_designs(self) -> list[Design]:
-        """``select_designs``, checked: none a training or test design or the mirror image of one (Table 1's held-out
-        designs stay unseen, and a mirror-symmetric policy does on a mirror image what it does on the design).
-        """
-        chosen = resolve_all(self.config.select_designs)
-        if chosen and self.config.select_height_cm is None:
-            raise ConfigError("field select_designs: needs select_height_cm (a design never trained on has no "
-                              "curriculum level to be judged at)")
-        refused: dict[str, str] = {}
-        for kind, designs in (("training", self.designs), ("test", resolve_all(design_groups().get("test", [])))):
-            for d in designs:
-                refused.setdefault(d.to_string(), f"a {kind} design")
-            for d in designs:
-                refused.setdefault(d.mirrored().to_string(), f"the mirror image of {kind} design {d.to_string()}")
-        for design in chosen:
-            if design.to_string() in refused:
-                raise ConfigError(f"field select_designs: {design.to_string()} is {refused[design.to_string()]}; "
-                                  "allowed: designs that are neither a training nor a test design nor the mirror "
-                                  "image of one")
-        return chosen
-
     def _start_fresh(self) -> None:
         if (self.run_dir / RUN_STATE).exists():
             raise FileExistsError(f"{self.run_dir} already holds a run; use --resume {self.run_dir} to continue it")
@@ -131,24 +104,13 @@ class Trainer:
             data = load_policy_file(Path(self.config.init_checkpoint))
             self.policy = ModularPolicy.from_checkpoint(data["policy"])
             if data.get("model") is not None:
-                self.models = [ModularDynamics.from_checkpoint(data["model"]) for _ in self.models]
-                self._make_model_trainers()
-
-    def _make_model_trainers(self) -> None:
-        """One trainer per model; members differ in validation split and minibatches as well as initial weights."""
-        cfg = self.config.model
-        self.model_trainers = [ModelTrainer(m, cfg.model_copy(update={"seed": cfg.seed + k}))
-                               for k, m in enumerate(self.models)]
+                self.model = ModularDynamics.from_checkpoint(data["model"])
+                self.model_trainer = ModelTrainer(self.model, self.config.model)
 
     @property
     def data_transitions(self) -> int:
         """Simulated transitions held as model data, over all designs."""
         return sum(c.num_trajectories * c.horizon for chunks in self.data.values() for c in chunks)
-
-    @property
-    def model(self) -> ModularDynamics:
-        """The first model: the one policy files carry (for fine-tuning and model reports)."""
-        return self.models[0]
 
     def env(self, terrain: str, height_cm: float) -> Env:
         """Height 0 of every terrain is the same flat ground: one shared environment."""
@@ -212,8 +174,6 @@ class Trainer:
         for job, traj in runs:
             if job.controller.startswith("planned:"):
                 continue  # exploration is model data; the policy starts from where it really goes
-            if job.controller == "tripod" and not self.config.data.tripod_start_states:
-                continue
             env = self.env(job.terrain, job.height_cm)
             # Random spline commands soon tumble the robot into poses no policy should start from: take only
             # their first, near-nominal states; the policy's own runs are sampled along their whole length.
@@ -232,23 +192,21 @@ class Trainer:
     def fit_model(self) -> dict:
         steps = self.config.model_steps_first if self.iteration == 1 else self.config.model.steps
         datasets = [chunk for chunks in self.data.values() for chunk in chunks]
-        bar = self.log.bar(steps * len(self.models), f"it {self.iteration} model")
-        results = [t.fit(datasets, steps=steps, callback=lambda s: bar.update()) for t in self.model_trainers]
+        bar = self.log.bar(steps, f"it {self.iteration} model")
+        result = self.model_trainer.fit(datasets, steps=steps, callback=lambda s: bar.update())
         bar.close()
-        fitted = [r for r in results if r["best_val"] is not None]
-        if not fitted:
+        if result["best_val"] is None:
             return {"best_val": None}
         # the loss before the fit is last iteration's model on this fit's held-out trajectories (the newest data
         # among them); a best step at the end of the fit says the step budget, not the data, limited the model
-        return {"best_val": float(np.mean([r["best_val"] for r in fitted])),
-                "val_before": float(np.mean([r["val_loss"][0][1] for r in fitted])),
-                "best_step": float(np.mean([r["best_step"] for r in fitted]))}
+        return {"best_val": float(result["best_val"]), "val_before": float(result["val_loss"][0][1]),
+                "best_step": float(result["best_step"])}
 
     def policy_start_states(self) -> list[StartStates]:
         """Each design's pool of simulated start states, turned as ``config.data`` asks, for policy optimisation."""
         starts = []
         for design in self.designs:
-            pool = self._weight_top_level(design.to_string(), self.starts[design.to_string()])
+            pool = self.starts[design.to_string()]
             states = torch.as_tensor(np.stack([s for s, _ in pool]), dtype=torch.float32)
             if self.config.data.face_forward:
                 states = face_forward(states)
@@ -260,36 +218,14 @@ class Trainer:
             starts.append(StartStates(design, states, env))
         return starts
 
-    def _weight_top_level(self, design: str, pool: list[tuple[np.ndarray, int]]) -> list[tuple[np.ndarray, int]]:
-        """Redraw ``pool`` so that ``data.top_level_share`` of it starts on ``design``'s top curriculum level.
-
-        Collection spreads episodes evenly over every level reached, so the newest, tallest features, where the
-        policy still has to learn to climb, are a small part of the start states.
-        """
-        share = self.config.data.top_level_share
-        if share == 0:
-            return pool
-        top = {e.index for e in self._top_envs(design)}
-        on_top = np.array([env in top for _, env in pool])
-        if on_top.all() or not on_top.any():
-            return pool
-        weights = np.where(on_top, share / on_top.sum(), (1 - share) / (~on_top).sum())
-        return [pool[i] for i in self.rng.choice(len(pool), size=len(pool), p=weights)]
-
     def policy_optimizer(self) -> PolicyOptimizer:
-        """This iteration's policy optimiser: its start states, the model (or ensemble), the design weights and the
-        Adam state carried over from the last iteration."""
+        """This iteration's policy optimiser: its start states, the model and the Adam state carried over from the
+        last iteration."""
         starts = self.policy_start_states()
         fns = [g.sample for g in self._grids]
-        model = self.model if len(self.models) == 1 else DynamicsEnsemble(
-            self.models, seed=self.config.seed + self.iteration, draw=self.config.ensemble_draw)
         config = self.config.policy_opt
-        if self.config.policy_noise_per_iteration:
-            stream = np.random.SeedSequence([config.seed, self.iteration]).generate_state(1)[0]
-            config = config.model_copy(update={"seed": int(stream)})
-        opt = PolicyOptimizer(self.policy, model, starts, fns, config, self.config.reward,
-                              noise=config.obs_noise, control_dt=self.config.sim.control_dt)
-        opt.set_design_weights(self.design_weights())
+        opt = PolicyOptimizer(self.policy, self.model, starts, fns, config, self.config.reward,
+                              noise=config.obs_noise)
         if self.policy_opt_state is not None:
             opt.optimizer.load_state_dict(self.policy_opt_state)
             for group in opt.optimizer.param_groups:
@@ -314,16 +250,6 @@ class Trainer:
         self.policy_opt_state = opt.optimizer.state_dict()
         return opt
 
-    def design_weights(self) -> list[float]:
-        """Loss weight per design (``designs`` order): equal, or with ``design_balance_m`` set, exp(-d / τ) of each
-        design's eval distance in the last iteration, so that one set of weights does not settle for the designs
-        that are easiest to improve."""
-        tau = self.config.design_balance_m
-        if tau is None or not self.log.rows:
-            return [1.0] * len(self.designs)
-        last = self.log.rows[-1]
-        return [float(np.exp(-last[f"eval_distance_{d.to_string()}"] / tau)) for d in self.designs]
-
     def evaluate(self, policy_path: Path) -> tuple[dict[str, float], list[tuple[EpisodeJob, Trajectory]]]:
         """Deterministic policy runs on each design's top curriculum level of every terrain: mean distance per
         design."""
@@ -341,7 +267,6 @@ class Trainer:
         envs = self.current_envs
         jobs = self._jobs(str(policy_path), envs, cfg.policy_episodes, cfg.policy_steps)
         jobs += self._jobs(f"planned:{cfg.action_noise}:{policy_path}", envs, cfg.noisy_episodes, cfg.policy_steps)
-        jobs += self._jobs("tripod", envs, cfg.tripod_episodes, cfg.policy_steps)
         return self._simulate(jobs, f"it {self.iteration} data") if jobs else []
 
     # --- the loop -------------------------------------------------------------------------------------------------
@@ -357,19 +282,6 @@ class Trainer:
         if self.best is None or (progress, distance) > self.best:
             self.best = (progress, distance)
             shutil.copyfile(policy_path, self.run_dir / BEST_POLICY)
-
-    def _maybe_restart_from_best(self, progress: int, distance: float) -> bool:
-        """A policy optimised through a learned model can exploit the model's errors and lose in simulation what
-        it had: then carry on from the best policy so far. The worse policy's data is kept, so the next model
-        knows where it was wrong."""
-        margin = self.config.restart_margin_m
-        if margin is None or self.best is None or self.best[0] != progress or distance >= self.best[1] - margin:
-            return False
-        self.policy.load_state_dict(load_policy_file(self.run_dir / BEST_POLICY)["policy"]["state_dict"])
-        self.policy_opt_state = None  # Adam's moments belong to the abandoned policy
-        self.log.event(self.iteration, "restart_from_best",
-                       f"eval {distance:.2f} m < best {self.best[1]:.2f} m - {margin} m")
-        return True
 
     def run_iteration(self) -> dict:
         self.iteration += 1
@@ -400,7 +312,6 @@ class Trainer:
         self.log.phase(self.iteration, "data")
         new = self.collect_on_policy(latest)
         self.add_data(eval_runs + new, f"iter{self.iteration:03d}")
-        restarted = self._maybe_restart_from_best(progress_before, distance)
         t_data = time.perf_counter()
         summary = opt.summary()
         recent = opt.history[-20:]
@@ -415,7 +326,7 @@ class Trainer:
             if recent else float("nan"),
             "validation_reward": float(summary["validation"]) if summary["validation"] is not None else float("nan"),
             "lr": summary["lr"], "lr_reverts": summary["reverts"], "nonfinite_steps": summary["nonfinite"],
-            "eval_distance": distance, "restarted_from_best": restarted,
+            "eval_distance": distance,
             "curriculum_level": level_before, "curriculum_height_cm": level_before * self.config.curriculum.step_cm,
             "curriculum_progress": progress_before, "curriculum_rose": " ".join(rose),
             "data_transitions": self.data_transitions,
@@ -423,7 +334,6 @@ class Trainer:
             "seconds_data": t_data - t_eval, "seconds_total": t_data - t0,
             **{f"eval_distance_{d}": v for d, v in distances.items()},
             **{f"curriculum_height_cm_{d}": h for d, h in heights_before.items()},
-            **{f"loss_weight_{d.to_string()}": float(w) for d, w in zip(self.designs, opt.design_weights)},
         }
         self.log.iteration(row)
         self.save_state()
@@ -457,9 +367,7 @@ class Trainer:
         best single eval picks lucky policies about as often as good ones. The front-runners are run again, from the
         same ``select_episodes`` starts each, on every training terrain at the final curriculum level (or at
         ``select_height_cm``: a policy picked on flat ground can lose half its distance on 2 cm features; given
-        several heights, e.g. Table 1's 2 and 10 cm, the winner has the best mean over all of them). The
-        ``select_designs`` run beside the training designs and count alike: a validation set of designs, so that the
-        pick also rewards what the training designs cannot show, e.g. holding the heading of a lopsided design.
+        several heights, e.g. Table 1's 2 and 10 cm, the winner has the best mean over all of them).
         """
         k = self.config.select_top
         if not k:
@@ -473,7 +381,7 @@ class Trainer:
         height = self.config.select_height_cm
         fixed = [height] if isinstance(height, float) else height
         envs_of = self._top_envs if fixed is None else (lambda _: [e for h in fixed for e in self._envs_at(h)])
-        designs = self.designs + self.select_designs
+        designs = self.designs
         starts = self._jobs("", envs_of, self.config.select_episodes, self.config.eval_steps, designs)
         results = []
         for row in candidates:
@@ -494,7 +402,6 @@ class Trainer:
         heights = {d.to_string(): self.curriculum.top_height(d.to_string()) if fixed is None else height
                    for d in self.designs}
         selection = {"height_cm": heights, "episodes": self.config.select_episodes,
-                     "validation_designs": [d.to_string() for d in self.select_designs],
                      "winner": winner["iteration"], "candidates": results}
         (self.run_dir / SELECTION).write_text(json.dumps(selection, indent=1))
         self.log.event(self.iteration, "select_best",
@@ -508,7 +415,6 @@ class Trainer:
             "iteration": self.iteration,
             "policy": self.policy.to_checkpoint(),
             "model": self.model.to_checkpoint(),
-            "ensemble": [m.to_checkpoint() for m in self.models[1:]],
             "policy_opt": self.policy_opt_state,
             "curriculum": self.curriculum.state_dict(),
             "best": list(self.best) if self.best is not None else None,
@@ -538,8 +444,11 @@ class Trainer:
         state = safe_load(path)
         self.iteration = int(state["iteration"])
         self.policy = ModularPolicy.from_checkpoint(state["policy"])
-        self.models = [ModularDynamics.from_checkpoint(m) for m in [state["model"], *state.get("ensemble", [])]]
-        self._make_model_trainers()
+        if state.get("ensemble"):
+            raise ConfigError(f"--resume {self.run_dir}: the run trains a model ensemble, an option this version "
+                              "no longer has")
+        self.model = ModularDynamics.from_checkpoint(state["model"])
+        self.model_trainer = ModelTrainer(self.model, self.config.model)
         self.policy_opt_state = state["policy_opt"]
         self.curriculum.load_state_dict(state["curriculum"])
         self.best = tuple(state["best"]) if state["best"] is not None else None
