@@ -236,12 +236,3 @@ def serve(args: argparse.Namespace) -> int:
         studio.stop()
     return 0
 
-
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="modbot-serve", description=__doc__.split("\n")[0])
-    add_arguments(parser)
-    return serve(parser.parse_args(argv))
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from modbot.design.design import Design
-from modbot.sim.parallel import EpisodeJob, run_jobs
+from modbot.control.parallel import EpisodeJob, run_jobs
 
 
 def evaluate(controller: str, designs: list[Design], terrains: list[str], heights_cm: list[float],

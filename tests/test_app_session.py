@@ -209,14 +209,14 @@ def test_session_limit():
 
 
 def test_serve_cli_routes_train(monkeypatch, capsys):
-    import modbot.serve as serve
-    import modbot.train
+    import app.serve as serve
+    import modbot.cli
 
     calls = []
-    monkeypatch.setattr(modbot.train, "main", lambda argv: calls.append(argv) or 0)
+    monkeypatch.setattr(modbot.cli, "main", lambda argv: calls.append(argv) or 0)
     assert serve.main(["--train", "--config", "x.yaml", "--quiet"]) == 0
     assert serve.main(["--train"]) == 0
-    assert calls == [["--config", "x.yaml", "--quiet"], []]
+    assert calls == [["train", "--config", "x.yaml", "--quiet"], ["train"]]
     assert serve.main(["--config", "x.yaml"]) == 2  # --config without --train
     assert "only applies with --train" in capsys.readouterr().err
 

@@ -5,8 +5,8 @@ import pytest
 import torch
 
 from modbot.learn import ModularPolicy
-from modbot.sim.parallel import EpisodeJob, run_jobs
-from modbot.train.checkpoint import atomic_save, policy_file
+from modbot.control.parallel import EpisodeJob, run_jobs
+from modbot.learn.policy_file import atomic_save, policy_file
 from modbot.train.config import load_config
 from modbot.train.trainer import BEST_POLICY, Trainer
 

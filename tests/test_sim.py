@@ -19,7 +19,7 @@ from modbot.sim.config import NoiseConfig
 from modbot.sim.gym_env import ModbotEnv
 from modbot.sim.layout import DesignLayout
 from modbot.sim.observation import ObservationFunction, observation_size
-from modbot.sim.parallel import EpisodeJob, run_jobs
+from modbot.control.parallel import EpisodeJob, run_jobs
 from modbot.sim.rollout import Trajectory, run_episode
 from modbot.sim.simulator import Simulator
 from modbot.terrain import make_terrain
@@ -133,7 +133,7 @@ def test_parallel_runner_matches_serial():
 def test_jobs_run_in_this_process_use_one_torch_thread_and_restore_the_callers(monkeypatch):
     import torch
 
-    from modbot.sim import parallel
+    from modbot.control import parallel
 
     seen = []
     monkeypatch.setattr(parallel, "run_job", lambda job: seen.append(torch.get_num_threads()) or job.seed)
@@ -187,7 +187,7 @@ def test_workers_exit_when_their_parent_is_killed(tmp_path):
     """A killed training run must not leave simulation workers behind, holding memory and cores."""
     script = (
         "import time\n"
-        "from modbot.sim.parallel import EpisodeJob, WorkerPool\n"
+        "from modbot.control.parallel import EpisodeJob, WorkerPool\n"
         "if __name__ == '__main__':\n"
         "    pool = WorkerPool(2)\n"
         "    pool.run([EpisodeJob('lwllwl', 'flat', 0, 'zero', seed=k, steps=2) for k in range(2)], progress=False)\n"

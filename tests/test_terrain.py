@@ -11,13 +11,13 @@ import pybullet as p
 import pytest
 import torch
 
+from modbot.learn.height_grid import TorchHeightGrid
+from modbot.sim.pybullet_terrain import build_terrain
 from modbot.terrain import (
     GRID_RESOLUTION,
     HEIGHTMAP_POINTS,
     TerrainError,
-    TorchHeightGrid,
     available_terrains,
-    build_terrain,
     heightmap_offsets,
     load_terrain_spec,
     make_terrain,

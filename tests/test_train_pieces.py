@@ -6,14 +6,9 @@ import pytest
 import torch
 
 from modbot.design.design import Design
+from modbot.control.learned import load_policy_controller
 from modbot.learn import ModularDynamics, ModularPolicy
-from modbot.train.checkpoint import (
-    CheckpointError,
-    atomic_save,
-    load_policy_controller,
-    load_policy_file,
-    policy_file,
-)
+from modbot.learn.policy_file import CheckpointError, atomic_save, load_policy_file, policy_file
 from modbot.paths import checkpoints_dir
 from modbot.train.config import ConfigError, CurriculumConfig, TrainConfig, load_config
 from modbot.train.curriculum import Curriculum
@@ -171,12 +166,12 @@ def test_seed_option_reseeds_every_part_of_a_preset_and_refuses_a_conflicting_se
 
 
 def test_the_trainer_reports_bad_input_in_one_line(tmp_path, capsys):
-    from modbot.train.cli import main
+    from modbot.cli import main
 
-    assert main(["--config", "nonexistent", "--quiet"]) == 2
+    assert main(["train", "--config", "nonexistent", "--quiet"]) == 2
     assert capsys.readouterr().err.strip().startswith("modbot train: error: config 'nonexistent': no such preset")
     load_config("smoke").dump(tmp_path / "config.yaml")
-    assert main(["--resume", str(tmp_path), "--seed", "4", "--quiet"]) == 2
+    assert main(["train", "--resume", str(tmp_path), "--seed", "4", "--quiet"]) == 2
     assert "--seed 4 with --resume: a resumed run keeps the seeds it started with" in capsys.readouterr().err
 
 

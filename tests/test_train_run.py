@@ -13,7 +13,7 @@ import pytest
 import torch
 import yaml
 
-from modbot.train.checkpoint import load_policy_file
+from modbot.learn.policy_file import load_policy_file
 
 
 def _checkpointed_iteration(run_dir) -> int:

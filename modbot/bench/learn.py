@@ -45,7 +45,8 @@ PHASES = ("seconds_model", "seconds_policy", "seconds_eval", "seconds_data", "se
 
 
 def _stairs():
-    from modbot.terrain import TorchHeightGrid, make_terrain
+    from modbot.learn.height_grid import TorchHeightGrid
+    from modbot.terrain import make_terrain
 
     return TorchHeightGrid(make_terrain("stairs", 10.0).grid)
 

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from modbot.control.base import Controller
 from modbot.control.spline import SplineController, ZeroController
 from modbot.control.tripod import TripodController
 from modbot.design.design import Design
+from modbot.sim.controller import Controller
 from modbot.sim.layout import CONTROL_DT
 
 BUILTIN = ("tripod", "zero", "spline")
@@ -31,14 +31,14 @@ def make_controller(spec: str, design: Design, control_dt: float = CONTROL_DT, t
         _, noise, checkpoint = spec.split(":", 2)
         if terrain is None:
             raise ValueError("controller planned:...: needs the terrain to plan on")
-        from modbot.train.collect import load_planned_noise_controller
+        from modbot.control.planned import load_planned_noise_controller
 
         return load_planned_noise_controller(Path(checkpoint), design, terrain, steps, float(noise))
     path = Path(spec)
     if path.suffix == ".pt":
         if not path.exists():
             raise FileNotFoundError(f"controller: checkpoint {spec} does not exist")
-        from modbot.train.checkpoint import load_policy_controller  # torch is only needed for learned policies
+        from modbot.control.learned import load_policy_controller  # torch is only needed for learned policies
 
         return load_policy_controller(path, design, control_dt)
     raise ValueError(f"controller {spec!r}: expected one of {', '.join(BUILTIN)} or a checkpoint path ending in .pt")

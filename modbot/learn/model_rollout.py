@@ -13,7 +13,7 @@ back-propagated to the policy parameters through states, actions and heightmap l
 ``eval()`` mode (its batch norm then uses running statistics) and is not modified.
 
 ``heightmap_fn(x, y, yaw, z) -> (B, 21, 21)`` (terrain height minus body z at 21 × 21 yaw-aligned points), e.g.
-``modbot.terrain.TorchHeightGrid(grid).sample``; ``route_heightmaps`` dispatches samples to several terrains.
+``modbot.learn.height_grid.TorchHeightGrid(grid).sample``; ``route_heightmaps`` dispatches samples to several terrains.
 """
 
 from __future__ import annotations

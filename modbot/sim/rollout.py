@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from modbot.control.base import Controller
+from modbot.sim.controller import Controller
 from modbot.sim.layout import heading
 from modbot.sim.simulator import Simulator
 

@@ -18,7 +18,8 @@ from modbot.design.design import Design
 from modbot.design.urdf import actuated_joint_names, write_urdf
 from modbot.sim.config import SimConfig
 from modbot.sim.layout import DesignLayout
-from modbot.terrain import Terrain, build_terrain, sample_heightmap
+from modbot.sim.pybullet_terrain import build_terrain
+from modbot.terrain import Terrain, sample_heightmap
 
 _URDF_CACHE = Path(tempfile.gettempdir()) / "modbot-urdf"
 

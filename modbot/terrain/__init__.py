@@ -1,16 +1,18 @@
-"""Terrains: specs (``terrains/*.json``), box geometry, heightmap observations, PyBullet worlds and meshes."""
+"""Terrains as data: specs (``terrains/*.json``), box geometry, the heightmap observation (numpy) and meshes.
+
+No physics engine and no torch here: the PyBullet world builder is ``modbot.sim.pybullet_terrain`` and the
+differentiable torch sampler ``modbot.learn.height_grid``.
+"""
 
 from modbot.terrain.geometry import GRID_RESOLUTION, MAX_HEIGHT_CM, HeightGrid, Terrain, make_terrain
 from modbot.terrain.heightmap import (
     HEIGHTMAP_EXTENT,
     HEIGHTMAP_POINTS,
     HEIGHTMAP_SPACING,
-    TorchHeightGrid,
     heightmap_offsets,
     sample_heightmap,
 )
 from modbot.terrain.mesh import terrain_mesh
-from modbot.terrain.pybullet_terrain import build_terrain
 from modbot.terrain.spec import (
     TerrainError,
     TerrainSpec,
@@ -29,9 +31,7 @@ __all__ = [
     "Terrain",
     "TerrainError",
     "TerrainSpec",
-    "TorchHeightGrid",
     "available_terrains",
-    "build_terrain",
     "heightmap_offsets",
     "load_terrain_spec",
     "make_terrain",

@@ -1,9 +1,9 @@
-"""``modbot train`` / ``modbot-serve --train``: run, resume or fine-tune a training run headless."""
+"""The options and the run of ``modbot train`` (also behind ``modbot-serve --train`` and the studio's training
+jobs): run, resume or fine-tune a training run headless. ``modbot.cli`` parses and reports errors."""
 
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 import yaml
@@ -82,19 +82,3 @@ def run(args: argparse.Namespace) -> int:
         print(f"exported the best policy to {args.export}")
     return 0
 
-
-def main(argv: list[str] | None = None) -> int:
-    """The trainer on its own (``modbot-serve --train``); ``modbot train`` reaches ``run`` through ``modbot.cli``."""
-    from modbot.cli import user_errors
-
-    parser = argparse.ArgumentParser(prog="modbot train", description=__doc__)
-    add_arguments(parser)
-    try:
-        return run(parser.parse_args(argv))
-    except user_errors() as err:
-        print(f"modbot train: error: {err}", file=sys.stderr)
-        return 2
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -20,9 +20,10 @@ import torch
 
 from modbot.design.design import Design
 from modbot.learn import ModularDynamics
-from modbot.sim.parallel import EpisodeJob, run_jobs
-from modbot.terrain import TorchHeightGrid, make_terrain
-from modbot.train.checkpoint import load_policy_file
+from modbot.control.parallel import EpisodeJob, run_jobs
+from modbot.learn.height_grid import TorchHeightGrid
+from modbot.terrain import make_terrain
+from modbot.learn.policy_file import load_policy_file
 
 STALL_M = 0.02
 """A window of ``horizon`` steps in which the simulated body gains less than this in x (m) counts as stalled."""

@@ -39,10 +39,11 @@ from modbot.learn import (
 )
 from modbot.learn.frames import YAW, face_forward, turn_to_heading
 from modbot.learn.policy import geometric_mean_std
-from modbot.sim.parallel import EpisodeJob, WorkerPool
+from modbot.control.parallel import EpisodeJob, WorkerPool
 from modbot.sim.rollout import Trajectory
-from modbot.terrain import TorchHeightGrid, make_terrain
-from modbot.train.checkpoint import atomic_save, load_policy_file, policy_file, safe_load
+from modbot.learn.height_grid import TorchHeightGrid
+from modbot.terrain import make_terrain
+from modbot.learn.policy_file import atomic_save, load_policy_file, policy_file, safe_load
 from modbot.train.config import ConfigError, TrainConfig
 from modbot.train.curriculum import Curriculum
 from modbot.train.environment import environment_changes, write_environment

@@ -1,10 +1,11 @@
-"""Checkpoints: written atomically, read with ``torch.load(weights_only=True)`` (no pickled code).
+"""The policy-file format and checkpoint I/O: written atomically, read with ``torch.load(weights_only=True)``
+(no pickled code).
 
 Two kinds:
 - the *policy file* (``modbot-policy/1``): everything needed to run the policy on a new design — module types with
   their state / observation / action layouts, the policy and model (architecture configs, weights,
   normalisation), the training config, designs and terrains. ``modbot eval --controller FILE.pt`` and the studio
-  load these.
+  load these (through ``modbot.control.learned``).
 - the *run state* (``run-state.pt`` in a run directory): policy file contents plus optimiser states, curriculum,
   RNG states and the list of data chunks, so ``--resume`` continues after a crash losing at most one iteration.
 """
@@ -14,13 +15,13 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-import numpy as np
 import torch
 
 from modbot import __version__
 from modbot.design.design import Design
-from modbot.learn import ModularDynamics, ModularPolicy, PolicyController
-from modbot.sim.layout import ACTION_FIELDS, BODY_OBS, CONTROL_DT, STATE_FIELDS
+from modbot.learn.dynamics import ModularDynamics
+from modbot.learn.policy import ModularPolicy
+from modbot.sim.layout import ACTION_FIELDS, BODY_OBS, STATE_FIELDS
 from modbot.terrain import HEIGHTMAP_EXTENT, HEIGHTMAP_POINTS
 
 POLICY_FORMAT = "modbot-policy/1"
@@ -95,29 +96,3 @@ def check_design(data: dict, design: Design, path: Path) -> None:
         raise CheckpointError(
             f"checkpoint {path} cannot control design {design.to_string()}: it was trained on "
             f"{', '.join(sorted(known))} modules only and has never seen {', '.join(missing)} modules")
-
-
-class LearnedController:
-    """The policy as a ``modbot.control`` controller: mean action, no training noise, one-step latency."""
-
-    def __init__(self, policy: ModularPolicy, design: Design, name: str):
-        self.name = name
-        self._inner = PolicyController(policy, design, deterministic=True, noise=0.0, latency=True)
-
-    def reset(self, seed: int | None = None) -> None:
-        self._inner.reset()
-
-    def act(self, state: np.ndarray, heightmap: np.ndarray) -> np.ndarray:
-        return self._inner(state, heightmap).numpy().astype(float)
-
-
-def load_policy_controller(path: str | Path, design: Design, control_dt: float = CONTROL_DT) -> LearnedController:
-    path = Path(path)
-    data = load_policy_file(path)
-    check_design(data, design, path)
-    trained_dt = data["config"].get("sim", {}).get("control_dt", control_dt)
-    if abs(trained_dt - control_dt) > 1e-9:
-        raise CheckpointError(f"checkpoint {path}: trained at control_dt={trained_dt:g} s, asked for {control_dt:g} s")
-    policy = ModularPolicy.from_checkpoint(data["policy"])
-    policy.eval()
-    return LearnedController(policy, design, name=path.name)

@@ -12,9 +12,13 @@ import torch
 
 from modbot.control.spline import spline_noise
 from modbot.design.design import Design
-from modbot.learn import ModularDynamics, ModularPolicy, compile_batch, rollout
-from modbot.terrain import Terrain, TorchHeightGrid
-from modbot.train.checkpoint import check_design, load_policy_file
+from modbot.learn.dynamics import ModularDynamics
+from modbot.learn.graph import compile_batch
+from modbot.learn.height_grid import TorchHeightGrid
+from modbot.learn.model_rollout import rollout
+from modbot.learn.policy import ModularPolicy
+from modbot.learn.policy_file import check_design, load_policy_file
+from modbot.terrain import Terrain
 
 
 class PlannedNoiseController:

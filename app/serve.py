@@ -1,4 +1,4 @@
-"""``modbot-serve``: the web studio (``app.server``), or with ``--train`` the headless trainer (``modbot.train``).
+"""``modbot-serve``: the web studio (``app.server``), or with ``--train`` the headless trainer (``modbot train``).
 
     modbot-serve [--host 127.0.0.1] [--port 8080] [--design NAME|STRING] [--terrain NAME] [--height-cm H]
                  [--checkpoint PATH] [--max-sessions N] [--lite]
@@ -22,10 +22,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def run_trainer(argv: list[str]) -> int:
-    """Hand ``--config FILE`` and any further options to the same entry point as ``modbot train``."""
-    from modbot.train import main as train_main
+    """Hand ``--config FILE`` and any further options to ``modbot train``: one training entry point."""
+    from modbot import cli
 
-    return int(train_main(argv) or 0)
+    return int(cli.main(["train", *argv]) or 0)
 
 
 def main(argv: list[str] | None = None) -> int:
