@@ -95,9 +95,17 @@ def test_lower_layers_do_without_heavy_libraries(layer):
 
 
 def test_no_modules_import_each_other_in_a_circle():
-    """Module-level imports only: an import inside a function runs after both modules are loaded."""
+    """Module-level imports only: an import inside a function runs after both modules are loaded. Importing
+    ``a.b.c`` also runs the ``__init__`` of each package on the way that is not already an ancestor of the
+    importer."""
     known = sources()
-    graph = {m: sorted({t for t, _, top in imports(p, m) if top and t in known and t != m}) for m, p in known.items()}
+
+    def loaded(importer: str, target: str) -> set[str]:
+        parts = target.split(".")
+        chain = {".".join(parts[:k]) for k in range(1, len(parts) + 1)}
+        return {m for m in chain if m in known and m != importer and not importer.startswith(m + ".")}
+
+    graph = {m: sorted({x for t, _, top in imports(p, m) if top for x in loaded(m, t)}) for m, p in known.items()}
     state: dict[str, int] = {}  # 1: on the current path, 2: done
     path: list[str] = []
 

@@ -25,8 +25,8 @@ from modbot.learn import (
     total_reward,
 )
 from modbot.design.catalog import CATALOG
-from modbot.learn.data import standing_states
-from modbot.learn.dynamics import apply_delta, clamp_joint_angles, state_delta
+from modbot.learn.model.data import standing_states
+from modbot.learn.model.dynamics import apply_delta, clamp_joint_angles, state_delta
 from modbot.learn.frames import face_forward, turn_to_heading
 from modbot.learn.reward import REWARD_TERMS, nominal_joints
 from modbot.sim.layout import DesignLayout

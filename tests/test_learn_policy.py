@@ -26,7 +26,7 @@ from modbot.learn import (
     rollout,
     route_heightmaps,
 )
-from modbot.learn.data import standing_states
+from modbot.learn.model.data import standing_states
 from modbot.learn.policy import gaussian_entropy, geometric_mean_std
 
 torch.set_num_threads(1)

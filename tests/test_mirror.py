@@ -28,7 +28,7 @@ def test_mirror_is_an_involution_onto_the_twin_design(design):
 
 
 def test_symmetric_design_standing_still_is_its_own_mirror_image():
-    from modbot.learn.data import standing_states
+    from modbot.learn.model.data import standing_states
 
     s = standing_states("wllllw", 1, noise=0.0)
     torch.testing.assert_close(mirror_flat("wllllw", s), s)
@@ -134,7 +134,7 @@ def test_model_trained_with_mirror_data_predicts_the_twin_design():
 def test_model_fit_mirrors_each_dataset_once_and_copies_none(monkeypatch):
     """The split, the newest share and the mirror images index the given data instead of copying it (a 50-iteration
     paper run, 3 GB of data, was killed for memory at 21 GB during a model fit)."""
-    import modbot.learn.model_training as model_training
+    import modbot.learn.model.training as model_training
     from modbot.learn import DynamicsConfig, ModelTrainConfig, ModelTrainer, ModularDynamics
     from test_learn_core import synthetic_trajectories
 

@@ -134,7 +134,7 @@ def test_pickles_with_code_are_refused(tmp_path):
 
 def test_start_states_turn_by_at_most_the_yaw_spread(tmp_path):
     from modbot.learn.frames import YAW
-    from modbot.learn.data import standing_states
+    from modbot.learn.model.data import standing_states
     from modbot.train.trainer import Trainer
 
     def trainer(name, **data):

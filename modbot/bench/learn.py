@@ -36,7 +36,7 @@ from collections.abc import Callable
 
 import torch
 
-from modbot.learn.data import standing_states
+from modbot.learn.model.data import standing_states
 from modbot.train.environment import bench_machine
 
 INFERENCE_CALLS = 2000

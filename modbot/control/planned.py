@@ -12,10 +12,10 @@ import torch
 
 from modbot.control.spline import spline_noise
 from modbot.design.design import Design
-from modbot.learn.dynamics import ModularDynamics
+from modbot.learn.model.dynamics import ModularDynamics
 from modbot.learn.graph import compile_batch
 from modbot.learn.height_grid import TorchHeightGrid
-from modbot.learn.model_rollout import rollout
+from modbot.learn.model_env import rollout
 from modbot.learn.policy import ModularPolicy
 from modbot.learn.policy_file import check_design, load_policy_file
 from modbot.terrain import Terrain

@@ -30,7 +30,6 @@ from torch import Tensor
 
 from modbot.design.catalog import CATALOG
 from modbot.design.design import NUM_PORTS, Design
-from modbot.learn.data import TrajectoryData
 from modbot.learn.graph import LIMB_TYPES, GraphBatch, compile_batch, compile_design
 from modbot.sim.layout import ACTION_FIELDS, BODY_OBS, STATE_FIELDS
 
@@ -108,13 +107,6 @@ def mirror_flat(design: Design | str, flat: Tensor, kind: str = "state") -> Tens
         raise ValueError(f"mirror_flat of {compile_design(design).design.to_string()}: expected last dimension "
                          f"{index.numel()} ({kind}), got shape {tuple(flat.shape)}")
     return offset.to(flat) + sign.to(flat) * flat[..., index.to(flat.device)]
-
-
-def mirror_trajectories(data: TrajectoryData) -> TrajectoryData:
-    """The mirror image of recorded trajectories: a valid data set of the twin design (the same one when the
-    design is left-right symmetric), since the simulator's physics commute with the reflection."""
-    return TrajectoryData(mirror_design(data.design), mirror_flat(data.design, data.states),
-                          mirror_flat(data.design, data.actions, "action"), mirror_heightmap(data.heightmaps))
 
 
 @lru_cache(maxsize=256)

@@ -19,7 +19,7 @@ a mirrored history gives the mirrored action, so a symmetric design on symmetric
 Its hidden vectors are the two halves side by side (``hidden_size`` = 2 × the network's).
 
 Latency: the policy does not delay anything itself; a caller that wants the paper's one-step latency feeds the
-observation of step t-1 at step t (``model_rollout`` and ``controller`` do).
+observation of step t-1 at step t (``model_env`` and ``controller`` do).
 """
 
 from __future__ import annotations

@@ -19,7 +19,7 @@ import torch
 
 from modbot import __version__
 from modbot.design.design import Design
-from modbot.learn.dynamics import ModularDynamics
+from modbot.learn.model.dynamics import ModularDynamics
 from modbot.learn.policy import ModularPolicy
 from modbot.sim.layout import ACTION_FIELDS, BODY_OBS, STATE_FIELDS
 from modbot.terrain import HEIGHTMAP_EXTENT, HEIGHTMAP_POINTS

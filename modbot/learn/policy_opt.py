@@ -2,7 +2,7 @@
 
 One :meth:`PolicyOptimizer.step`:
 1. take the whole buffer (``batch_size`` start states + policy hidden vectors, split evenly over the designs);
-2. roll the policy through the model for ``horizon`` steps (``model_rollout.rollout``: sampled actions,
+2. roll the policy through the model for ``horizon`` steps (``model_env.rollout``: sampled actions,
    observation noise, one-step latency, heightmaps at the predicted poses);
 3. loss = -(mean over designs of the mean summed reward) - entropy_coef · mean entropy (eq. 2 of the paper); Adam
    step with gradient norm clipping. A NaN/inf loss or gradient never reaches the parameters: the policy is
@@ -41,7 +41,7 @@ from torch import Tensor, nn
 from modbot.design.design import Design
 from modbot.learn.errors import NonFiniteLossError
 from modbot.learn.graph import compile_batch, compile_design
-from modbot.learn.model_rollout import DynamicsLike, HeightmapFn, RolloutResult, rollout, route_heightmaps
+from modbot.learn.model_env import DynamicsLike, HeightmapFn, RolloutResult, rollout, route_heightmaps
 from modbot.learn.policy import ModularPolicy, NoiseLike
 from modbot.learn.reward import RewardConfig
 from modbot.retired import drop_retired

@@ -34,11 +34,11 @@ from typing import Any
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 from torch import Tensor
 
-from modbot.learn.data import TrajectoryData
-from modbot.learn.dynamics import ModularDynamics, apply_delta, state_delta
+from modbot.learn.model.data import TrajectoryData
+from modbot.learn.model.dynamics import ModularDynamics, apply_delta, state_delta
 from modbot.learn.errors import NonFiniteLossError
 from modbot.learn.graph import compile_batch
-from modbot.learn.mirror import mirror_trajectories
+from modbot.learn.mirror import mirror_design, mirror_flat, mirror_heightmap
 from modbot.retired import drop_retired
 
 
@@ -67,6 +67,13 @@ class ModelTrainConfig(BaseModel):
     def _drop_retired(cls, data: Any) -> Any:
         return drop_retired(data, {"recent_share": 0.0, "recent_transitions": 6000, "stable_split": False},
                             "model.")
+
+
+def mirror_trajectories(data: TrajectoryData) -> TrajectoryData:
+    """The mirror image of recorded trajectories: a valid data set of the twin design (the same one when the
+    design is left-right symmetric), since the simulator's physics commute with the reflection."""
+    return TrajectoryData(mirror_design(data.design), mirror_flat(data.design, data.states),
+                          mirror_flat(data.design, data.actions, "action"), mirror_heightmap(data.heightmaps))
 
 
 @dataclass(frozen=True)
