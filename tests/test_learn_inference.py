@@ -195,7 +195,8 @@ def test_fast_path_leaves_train_flag_and_follows_parameter_updates():
     policy.input_norm.load_state_dict(other.input_norm.state_dict())
     policy.net.heightmap_encoder.norm.load_state_dict(other.net.heightmap_encoder.norm.state_dict())
     step = ctrl._step
-    ctrl.hidden, ctrl._previous = policy.initial_hidden(None, ctrl.graph), None  # a reset without the rebuild
+    ctrl.hidden = policy.initial_hidden(None, ctrl.graph)  # a reset without the rebuild
+    ctrl.delay.reset()
     after = run(ctrl, s, hm)
     ref = reference_actions(policy, design, s, hm)
     for a, r in zip(after, ref):

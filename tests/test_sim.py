@@ -94,12 +94,13 @@ def test_observation_drops_odometry_adds_noise_and_latency():
     hm = np.zeros((21, 21))
     first = clean(s0, hm)
     second = clean(s1, hm)
-    np.testing.assert_array_equal(first.body, s0[[3, 4, 9, 10, 11]])  # roll, pitch, angular velocity
-    np.testing.assert_array_equal(second.body, s0[[3, 4, 9, 10, 11]])  # one step late
-    assert second.flat().shape == (observation_size(design),)
-    noisy = ObservationFunction(design, NoiseConfig(), latency_steps=0, seed=0)(s1, hm)
-    assert not np.allclose(noisy.body, s1[[3, 4, 9, 10, 11]])
-    assert np.abs(noisy.body - s1[[3, 4, 9, 10, 11]]).max() < 0.5
+    np.testing.assert_array_equal(first[:5], s0[[3, 4, 9, 10, 11]])  # roll, pitch, angular velocity
+    np.testing.assert_array_equal(second[:5], s0[[3, 4, 9, 10, 11]])  # one step late
+    np.testing.assert_array_equal(second[5:11], s0[12:18])  # the first module's reading as it is
+    assert second.shape == (observation_size(design),)
+    noisy = ObservationFunction(design, NoiseConfig(), latency_steps=0, seed=0)(s1, hm)[:5]
+    assert not np.allclose(noisy, s1[[3, 4, 9, 10, 11]])
+    assert np.abs(noisy - s1[[3, 4, 9, 10, 11]]).max() < 0.5
 
 
 # The observation space is unbounded on purpose (rates and heightmap values have no fixed range); the checker's

@@ -24,8 +24,9 @@ from torch import Tensor
 from modbot.design.design import NODE_TYPES, Design
 from modbot.learn.graph import LIMB_TYPES, compile_batch, compile_design
 from modbot.learn.networks import HEIGHTMAP_POINTS, HeightmapEncoder, ModularGNN
-from modbot.learn.policy import POLICY_INPUT_SIZES, ModularPolicy, NoiseLike, add_observation_noise, observe
+from modbot.learn.policy import POLICY_INPUT_SIZES, ModularPolicy, add_observation_noise, observe
 from modbot.sim.layout import BODY_OBS_INDEX
+from modbot.sim.observation import Delay, NoiseLike
 
 
 def _fast_capable(policy: ModularPolicy) -> bool:
@@ -52,7 +53,7 @@ class PolicyController:
     def reset(self) -> None:
         """Zero hidden vectors; forget the previous observation; (re)build the fast path."""
         self.hidden = self.policy.initial_hidden(None, self.graph)
-        self._previous: tuple[Tensor, Tensor] | None = None
+        self.delay: Delay[tuple[Tensor, Tensor]] = Delay(1 if self.latency else 0)
         self._step = None
         if self.fast and _fast_capable(self.policy):
             try:
@@ -92,8 +93,7 @@ class PolicyController:
         s_buf, h_buf = self._buffers[self._current]
         self._load(s_buf, state, "state")
         self._load(h_buf, heightmap, "heightmap")
-        seen_s, seen_h = self._previous if (self.latency and self._previous is not None) else (s_buf, h_buf)
-        self._previous = (s_buf, h_buf)
+        seen_s, seen_h = self.delay((s_buf, h_buf))  # two buffers, used in turn: the delayed one is not overwritten
         self._current ^= 1
         nodes = {}
         for t, (cols, width) in self._columns.items():
@@ -117,8 +117,7 @@ class PolicyController:
                             dtype=torch.float32)
         s = s.reshape(self.batch, -1)
         h = h.reshape(self.batch, HEIGHTMAP_POINTS, HEIGHTMAP_POINTS)
-        seen_s, seen_h = (self._previous if (self.latency and self._previous is not None) else (s, h))
-        self._previous = (s, h)
+        seen_s, seen_h = self.delay((s, h))
         was = self.policy.training
         self.policy.eval()
         try:

@@ -28,8 +28,9 @@ from torch import Tensor
 from modbot.learn.frames import X, Y, YAW, Z
 from modbot.learn.graph import GraphBatch, NodeTensors
 from modbot.learn.networks import HEIGHTMAP_POINTS
-from modbot.learn.policy import ModularPolicy, NoiseLike, observe
+from modbot.learn.policy import ModularPolicy, observe
 from modbot.learn.reward import RewardConfig, nominal_joints, total_reward
+from modbot.sim.observation import NoiseLike
 
 HeightmapFn = Callable[[Tensor, Tensor, Tensor, Tensor], Tensor]
 """``(x, y, yaw, z)`` each ``(B,)`` -> ``(B, 21, 21)`` terrain height minus body z, m."""

@@ -19,14 +19,14 @@ a mirrored history gives the mirrored action, so a symmetric design on symmetric
 Its hidden vectors are the two halves side by side (``hidden_size`` = 2 × the network's).
 
 Latency: the policy does not delay anything itself; a caller that wants the paper's one-step latency feeds the
-observation of step t-1 at step t (``model_env`` and ``controller`` do).
+observation of step t-1 at step t (``model_env`` carries the previous state along its rollout; ``controller``
+uses ``modbot.sim.observation.Delay``, as the simulator's own observation function does).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Protocol
 
 import torch
 from typing import Any
@@ -41,10 +41,11 @@ from modbot.learn.networks import HEIGHTMAP_POINTS, GNNConfig, GNNStep, ModularG
 from modbot.learn.mirror import ACTION_MAP, OBSERVATION_MAP, mirror_doubled, mirror_heightmap, mirror_values
 from modbot.learn.normalizer import TypeNormalizers
 from modbot.retired import drop_retired
-from modbot.sim.layout import BODY_OBS, BODY_OBS_INDEX, action_size
+from modbot.sim.layout import BODY_OBS_INDEX, action_size
+from modbot.sim.observation import NoiseLike
+from modbot.sim.observation import noise_std as noise_std_of
 
 POLICY_INPUT_SIZES = {"body": len(BODY_OBS_INDEX), "leg": 6, "wheel": 3}
-OBS_ROLL, OBS_PITCH = BODY_OBS.index("roll"), BODY_OBS.index("pitch")
 LOG_2PI_E = math.log(2 * math.pi * math.e)
 
 
@@ -67,16 +68,6 @@ class PolicyConfig(BaseModel):
         return drop_retired(data, {"contact_probes": ()}, "policy.")
 
 
-class NoiseLike(Protocol):
-    """Per-field observation noise (``modbot.sim.config.NoiseConfig`` fits): standard deviations."""
-
-    orientation: float  # rad
-    angular_velocity: float  # rad/s
-    joint_angle: float  # rad
-    joint_velocity: float  # rad/s
-    heightmap: float  # m
-
-
 @dataclass
 class Observation:
     """What the policy sees: packed node observations and the body's heightmap, with their graph."""
@@ -88,17 +79,10 @@ class Observation:
     """(N_body, 21, 21) terrain height minus body z, m."""
 
 
-def _noise_vectors(noise: float | NoiseLike) -> tuple[dict[str, list[float]], float]:
-    if isinstance(noise, (int, float)):
-        n = float(noise)
-        return {"body": [n] * 5, "leg": [n] * 6, "wheel": [n] * 3}, n
-    o, w, q, v = noise.orientation, noise.angular_velocity, noise.joint_angle, noise.joint_velocity
-    return {"body": [o, o, w, w, w], "leg": [q] * 3 + [v] * 3, "wheel": [q, v, v]}, float(noise.heightmap)
-
-
 def observe(graph: GraphBatch, state: NodeTensors, heightmap: Tensor, noise_std: float | NoiseLike | None = 0.0,
             generator: torch.Generator | None = None) -> Observation:
-    """The observation function O(s): drops x, y, yaw and linear velocity, adds Gaussian noise if asked.
+    """The observation function O(s) (``modbot.sim.observation``) on packed tensors, differentiable: drops x, y, yaw
+    and linear velocity, adds Gaussian noise if asked (the noise layout of ``modbot.sim.observation.noise_std``).
 
     ``noise_std``: one std for every entry (and the heightmap, in m), or a per-field object (:class:`NoiseLike`).
     """
@@ -116,7 +100,7 @@ def add_observation_noise(nodes: NodeTensors, heightmap: Tensor, noise_std: floa
     """``observe``'s noise: per type in ``nodes`` order (body, leg, wheel), then the heightmap (if its std > 0)."""
     if no_noise(noise_std):
         return nodes, heightmap
-    per_type, hm_std = _noise_vectors(noise_std)
+    per_type, hm_std = noise_std_of(noise_std)
     noisy = {}
     for t, x in nodes.items():
         std = x.new_tensor(per_type[t])

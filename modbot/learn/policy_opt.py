@@ -42,9 +42,10 @@ from modbot.design.design import Design
 from modbot.learn.errors import NonFiniteLossError
 from modbot.learn.graph import compile_batch, compile_design
 from modbot.learn.model_env import DynamicsLike, HeightmapFn, RolloutResult, rollout, route_heightmaps
-from modbot.learn.policy import ModularPolicy, NoiseLike
+from modbot.learn.policy import ModularPolicy
 from modbot.learn.reward import RewardConfig
 from modbot.retired import drop_retired
+from modbot.sim.observation import NoiseLike
 
 log = logging.getLogger(__name__)
 

@@ -36,7 +36,7 @@ class ModbotEnv(gym.Env):
         self._t = 0
 
     def _obs(self) -> np.ndarray:
-        return self.observe(self._state, self.sim.heightmap(self._state)).flat().astype(np.float32)
+        return self.observe(self._state, self.sim.heightmap(self._state)).astype(np.float32)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
