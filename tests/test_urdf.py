@@ -36,7 +36,7 @@ def test_urdf_loads_in_yourdfpy_and_pybullet(text, tmp_path):
 
 
 def test_total_mass_matches_hardware():
-    # body 3.4 kg, leg module about 2.33 kg, wheel module about 1.55 kg (robot-modules.md)
+    # body 3.4 kg, leg module about 2.33 kg, wheel module about 1.55 kg (the hardware's masses)
     assert total_mass(Design.from_string("llllll")) == pytest.approx(3.4 + 6 * 2.33, abs=0.05)
     assert total_mass(Design.from_string("lwllwl")) == pytest.approx(3.4 + 4 * 2.33 + 2 * 1.55, abs=0.05)
 

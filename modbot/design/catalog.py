@@ -1,6 +1,7 @@
 """The module catalog: geometry, masses and actuator limits of the real robot's body, legs and wheels.
 
-All numbers come from the HEBI X-series hardware the paper used (see ``shared/reference/robot-modules.md``).
+All numbers come from the HEBI X-series hardware the paper used (its X5 and X8 actuator data sheets and the paper's
+robot description).
 Lengths are in metres, masses in kg, angles in radians, torques in N·m, speeds in rad/s.
 This is the only place these numbers live; URDF generation, simulation and controllers read them from here.
 """

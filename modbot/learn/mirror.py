@@ -2,7 +2,7 @@
 heightmaps, per node and for whole designs.
 
 Why: the three training designs are left-right symmetric and so are the terrains' features across the course, yet
-a policy that cannot see its yaw loses most of its distance by turning (docs/results.md, "Session 5"). A network
+a policy that cannot see its yaw loses most of its distance by turning (measured before the mirror existed). A network
 made to commute with this reflection (``PolicyConfig.mirror``) cannot prefer one side, and mirrored copies of the
 data (``ModelTrainConfig.mirror_data``) show the model both.
 

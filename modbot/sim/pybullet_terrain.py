@@ -2,7 +2,7 @@
 
 The boxes go into static bodies with compound collision shapes of up to 16 boxes each, so a terrain costs a
 few calls rather than two per box: about a millisecond for stairs. Static boxes step about as fast as flat
-ground, where a heightfield of the same detail is 2-3 times slower (see compute-budget.md).
+ground, where a heightfield of the same detail is 2-3 times slower (``modbot bench sim``).
 """
 
 from __future__ import annotations

@@ -1,9 +1,9 @@
 """The software and hardware a run was trained on, recorded beside its config.
 
 Two runs of one seed and config can repeat each other bit for bit only in the same environment: the same commit and
-the same initial data (identical bytes) gave an iteration-1 model validation loss of 0.3328425 in Sessions 14-19 and
-0.3373492 on a later machine (docs/results.md, Session 35); over a thousand Adam steps a last-bit difference in a CPU
-float kernel becomes another model. Where the records of two runs differ, they are two draws of the seed spread, not
+the same initial data (identical bytes) gave an iteration-1 model validation loss of 0.3328425 on one machine and
+0.3373492 on a later one; over a thousand Adam steps a last-bit difference in a CPU float kernel becomes another
+model. Where the records of two runs differ, they are two draws of the seed spread, not
 a paired comparison.
 """
 

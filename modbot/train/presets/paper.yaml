@@ -1,6 +1,6 @@
 # The shipped checkpoint: the paper's three training designs (four legs, two symmetric wheels) on stairs and
 # curbs, trained from scratch in at most 2.5 hours on a 2-core CPU (1.53 h of training and selection for the shipped
-# run, Session 37, docs/results.md; the paper: 20 iterations, 8.5 h on a GPU).
+# run; the paper: 20 iterations, 8.5 h on a GPU).
 # Small networks and many short iterations: simulated data is cheap here (~700 steps/s on 2 cores), BPTT steps
 # are dear, and each fresh batch of on-policy data corrects the model where the policy goes. The policy and
 # optimiser settings are those the CI learning check (preset learn-check) verifies, at three times its batch.
@@ -9,16 +9,16 @@
 # sledging on folded legs 0.15): without it the policy folds its legs to their stops and stalls at 2 cm edges.
 # The policy is left-right equivariant and the model sees every trajectory mirrored too (all three training designs
 # are symmetric), so a straight course is the default. The 8 front-runners (highest curriculum level first) are re-run
-# on 2 cm and on 10 cm features, Table 1's heights, and the best mean becomes policy-best.pt (picked on 2 cm alone,
-# the Session-8 run's winner climbed 10 cm risers 40 % less far and kept its heading worse on the held-out designs).
+# on 2 cm and on 10 cm features, Table 1's heights, and the best mean becomes policy-best.pt (a winner picked on 2 cm
+# alone climbed 10 cm risers 40 % less far and kept its heading worse on the held-out designs).
 # Each start state of policy optimisation is turned up to 0.35 rad off +x, so the policy learns to steer back (the
 # held-out designs, all left-right asymmetric, pull to one side).
 # The curriculum rises once two of the three designs pass (allowed_lagging 1): with all three, lwllwl held every
 # design at 4-6 cm for 20-24 iterations on three seeds of five; over five paired seeds the option's Table 1 mean was
-# higher on four (+0.41 m on average, Sessions 34-37). 40 iterations: the shipped run (seed 2) reached the 14 cm
-# ceiling after iteration 21 and its Table 1 mean went from 3.71 m at 30 iterations to 5.04 m at 40.
-# That run began on the simulator before Session 38's reset change; this preset from scratch on today's simulator,
-# which repeats bit for bit, gave a Table 1 mean of 4.34 m (Session 39): the shipped file is a good draw.
+# higher on four (+0.41 m on average). 40 iterations: the shipped run (seed 2) reached the 14 cm ceiling after
+# iteration 21 and its Table 1 mean went from 3.71 m at 30 iterations to 5.04 m at 40.
+# That run began on the simulator before its reset was changed; this preset from scratch on today's simulator,
+# which repeats bit for bit, gave a Table 1 mean of 4.34 m: the shipped file is a good draw.
 name: paper
 seed: 2
 designs: [train]
