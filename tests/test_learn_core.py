@@ -349,11 +349,11 @@ def _held_out(trainer: ModelTrainer, chunks: list) -> list[list[int]]:
     return [sorted(part.index.tolist()) for part in val["llnlln"]]
 
 
-def test_multistep_loss_trains_and_mixed_designs():
+def test_model_fit_trains_on_mixed_designs():
     torch.manual_seed(0)
     data = [synthetic_trajectories("llnlln", 6, 8, seed=2), synthetic_trajectories("lwllwl", 6, 8, seed=3)]
     model = ModularDynamics(DynamicsConfig(gnn=TINY))
-    trainer = ModelTrainer(model, ModelTrainConfig(steps=30, batch_size=16, multistep_horizon=4, lr=3e-3,
+    trainer = ModelTrainer(model, ModelTrainConfig(steps=30, batch_size=16, lr=3e-3,
                                                    eval_every=10, val_fraction=0.2))
     hist = trainer.fit(data)
     losses = hist["train_loss"]

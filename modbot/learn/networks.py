@@ -50,20 +50,28 @@ class GNNConfig(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
-    hidden: int = Field(128, ge=1, description="width of node encodings and hidden states")
+    hidden: int = Field(128, ge=1, description="width of node encodings and hidden states (paper preset: policy 32, "
+                                               "model 64; small networks keep BPTT steps cheap)")
     encoder_layers: int = Field(1, ge=1, description="linear layers of each node-input encoder")
     update_layers: int = Field(2, ge=1, description="linear layers of the MLP update (update='mlp')")
     decoder_layers: int = Field(2, ge=1, description="linear layers of each node-output decoder")
-    combine: Literal["sum", "concat"] = Field("sum", description="update input: encoding + message, or both stacked")
+    combine: Literal["sum", "concat"] = Field("sum", description="update input: encoding + message, or both stacked "
+                                                                 "(sum: one width for every layer)")
     message: int = Field(32, ge=1, description="width of each body<->limb message (one per port when port_aware)")
-    update: Literal["gru", "mlp"] = Field("mlp", description="node update: GRU cell (recurrent) or MLP")
+    update: Literal["gru", "mlp"] = Field("mlp", description="node update: GRU cell (the recurrent policy: its memory "
+                                                             "stands in for unobserved velocity and heading) or MLP "
+                                                             "(the model: its input is the whole state)")
     aggregation: Literal["sum", "mean"] = Field("sum", description="how the body combines its limbs' messages")
-    port_aware: bool = Field(True, description="per-port body messages and per-port maps of limb messages")
+    port_aware: bool = Field(True, description="per-port body messages and per-port maps of limb messages: the same "
+                                               "leg network acts differently at the front and the rear")
     activation: Literal["elu", "relu", "tanh", "silu"] = Field("silu", description="hidden-layer nonlinearity")
-    heightmap: bool = Field(True, description="append CNN features of the 21×21 heightmap to the body input")
+    heightmap: bool = Field(True, description="append CNN features of the 21×21 heightmap to the body input: the "
+                                              "terrain ahead (the paper's visual input)")
     cnn_channels: tuple[int, ...] = Field((8, 16), description="output channels of each conv (see HeightmapEncoder)")
-    heightmap_clip: float = Field(1.0, gt=0, description="heightmap values are clipped to ± this, m")
-    out_init_scale: float = Field(0.1, gt=0, description="scale of the decoders' last-layer initial weights")
+    heightmap_clip: float = Field(1.0, gt=0, description="heightmap values are clipped to ± this, m: a fall or a pit "
+                                                         "cannot saturate the CNN")
+    out_init_scale: float = Field(0.1, gt=0, description="scale of the decoders' last-layer initial weights: a fresh "
+                                                         "network starts near zero output")
 
     @model_validator(mode="before")
     @classmethod

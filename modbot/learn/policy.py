@@ -55,10 +55,13 @@ class PolicyConfig(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     gnn: GNNConfig = Field(default_factory=lambda: GNNConfig(update="gru"),
-                           description="network architecture (update should be 'gru')")
-    init_std: float = Field(0.3, gt=0, description="action std of a fresh policy, fraction of max joint speed")
-    min_std: float = Field(0.02, gt=0, description="lower clamp of the action std, fraction of max speed")
-    max_std: float = Field(1.0, gt=0, description="upper clamp of the action std, fraction of max speed")
+                           description="network architecture (update should be 'gru': the policy's memory)")
+    init_std: float = Field(0.3, gt=0, description="action std of a fresh policy, fraction of max joint speed: its "
+                                                   "first exploration")
+    min_std: float = Field(0.02, gt=0, description="lower clamp of the action std, fraction of max speed: some "
+                                                   "exploration is always left")
+    max_std: float = Field(1.0, gt=0, description="upper clamp of the action std, fraction of max speed: the actions "
+                                                  "are not all clipped at ±1")
     mirror: bool = Field(False, description="left-right equivariant: average the network with its mirror image "
                                             "(2× compute; symmetric designs cannot learn a turn)")
 

@@ -55,20 +55,33 @@ class PolicyOptConfig(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
-    batch_size: int = Field(256, ge=1, description="start states per step, all designs together (split evenly)")
-    horizon: int = Field(20, ge=1, description="rollout length T, control steps")
+    batch_size: int = Field(256, ge=1, description="start states per step, all designs together (split evenly: eq. 2's "
+                                                   "mean over designs)")
+    horizon: int = Field(20, ge=1, description="rollout length T, control steps: longer sees further but costs more "
+                                               "and exploits model errors more")
     lr: float = Field(1e-3, gt=0, description="initial Adam learning rate")
-    lr_decay: float = Field(0.5, gt=0, lt=1, description="learning-rate factor applied at each revert")
-    min_lr: float = Field(1e-6, gt=0, description="the learning rate is never lowered below this")
-    grad_clip: float = Field(1.0, gt=0, description="max global gradient norm")
-    entropy_coef: float = Field(1e-3, ge=0, description="weight of the entropy bonus, reward units per nat")
-    imagined_fraction: float = Field(0.5, ge=0, le=1, description="share of the buffer refilled from imagination")
-    validate_every: int = Field(20, ge=1, description="steps between validation checks")
-    validation_multiplier: int = Field(10, ge=1, description="validation set size, in batches")
-    validation_tolerance: float = Field(0.0, ge=0, description="allowed validation-reward drop before a revert")
-    obs_noise: float = Field(0.0, ge=0, description="std of observation noise in training rollouts (rad, rad/s, m)")
-    detach_heightmap_pose: bool = Field(False, description="no gradient through the heightmap lookup's pose (faster)")
-    max_nonfinite: int = Field(5, ge=1, description="consecutive NaN/inf steps tolerated before raising")
+    lr_decay: float = Field(0.5, gt=0, lt=1, description="learning-rate factor applied at each revert (the paper's "
+                                                         "adaptive learning rate)")
+    min_lr: float = Field(1e-6, gt=0, description="the learning rate is never lowered below this, so optimisation "
+                                                  "never stops outright")
+    grad_clip: float = Field(1.0, gt=0, description="max global gradient norm: one exploding BPTT gradient cannot undo "
+                                                    "the policy")
+    entropy_coef: float = Field(1e-3, ge=0, description="weight of the entropy bonus, reward units per nat: keeps "
+                                                        "exploring for the climb")
+    imagined_fraction: float = Field(0.5, ge=0, le=1, description="share of the buffer refilled from imagination: "
+                                                                  "truncated BPTT, robots walk on past T")
+    validate_every: int = Field(20, ge=1, description="steps between validation checks (the adaptive learning rate)")
+    validation_multiplier: int = Field(10, ge=1, description="validation set size, in batches: a validation reward "
+                                                             "steadier than one batch's")
+    validation_tolerance: float = Field(0.0, ge=0, description="allowed validation-reward drop before a revert: noise "
+                                                               "in the check does not revert")
+    obs_noise: float = Field(0.0, ge=0, description="std of observation noise in training rollouts (rad, rad/s, m): "
+                                                    "robustness to sensor noise")
+    detach_heightmap_pose: bool = Field(False, description="no gradient through the heightmap lookup's pose: faster, "
+                                                           "without the gradient of what the map shows as the body "
+                                                           "moves")
+    max_nonfinite: int = Field(5, ge=1, description="consecutive NaN/inf steps tolerated before raising: one bad step "
+                                                    "is reverted, a broken model is reported")
     seed: int = Field(0, description="seed of the buffer sampling, action and observation noise")
 
     @model_validator(mode="before")

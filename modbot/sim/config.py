@@ -13,15 +13,23 @@ class SimConfig(BaseModel):
     control_dt: float = Field(CONTROL_DT, gt=0, description="control period, s (the paper's 12 Hz)")
     # 1/120 s × 10: feet sink ~2.7 mm (p95) against ~6.7 mm at the paper's 1/60 s, which matters on stair
     # edges, at about half the throughput (~450 control steps/s/core measured); 1/240 s buys little more.
-    substeps: int = Field(10, ge=1, description="physics steps per control step")
-    solver_iterations: int = Field(50, ge=1, description="PyBullet constraint solver iterations")
+    substeps: int = Field(10, ge=1, description="physics steps per control step: 1/120 s steps keep feet from sinking "
+                                                "into stair edges (see above)")
+    solver_iterations: int = Field(50, ge=1, description="PyBullet constraint solver iterations: enough for the joint "
+                                                         "limits and contacts to hold")
     spawn_clearance: float = Field(0.03, ge=0,
-                                   description="gap between the lowest foot/wheel and the terrain at spawn, m")
-    settle_time: float = Field(0.5, ge=0, description="time the robot stands still after spawn before step 0, s")
-    perturb_xy: float = Field(0.05, ge=0, description="uniform start position noise (±), m")
-    perturb_yaw: float = Field(0.1, ge=0, description="uniform start heading noise (±), rad")
-    perturb_joints: float = Field(0.1, ge=0, description="uniform joint angle noise around nominal (±), rad")
-    flip_up_z: float = Field(0.3, description="flipped when the body's up axis has a world z component below this")
+                                   description="gap between the lowest foot/wheel and the terrain at spawn, m: no "
+                                               "start inside the ground")
+    settle_time: float = Field(0.5, ge=0, description="time the robot stands still after spawn before step 0, s: every "
+                                                      "episode starts from rest")
+    perturb_xy: float = Field(0.05, ge=0, description="uniform start position noise (±), m: the paper's perturbed "
+                                                      "starts, so episodes differ")
+    perturb_yaw: float = Field(0.1, ge=0, description="uniform start heading noise (±), rad: the paper's perturbed "
+                                                      "starts")
+    perturb_joints: float = Field(0.1, ge=0, description="uniform joint angle noise around nominal (±), rad: the "
+                                                         "paper's perturbed starts")
+    flip_up_z: float = Field(0.3, description="flipped when the body's up axis has a world z component below this: "
+                                              "ends a lost episode")
 
     @property
     def physics_dt(self) -> float:
@@ -33,11 +41,13 @@ class NoiseConfig(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    orientation: float = Field(0.01, ge=0, description="roll/pitch noise, rad")
-    angular_velocity: float = Field(0.05, ge=0, description="IMU gyro noise, rad/s")
-    joint_angle: float = Field(0.005, ge=0, description="encoder noise, rad")
-    joint_velocity: float = Field(0.05, ge=0, description="joint velocity noise, rad/s")
-    heightmap: float = Field(0.01, ge=0, description="terrain height noise, m")
+    orientation: float = Field(0.01, ge=0, description="roll/pitch noise, rad: the hardware's IMU is not exact, so the "
+                                                       "policy must not rely on it")
+    angular_velocity: float = Field(0.05, ge=0, description="IMU gyro noise, rad/s (as orientation)")
+    joint_angle: float = Field(0.005, ge=0, description="encoder noise, rad (as orientation)")
+    joint_velocity: float = Field(0.05, ge=0, description="joint velocity noise, rad/s (as orientation)")
+    heightmap: float = Field(0.01, ge=0, description="terrain height noise, m: a real height map is measured, not "
+                                                     "given")
 
     @classmethod
     def off(cls) -> NoiseConfig:

@@ -24,17 +24,24 @@ class ConfigError(ValueError):
 class DataConfig(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
-    initial_episodes: int = Field(16, ge=1, description="random spline episodes per design before iteration 1")
+    initial_episodes: int = Field(16, ge=1, description="random spline episodes per design before iteration 1: the "
+                                                        "first model's data")
     initial_steps: int = Field(100, ge=2, description="control steps of each random episode (the paper: 100)")
     spline_scale: float = Field(0.6, gt=0, description="std of the spline knots, fraction of max joint speed "
                                 "(large values tumble the robot within a few steps)")
-    policy_episodes: int = Field(4, ge=0, description="deterministic policy episodes per design × terrain level")
-    noisy_episodes: int = Field(4, ge=0, description="model-planned + correlated-noise episodes per design × level")
-    policy_steps: int = Field(100, ge=2, description="control steps of each on-policy episode")
+    policy_episodes: int = Field(4, ge=0, description="deterministic policy episodes per design × terrain level: data "
+                                                      "where the policy goes, which corrects the model there")
+    noisy_episodes: int = Field(4, ge=0, description="model-planned + correlated-noise episodes per design × level: "
+                                                     "explores around what the policy intends (Algorithm 1's second "
+                                                     "kind of on-policy data)")
+    policy_steps: int = Field(100, ge=2, description="control steps of each on-policy episode (the length of the "
+                                                     "initial random ones, as in the paper)")
     action_noise: float = Field(0.3, ge=0,
-                                description="std of the correlated noise on planned actions (fraction of max speed)")
+                                description="std of the correlated noise on planned actions (fraction of max speed): "
+                                            "how far the noisy episodes explore")
     start_states_per_design: int = Field(256, ge=1,
-                                         description="simulated start states kept per design for policy optimisation")
+                                         description="simulated start states kept per design for policy optimisation, "
+                                                     "newest first: starts where the current policy goes")
     face_forward: bool = Field(True, description="turn start states to heading 0 (the policy does not observe "
                                "heading: starts facing every way would cancel the forward reward's gradient)")
     start_yaw_spread: float = Field(0.0, ge=0, le=1.5, description="turn each start state (after face_forward) by "
@@ -53,9 +60,10 @@ class CurriculumConfig(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     step_cm: float = Field(2.0, gt=0, description="feature height added per level, cm (the paper: 2)")
-    max_cm: float = Field(12.0, ge=0, description="highest level, cm")
+    max_cm: float = Field(12.0, ge=0, description="highest level, cm (the paper preset: 14, above Table 1's 10 cm)")
     threshold_m: float = Field(2.0, ge=0, description="mean eval distance (top level, all terrains) a design must "
-                               "reach to go up a level, m")
+                                                      "reach to go up a level, m: a level counts as mastered once the "
+                                                      "designs walk this far on it")
     allowed_lagging: int = Field(0, ge=0, description="designs that may stay below the threshold while all still "
                                  "go up together (0: every one must pass, the paper's text), so one design that "
                                  "lags cannot hold the others on a level (paper preset: 1)")
@@ -79,16 +87,31 @@ class TrainConfig(BaseModel):
                       "noise, and the buffer's draws (model.seed and policy_opt.seed seed the model fit and the policy "
                       "optimiser; `modbot train --seed N` sets all three)")
     designs: list[str] = Field(default_factory=lambda: ["wllllw", "lwllwl", "llwwll"],
-                               description="training designs: names, groups or port strings")
-    terrains: list[str] = Field(default_factory=lambda: ["stairs", "curbs"], description="training terrain specs")
-    iterations: int = Field(10, ge=1, description="MBRL iterations (model → policy → data)")
-    workers: int | None = Field(None, ge=1, description="simulation worker processes (default: one per core)")
-    torch_threads: int = Field(1, ge=1, description="torch threads in the trainer (1 while simulation runs beside)")
-    init_checkpoint: str | None = Field(None, description="start from this policy/model checkpoint (fine-tuning)")
-    model_steps_first: int = Field(1000, ge=0, description="model gradient steps in iteration 1 (later: model.steps)")
-    policy_steps: int = Field(200, ge=1, description="policy optimisation steps per iteration")
+                               description="training designs: names, groups or port strings (the paper's three: group "
+                                           "train)")
+    terrains: list[str] = Field(default_factory=lambda: ["stairs", "curbs"], description="training terrain specs (the "
+                                                                                         "paper's: stairs and curbs; "
+                                                                                         "staggered is held out for "
+                                                                                         "Table 1)")
+    iterations: int = Field(10, ge=1, description="MBRL iterations (model → policy → data): the shipped run climbed to "
+                                                  "the 14 cm ceiling by iteration 21 and gained most of its Table 1 "
+                                                  "distance in the last ten of 40")
+    workers: int | None = Field(None, ge=1, description="simulation worker processes (default: one per core): "
+                                                        "simulation is the phase that spreads over cores")
+    torch_threads: int = Field(1, ge=1, description="torch threads in the trainer (1 while simulation runs beside; "
+                                                    "phases never overlap, so the paper preset uses both cores)")
+    init_checkpoint: str | None = Field(None, description="start from this policy/model checkpoint: fine-tuning a new "
+                                                          "design (preset finetune)")
+    model_steps_first: int = Field(1000, ge=0, description="model gradient steps in iteration 1, where the model "
+                                                           "starts from scratch (later fits go on from the last model: "
+                                                           "model.steps)")
+    policy_steps: int = Field(200, ge=1, description="policy optimisation steps per iteration: BPTT steps are dear, "
+                                                     "and short iterations bring fresh on-policy data to correct the "
+                                                     "model sooner")
     sim: SimConfig = Field(default_factory=SimConfig)
-    noise: NoiseConfig = Field(default_factory=NoiseConfig, description="sensor noise in simulated policy runs")
+    noise: NoiseConfig = Field(default_factory=NoiseConfig, description="sensor noise in simulated policy runs: the "
+                                                                        "data and evaluations see what real sensors "
+                                                                        "would give")
     data: DataConfig = Field(default_factory=DataConfig)
     curriculum: CurriculumConfig = Field(default_factory=CurriculumConfig)
     model: ModelTrainConfig = Field(default_factory=ModelTrainConfig)
@@ -98,12 +121,15 @@ class TrainConfig(BaseModel):
     reward: RewardConfig = Field(default_factory=RewardConfig)
     eval_episodes: int = Field(4, ge=1, description="deterministic episodes per design × terrain at the top level "
                                "each iteration (curriculum test, logged distance, and on-policy data)")
-    eval_steps: int = Field(200, ge=1, description="control steps of each evaluation episode")
+    eval_steps: int = Field(200, ge=1, description="control steps of each evaluation episode (200, as in Table 1's "
+                                                   "protocol)")
     select_top: int = Field(0, ge=0, description="at the end, re-evaluate the policies of this many best iterations "
-                            "(select_episodes each, same starts for all) and keep the winner as policy-best.pt "
-                            "(0: keep the iteration with the best single eval); above 0, every iteration's "
-                            "policy is kept in policies/")
-    select_episodes: int = Field(10, ge=1, description="episodes per design × terrain of that final re-evaluation")
+                                                 "(select_episodes each, same starts for all) and keep the winner as "
+                                                 "policy-best.pt: one iteration's eval is too few episodes to rank "
+                                                 "policies by (0: keep the best single eval); above 0, every "
+                                                 "iteration's policy is kept in policies/")
+    select_episodes: int = Field(10, ge=1, description="episodes per design × terrain of that final re-evaluation (the "
+                                                       "same starts for every candidate)")
     select_height_cm: NonNegativeFloat | list[NonNegativeFloat] | None = Field(
         None, description="feature height(s) of that re-evaluation, cm; with several, the winner has the best mean "
                           "over all (None: the final curriculum level; Table 1 is at 2 and 10)")

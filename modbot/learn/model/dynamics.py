@@ -45,10 +45,14 @@ class DynamicsConfig(BaseModel):
 
     gnn: GNNConfig = Field(default_factory=lambda: GNNConfig(update="mlp"),
                            description="network architecture (update should be 'mlp')")
-    input_min_std: float = Field(1e-2, gt=0, description="floor of input feature std (units of the feature)")
-    output_min_std: float = Field(1e-5, gt=0, description="floor of predicted-change std (units of the state)")
+    input_min_std: float = Field(1e-2, gt=0, description="floor of input feature std (units of the feature): a feature "
+                                                         "constant in the data, e.g. a joint at its stop, is not blown "
+                                                         "up")
+    output_min_std: float = Field(1e-5, gt=0, description="floor of predicted-change std (units of the state), for the "
+                                                          "same reason")
     loss_weights: dict[str, float] = Field(default_factory=lambda: {"body": 1.0, "leg": 1.0, "wheel": 1.0},
-                                           description="relative weight of each node type's mean squared error")
+                                           description="relative weight of each node type's mean squared error (1 "
+                                                       "each: every module's state feeds the rollout)")
 
     @model_validator(mode="before")
     @classmethod

@@ -1,14 +1,11 @@
 """Supervised training of the dynamics model on trajectory datasets (the model-learning phase of Algorithm 1).
 
-Each step draws, for every design, ``batch_size / num_designs`` windows of H = ``multistep_horizon`` transitions
-from the training trajectories, feeds the model its own predictions along each window, and minimises
-    L_0 + multistep_weight × mean(L_1 .. L_{H-1})
-where L_k is the error of the predicted change from the (predicted) state k to the true state k+1, normalised like
-the one-step targets. L_0 starts from a true state: it is the one-step loss. Heightmaps are the recorded ones
-(those at the true poses). With H = 1 (or weight 0) only the one-step loss is used; the cost is H model passes.
-Errors are the model's weighted mean squared error of normalised state changes (``ModularDynamics.weighted_error``,
-as in ``ModularDynamics.loss``). A held-out share of whole trajectories per design gives the validation loss; the
-best-validation parameters are kept (``keep_best``). A NaN/inf loss raises
+Each step draws, for every design, ``batch_size / num_designs`` transitions from the training trajectories and
+minimises the one-step loss: the error of the predicted change from the true state to the next, normalised like
+the targets, with the recorded heightmaps (a multi-step loss through the model's own predictions was measured and
+not kept). Errors are the model's weighted mean squared error of normalised state changes
+(``ModularDynamics.weighted_error``, as in ``ModularDynamics.loss``). A held-out share of whole trajectories per
+design gives the validation loss; the best-validation parameters are kept (``keep_best``). A NaN/inf loss raises
 :class:`~modbot.learn.errors.NonFiniteLossError`.
 
 ``mirror_data`` adds the left-right mirror image of every trajectory (``modbot.learn.mirror``) after the split,
@@ -35,7 +32,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 from torch import Tensor
 
 from modbot.learn.model.data import TrajectoryData
-from modbot.learn.model.dynamics import ModularDynamics, apply_delta, state_delta
+from modbot.learn.model.dynamics import ModularDynamics, state_delta
 from modbot.learn.errors import NonFiniteLossError
 from modbot.learn.graph import compile_batch
 from modbot.learn.mirror import mirror_design, mirror_flat, mirror_heightmap
@@ -47,26 +44,34 @@ class ModelTrainConfig(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
-    steps: int = Field(1000, ge=0, description="gradient steps per fit() call")
-    batch_size: int = Field(512, ge=1, description="windows per step, all designs together (split evenly)")
+    steps: int = Field(1000, ge=0, description="gradient steps per fit() call: every iteration fits on all data so "
+                                               "far, from the last model")
+    batch_size: int = Field(512, ge=1, description="transitions per step, all designs together (split evenly, so that "
+                                                   "no design dominates)")
     lr: float = Field(1e-3, gt=0, description="Adam learning rate")
-    weight_decay: float = Field(0.0, ge=0, description="Adam (L2) weight decay")
-    grad_clip: float = Field(10.0, ge=0, description="max global gradient norm (0 = no clipping)")
-    multistep_horizon: int = Field(1, ge=1, description="H, transitions per window; 1 = one-step loss only")
-    multistep_weight: float = Field(1.0, ge=0, description="weight of the multi-step loss")
-    val_fraction: float = Field(0.1, ge=0, lt=1, description="share of each design's trajectories held out")
+    weight_decay: float = Field(0.0, ge=0, description="Adam (L2) weight decay: a regulariser for models fitted on "
+                                                       "little data (0 in every preset)")
+    grad_clip: float = Field(10.0, ge=0, description="max global gradient norm (0 = no clipping): one batch of "
+                                                     "tumbling episodes cannot wreck the model")
+    val_fraction: float = Field(0.1, ge=0, lt=1, description="share of each design's trajectories held out: the "
+                                                             "validation loss keep_best and the run log read")
     eval_every: int = Field(100, ge=1, description="steps between validation losses")
-    max_val_windows: int = Field(2048, ge=1, description="validation windows per design (a fixed random set)")
-    keep_best: bool = Field(True, description="end with the parameters of the best validation loss")
-    refit_normalizers: bool = Field(True, description="fit the model's normalisers on the training data first")
+    max_val_windows: int = Field(2048, ge=1, description="validation transitions per design (a fixed random set): "
+                                                         "bounds the cost of each validation")
+    keep_best: bool = Field(True, description="end with the parameters of the best validation loss: a fit can "
+                                              "overshoot, and the policy is optimised through what is kept")
+    refit_normalizers: bool = Field(True, description="fit the model's normalisers on the training data first: the "
+                                                      "data's scale changes as the robots reach new terrain")
     seed: int = Field(0, description="seed of the split and the minibatch sampling")
-    mirror_data: bool = Field(False, description="also train on each trajectory's left-right mirror image")
+    mirror_data: bool = Field(False, description="also train on each trajectory's left-right mirror image: twice the "
+                                                 "data, since the physics commute with the reflection (paper preset: "
+                                                 "on)")
 
     @model_validator(mode="before")
     @classmethod
     def _drop_retired(cls, data: Any) -> Any:
-        return drop_retired(data, {"recent_share": 0.0, "recent_transitions": 6000, "stable_split": False},
-                            "model.")
+        return drop_retired(data, {"recent_share": 0.0, "recent_transitions": 6000, "stable_split": False,
+                                   "multistep_horizon": 1, "multistep_weight": 1.0}, "model.")
 
 
 def mirror_trajectories(data: TrajectoryData) -> TrajectoryData:
@@ -155,31 +160,18 @@ class ModelTrainer:
 
     # --- losses -------------------------------------------------------------------------------------------
     def window_loss(self, designs: Sequence[str], batches: Sequence[tuple[Tensor, Tensor, Tensor]]) -> Tensor:
-        """Composite loss of per-design windows ``[(states (b,H+1,S), actions (b,H,A), heightmaps)]``."""
-        model, cfg = self.model, self.config
+        """One-step loss of per-design transitions ``[(states (b,2,S), actions (b,1,A), heightmaps (b,2,21,21))]``."""
+        model = self.model
         device = next(model.parameters()).device
         batches = [tuple(x.to(device) for x in b) for b in batches]
-        H = batches[0][1].shape[1]
         sizes = [s.shape[0] for s, _, _ in batches]
         g = compile_batch(designs, sizes, device=device)
         state = g.pack_state([x[:, 0] for x, _, _ in batches])
-        steps = H if cfg.multistep_weight > 0 else 1
-        one_step, multi = None, None
-        for k in range(steps):
-            act = g.pack_action([u[:, k] for _, u, _ in batches])
-            true_next = g.pack_state([x[:, k + 1] for x, _, _ in batches])
-            hm_k = torch.cat([h[:, k] for _, _, h in batches])
-            pred = model(g, state, act, hm_k)
-            err = model.weighted_error(g, pred, model.output_norm.normalize(state_delta(state, true_next)))
-            if k == 0:
-                one_step = err  # from a true state: the one-step loss
-            else:
-                multi = err if multi is None else multi + err
-            if k + 1 < steps:
-                state = apply_delta(state, model.output_norm.denormalize(pred))
-        if multi is None:
-            return one_step
-        return one_step + cfg.multistep_weight * multi / (steps - 1)
+        act = g.pack_action([u[:, 0] for _, u, _ in batches])
+        true_next = g.pack_state([x[:, 1] for x, _, _ in batches])
+        heightmap = torch.cat([h[:, 0] for _, _, h in batches])
+        pred = model(g, state, act, heightmap)
+        return model.weighted_error(g, pred, model.output_norm.normalize(state_delta(state, true_next)))
 
     # --- fitting ------------------------------------------------------------------------------------------
     def _fit_normalizers(self, train: dict[str, list[_Trajectories]]) -> None:
@@ -224,7 +216,7 @@ class ModelTrainer:
         ...}``: ``val_loss[0]`` is the model as given (step 0), ``best_step`` the step of ``best_val``."""
         cfg = self.config
         steps = cfg.steps if steps is None else steps
-        H = cfg.multistep_horizon
+        H = 1  # transitions per window
         groups = _group(datasets)
         if not groups:
             raise ValueError("ModelTrainer.fit: no datasets given")
