@@ -17,8 +17,9 @@
 # design at 4-6 cm for 20-24 iterations on three seeds of five; over five paired seeds the option's Table 1 mean was
 # higher on four (+0.41 m on average). 40 iterations: the shipped run (seed 2) reached the 14 cm ceiling after
 # iteration 21 and its Table 1 mean went from 3.71 m at 30 iterations to 5.04 m at 40.
-# That run began on the simulator before its reset was changed; this preset from scratch on today's simulator,
-# which repeats bit for bit, gave a Table 1 mean of 4.34 m: the shipped file is a good draw.
+# That run began on the simulator before its reset was changed; this preset from scratch on today's code, which
+# repeats bit for bit, gives a Table 1 mean of 4.80 m on seed 2 and 2.91-4.80 m over four seeds
+# (docs/results.md): the shipped file is a good draw.
 name: paper
 seed: 2
 designs: [train]
