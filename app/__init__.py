@@ -1,6 +1,6 @@
 """The modbot studio: a viser web app to assemble designs and run policies live in PyBullet.
 
-Start it with ``modbot-serve`` (see ``app.server``). The modules, one concern each, in dependency order:
+Start it with ``modbot-serve`` (``app.serve``: the studio, or with ``--train`` the trainer). The modules, one concern each, in dependency order:
 
 1. ``app.options``    — what the user can pick: shipped designs, terrain specs, controllers (checkpoints, tripod),
                         and the start-up defaults.
@@ -14,6 +14,7 @@ Start it with ``modbot-serve`` (see ``app.server``). The modules, one concern ea
    ``app.session``    — (5b) one browser tab: editor + scene + panels + worker wired together; the session limit.
 6. ``app.jobs``       — the one background training job: subprocess, progress file, cancel, checkpoints.
 7. ``app.gui``        — the Design / Run / Train panels of one tab; callbacks only edit state or enqueue commands.
-8. ``app.server``     — wiring: the viser server, per-client sessions, the job ticker, and the CLI.
+8. ``app.server``     — wiring: the viser server, per-client sessions, the job ticker, its options;
+   ``app.serve``      — the ``modbot-serve`` entry point.
 9. ``app.bench``      — ``python -m app.bench``: the live loop's figures, saved to ``bench/results/app.json``.
 """
