@@ -1,6 +1,7 @@
 """The modbot studio: a viser web app to assemble designs and run policies live in PyBullet.
 
-Start it with ``modbot-serve`` (``app.serve``: the studio, or with ``--train`` the trainer). The modules, one concern each, in dependency order:
+Start it with ``modbot-serve`` (``app.serve``: the studio, or with ``--train`` the trainer). The modules, one
+concern each, in dependency order:
 
 1. ``app.options``    — what the user can pick: shipped designs, terrain specs, controllers (checkpoints, tripod),
                         and the start-up defaults.

@@ -7,7 +7,9 @@ error, since the file was trained with a behaviour this code cannot reproduce.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar
+
+from pydantic import BaseModel, model_validator
 
 
 def drop_retired(data: Any, retired: dict[str, Any], where: str) -> Any:
@@ -29,3 +31,16 @@ def drop_retired(data: Any, retired: dict[str, Any], where: str) -> Any:
             raise ValueError(f"{where}{name} = {value!r}: this option was removed (measured, not shipped) and only "
                              f"its off value {off!r} can be loaded")
     return kept
+
+
+class RetiringModel(BaseModel):
+    """A config whose ``RETIRED`` fields (name -> off value) are dropped on load by :func:`drop_retired`;
+    ``SECTION`` (e.g. ``"policy_opt."``) prefixes the field name in the error."""
+
+    RETIRED: ClassVar[dict[str, Any]] = {}
+    SECTION: ClassVar[str] = ""
+
+    @model_validator(mode="before")
+    @classmethod
+    def _drop_retired(cls, data: Any) -> Any:
+        return drop_retired(data, cls.RETIRED, cls.SECTION)

@@ -31,24 +31,25 @@ from typing import Literal
 from collections.abc import Callable, Mapping
 
 import torch
-from typing import Any
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import ConfigDict, Field
 from torch import Tensor, nn
 from torch.nn import functional as F
 
 from modbot.design.design import NODE_TYPES, NUM_PORTS
 from modbot.learn.graph import LIMB_TYPES, GraphBatch, NodeTensors
-from modbot.retired import drop_retired
+from modbot.retired import RetiringModel
 from modbot.terrain.heightmap import HEIGHTMAP_POINTS
 
 _ACTIVATIONS = {"elu": nn.ELU, "relu": nn.ReLU, "tanh": nn.Tanh, "silu": nn.SiLU}
 
 
-class GNNConfig(BaseModel):
+class GNNConfig(RetiringModel):
     """Architecture of a :class:`ModularGNN`."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
+    RETIRED = {"limb_patch": 0, "port_position": False}
+    SECTION = "gnn."
 
     hidden: int = Field(128, ge=1, description="width of node encodings and hidden states (paper preset: policy 32, "
                                                "model 64; small networks keep BPTT steps cheap)")
@@ -72,11 +73,6 @@ class GNNConfig(BaseModel):
                                                          "cannot saturate the CNN")
     out_init_scale: float = Field(0.1, gt=0, description="scale of the decoders' last-layer initial weights: a fresh "
                                                          "network starts near zero output")
-
-    @model_validator(mode="before")
-    @classmethod
-    def _drop_retired(cls, data: Any) -> Any:
-        return drop_retired(data, {"limb_patch": 0, "port_position": False}, "gnn.")
 
 
 def mlp(inp: int, hidden: int, out: int, layers: int, activation: str) -> nn.Sequential:

@@ -29,9 +29,8 @@ import math
 from dataclasses import dataclass
 
 import torch
-from typing import Any
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import ConfigDict, Field
 from torch import Tensor, nn
 
 from modbot.design.catalog import CATALOG
@@ -40,7 +39,7 @@ from modbot.learn.graph import LIMB_TYPES, DesignGraph, GraphBatch, NodeTensors,
 from modbot.learn.networks import HEIGHTMAP_POINTS, GNNConfig, GNNStep, ModularGNN
 from modbot.learn.mirror import ACTION_MAP, OBSERVATION_MAP, mirror_doubled, mirror_heightmap, mirror_values
 from modbot.learn.normalizer import TypeNormalizers
-from modbot.retired import drop_retired
+from modbot.retired import RetiringModel
 from modbot.sim.layout import BODY_OBS_INDEX, action_size
 from modbot.sim.observation import NoiseLike
 from modbot.sim.observation import noise_std as noise_std_of
@@ -49,10 +48,12 @@ POLICY_INPUT_SIZES = {"body": len(BODY_OBS_INDEX), "leg": 6, "wheel": 3}
 LOG_2PI_E = math.log(2 * math.pi * math.e)
 
 
-class PolicyConfig(BaseModel):
+class PolicyConfig(RetiringModel):
     """Recurrent modular policy architecture and action distribution."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
+    RETIRED = {"contact_probes": ()}
+    SECTION = "policy."
 
     gnn: GNNConfig = Field(default_factory=lambda: GNNConfig(update="gru"),
                            description="network architecture (update should be 'gru': the policy's memory)")
@@ -64,11 +65,6 @@ class PolicyConfig(BaseModel):
                                                   "are not all clipped at ±1")
     mirror: bool = Field(False, description="left-right equivariant: average the network with its mirror image "
                                             "(2× compute; symmetric designs cannot learn a turn)")
-
-    @model_validator(mode="before")
-    @classmethod
-    def _drop_retired(cls, data: Any) -> Any:
-        return drop_retired(data, {"contact_probes": ()}, "policy.")
 
 
 @dataclass

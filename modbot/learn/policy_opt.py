@@ -33,9 +33,8 @@ from dataclasses import dataclass
 from collections.abc import Callable, Iterator, Sequence
 
 import torch
-from typing import Any
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import ConfigDict, Field
 from torch import Tensor, nn
 
 from modbot.design.design import Design
@@ -44,16 +43,18 @@ from modbot.learn.graph import compile_batch, compile_design
 from modbot.learn.model_env import DynamicsLike, HeightmapFn, RolloutResult, rollout, route_heightmaps
 from modbot.learn.policy import ModularPolicy
 from modbot.learn.reward import RewardConfig
-from modbot.retired import drop_retired
+from modbot.retired import RetiringModel
 from modbot.sim.observation import NoiseLike
 
 log = logging.getLogger(__name__)
 
 
-class PolicyOptConfig(BaseModel):
+class PolicyOptConfig(RetiringModel):
     """Settings of the policy-optimisation phase."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
+    RETIRED = {"action_gain_spread": 0.0, "yaw_drift_spread": 0.0, "port_swap_fraction": 0.0}
+    SECTION = "policy_opt."
 
     batch_size: int = Field(256, ge=1, description="start states per step, all designs together (split evenly: eq. 2's "
                                                    "mean over designs)")
@@ -83,12 +84,6 @@ class PolicyOptConfig(BaseModel):
     max_nonfinite: int = Field(5, ge=1, description="consecutive NaN/inf steps tolerated before raising: one bad step "
                                                     "is reverted, a broken model is reported")
     seed: int = Field(0, description="seed of the buffer sampling, action and observation noise")
-
-    @model_validator(mode="before")
-    @classmethod
-    def _drop_retired(cls, data: Any) -> Any:
-        return drop_retired(data, {"action_gain_spread": 0.0, "yaw_drift_spread": 0.0, "port_swap_fraction": 0.0},
-                            "policy_opt.")
 
 
 @dataclass

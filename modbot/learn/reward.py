@@ -12,16 +12,15 @@ field of the same name.
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any
 
 import torch
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import ConfigDict, Field
 from torch import Tensor
 
 from modbot.design.catalog import CATALOG
 from modbot.learn.frames import PITCH, ROLL, X, Y, YAW, wrap_angle
 from modbot.learn.graph import GraphBatch, NodeTensors
-from modbot.retired import drop_retired
+from modbot.retired import RetiringModel
 
 RewardTerm = Callable[[GraphBatch, NodeTensors, NodeTensors, NodeTensors, dict[str, Tensor]], Tensor]
 
@@ -30,10 +29,12 @@ RETIRED_TERMS = {"climb": 0.0, "yaw_rate": 0.0, "stance_band": 0.0, "joint_limit
 """Terms that measurement rejected (weight 0 in every preset and in the shipped checkpoint), removed."""
 
 
-class RewardConfig(BaseModel):
+class RewardConfig(RetiringModel):
     """Weights of the reward terms (a weight of 0 drops the term). Rewards are per control step."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
+    RETIRED = RETIRED_TERMS
+    SECTION = "reward."
 
     forward: float = Field(1.0, ge=0, description="per metre of +x progress of the body in one step: the "
                           "task (Table 1 measures distance along +x)")
@@ -49,11 +50,6 @@ class RewardConfig(BaseModel):
                          "speed)²: no full-speed chatter the model cannot predict")
     stance: float = Field(0.005, ge=0, description="penalty per mean rad² of leg joint angle from nominal: without "
                           "it the policy folds its legs to their stops and stalls at 2 cm edges (paper preset 0.2)")
-
-    @model_validator(mode="before")
-    @classmethod
-    def _drop_retired(cls, data: Any) -> Any:
-        return drop_retired(data, RETIRED_TERMS, "reward.")
 
 
 def nominal_joints(device: torch.device | str | None = None) -> dict[str, Tensor]:

@@ -5,13 +5,12 @@ it can be reproduced exactly; YAML presets in ``modbot/train/presets/`` are part
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, NonNegativeFloat, ValidationError, model_validator
+from pydantic import ConfigDict, Field, NonNegativeFloat, ValidationError
 
 from modbot.learn import DynamicsConfig, ModelTrainConfig, PolicyConfig, PolicyOptConfig, RewardConfig
-from modbot.retired import drop_retired
+from modbot.retired import RetiringModel
 from modbot.sim.config import NoiseConfig, SimConfig
 
 PRESETS_DIR = Path(__file__).parent / "presets"
@@ -21,8 +20,10 @@ class ConfigError(ValueError):
     """A config file or field that cannot be used; the message names the field and what is allowed."""
 
 
-class DataConfig(BaseModel):
+class DataConfig(RetiringModel):
     model_config = ConfigDict(extra="forbid")
+    RETIRED = {"tripod_episodes": 0, "tripod_start_states": False, "top_level_share": 0.0}
+    SECTION = "data."
 
     initial_episodes: int = Field(16, ge=1, description="random spline episodes per design before iteration 1: the "
                                                         "first model's data")
@@ -49,15 +50,11 @@ class DataConfig(BaseModel):
                                     "shows the turn, and the forward and yaw rewards pay for steering back (the "
                                     "held-out designs, all left-right asymmetric, pull to one side; paper: 0.35)")
 
-    @model_validator(mode="before")
-    @classmethod
-    def _drop_retired(cls, data: Any) -> Any:
-        return drop_retired(data, {"tripod_episodes": 0, "tripod_start_states": False, "top_level_share": 0.0},
-                            "data.")
 
-
-class CurriculumConfig(BaseModel):
+class CurriculumConfig(RetiringModel):
     model_config = ConfigDict(extra="forbid")
+    RETIRED = {"per_design": False, "start_cm": 0.0}
+    SECTION = "curriculum."
 
     step_cm: float = Field(2.0, gt=0, description="feature height added per level, cm (the paper: 2)")
     max_cm: float = Field(12.0, ge=0, description="highest level, cm (the paper preset: 14, above Table 1's 10 cm)")
@@ -68,19 +65,11 @@ class CurriculumConfig(BaseModel):
                                  "go up together (0: every one must pass, the paper's text), so one design that "
                                  "lags cannot hold the others on a level (paper preset: 1)")
 
-    @model_validator(mode="before")
-    @classmethod
-    def _drop_retired(cls, data: Any) -> Any:
-        return drop_retired(data, {"per_design": False, "start_cm": 0.0}, "curriculum.")
 
-
-RETIRED = {"ensemble_size": 1, "ensemble_draw": "random", "policy_noise_per_iteration": False,
-           "design_balance_m": None, "restart_margin_m": None, "select_designs": []}
-"""Top-level fields that measurement rejected, with their off values (see ``modbot.retired``)."""
-
-
-class TrainConfig(BaseModel):
+class TrainConfig(RetiringModel):
     model_config = ConfigDict(extra="forbid")
+    RETIRED = {"ensemble_size": 1, "ensemble_draw": "random", "policy_noise_per_iteration": False,
+               "design_balance_m": None, "restart_margin_m": None, "select_designs": []}
 
     name: str = Field("run", description="run name, used for the run directory and checkpoint names")
     seed: int = Field(0, description="seed of the initial weights, the terrains, the simulated episodes' starts and "
@@ -133,11 +122,6 @@ class TrainConfig(BaseModel):
     select_height_cm: NonNegativeFloat | list[NonNegativeFloat] | None = Field(
         None, description="feature height(s) of that re-evaluation, cm; with several, the winner has the best mean "
                           "over all (None: the final curriculum level; Table 1 is at 2 and 10)")
-
-    @model_validator(mode="before")
-    @classmethod
-    def _drop_retired(cls, data: Any) -> Any:
-        return drop_retired(data, RETIRED, "")
 
     def dump(self, path: Path) -> None:
         path.write_text(yaml.safe_dump(self.model_dump(mode="json"), sort_keys=False))

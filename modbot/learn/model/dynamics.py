@@ -21,9 +21,8 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 import torch
-from typing import Any
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import ConfigDict, Field
 from torch import Tensor, nn
 
 from modbot.design.catalog import CATALOG
@@ -32,16 +31,18 @@ from modbot.learn.frames import PITCH, ROLL, VX, VZ, WX, WZ, X, YAW, Z, wrap_ang
 from modbot.learn.graph import DesignGraph, GraphBatch, NodeTensors, as_batch
 from modbot.learn.networks import GNNConfig, ModularGNN
 from modbot.learn.normalizer import TypeNormalizers
-from modbot.retired import drop_retired
+from modbot.retired import RetiringModel
 
 MODEL_INPUT_SIZES = {"body": 11, "leg": 9, "wheel": 5}
 MODEL_OUTPUT_SIZES = {"body": 12, "leg": 6, "wheel": 3}
 
 
-class DynamicsConfig(BaseModel):
+class DynamicsConfig(RetiringModel):
     """Dynamics model architecture and normalisation."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
+    RETIRED = {"body_field_weights": {}, "contact_probes": ()}
+    SECTION = "dynamics."
 
     gnn: GNNConfig = Field(default_factory=lambda: GNNConfig(update="mlp"),
                            description="network architecture (update should be 'mlp')")
@@ -53,11 +54,6 @@ class DynamicsConfig(BaseModel):
     loss_weights: dict[str, float] = Field(default_factory=lambda: {"body": 1.0, "leg": 1.0, "wheel": 1.0},
                                            description="relative weight of each node type's mean squared error (1 "
                                                        "each: every module's state feeds the rollout)")
-
-    @model_validator(mode="before")
-    @classmethod
-    def _drop_retired(cls, data: Any) -> Any:
-        return drop_retired(data, {"body_field_weights": {}, "contact_probes": ()}, "dynamics.")
 
 
 def model_features(state: NodeTensors, action: NodeTensors) -> NodeTensors:

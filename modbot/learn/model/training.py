@@ -26,9 +26,8 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import torch
-from typing import Any
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import ConfigDict, Field
 from torch import Tensor
 
 from modbot.learn.model.data import TrajectoryData
@@ -36,13 +35,16 @@ from modbot.learn.model.dynamics import ModularDynamics, state_delta
 from modbot.learn.errors import NonFiniteLossError
 from modbot.learn.graph import compile_batch
 from modbot.learn.mirror import mirror_design, mirror_flat, mirror_heightmap
-from modbot.retired import drop_retired
+from modbot.retired import RetiringModel
 
 
-class ModelTrainConfig(BaseModel):
+class ModelTrainConfig(RetiringModel):
     """Settings of supervised model learning."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
+    RETIRED = {"recent_share": 0.0, "recent_transitions": 6000, "stable_split": False, "multistep_horizon": 1,
+               "multistep_weight": 1.0}
+    SECTION = "model."
 
     steps: int = Field(1000, ge=0, description="gradient steps per fit() call: every iteration fits on all data so "
                                                "far, from the last model")
@@ -66,12 +68,6 @@ class ModelTrainConfig(BaseModel):
     mirror_data: bool = Field(False, description="also train on each trajectory's left-right mirror image: twice the "
                                                  "data, since the physics commute with the reflection (paper preset: "
                                                  "on)")
-
-    @model_validator(mode="before")
-    @classmethod
-    def _drop_retired(cls, data: Any) -> Any:
-        return drop_retired(data, {"recent_share": 0.0, "recent_transitions": 6000, "stable_split": False,
-                                   "multistep_horizon": 1, "multistep_weight": 1.0}, "model.")
 
 
 def mirror_trajectories(data: TrajectoryData) -> TrajectoryData:
