@@ -25,6 +25,17 @@ def test_the_paper_preset_is_the_config_the_shipped_checkpoint_was_trained_with(
     assert TrainConfig.model_validate(shipped) == load_config("paper")
 
 
+def test_a_policy_file_with_a_removed_option_on_is_refused_in_one_line():
+    """The shipped file carries the removed options at their off values and loads; one trained with a removed option
+    switched on cannot be reproduced by this code and is refused, naming the option."""
+    data = load_policy_file(checkpoints_dir() / "modbot-paper.pt")
+    assert data["policy"]["config"]["gnn"]["limb_patch"] == 0  # still in the file, dropped on load
+    ModularPolicy.from_checkpoint(data["policy"])
+    on = {**data["policy"], "config": {**data["policy"]["config"], "contact_probes": [0.1]}}
+    with pytest.raises(ValueError, match=r"policy.contact_probes = \[0.1\]: this option was removed"):
+        ModularPolicy.from_checkpoint(on)
+
+
 def test_config_errors_name_the_field(tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text("policy_opt:\n  batch_size: -3\n")
