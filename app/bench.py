@@ -27,6 +27,8 @@ import sys
 import time
 from pathlib import Path
 
+from modbot import files
+
 CHROMIUM = "/usr/bin/chromium"
 FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
          "--disable-background-networking", "--disable-component-update", "--disable-sync",
@@ -175,7 +177,7 @@ def run(out: Path, seconds: float = 6.0, clicks: int = 8, design: str = "llllll"
         })
     results["date"] = time.strftime("%Y-%m-%d %H:%M:%S")
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(results, indent=2) + "\n")
+    files.write_text(out, json.dumps(results, indent=2) + "\n")
     return results
 
 

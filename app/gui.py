@@ -118,7 +118,7 @@ class StudioGui:
             self.apply_btn = gui.add_button("Apply port string")
             self.apply_btn.on_click(guarded(s, "Port string")(lambda e: s.apply_port_string(self.ports_txt.value)))
         with gui.add_folder("Save / export"):
-            self.name_txt = gui.add_text("Name", "", hint="letters, digits, _ and -; saved as designs/NAME.json")
+            self.name_txt = gui.add_text("Name", "", hint="letters, digits, _ and -; saved in your own designs folder")
             self.save_btn = gui.add_button("Save design")
             self.save_btn.on_click(guarded(s, "Save design")(lambda e: s.save_design(self.name_txt.value)))
             self.download_btn = gui.add_button("Download URDF")
@@ -254,6 +254,12 @@ class StudioGui:
         self.train_cancel.on_click(guarded(s, "Cancel training")(lambda e: s.cancel_training()))
         self.train_progress = gui.add_progress_bar(0.0)
         self.train_md = gui.add_markdown("No training job yet.")
+        with gui.add_folder("Job folders", expand_by_default=False):
+            self.runs_md = gui.add_markdown("")
+            self.runs_dd = gui.add_dropdown("Job", ["(none)"], initial_value="(none)")
+            self.runs_delete = gui.add_button("Delete job folder", color="red")
+            self.runs_delete.on_click(guarded(s, "Delete job")(lambda e: s.delete_job(self.runs_dd.value)))
+        self.show_job_runs(s.job_runs())
         from viser import uplot
 
         empty = np.zeros(1)
@@ -266,6 +272,16 @@ class StudioGui:
             axes=(uplot.Axis(label="iteration"), uplot.Axis()),
             title="Training curve", aspect=1.6, visible=False)
         self._plot_key = None
+
+    def show_job_runs(self, runs: list[dict]) -> None:
+        """The job folders under the studio's runs folder, with what each costs on disk."""
+        total = sum(r["bytes"] for r in runs)
+        lines = [f"- `{r['name']}`: {r['state']}, {r['bytes'] / 1e6:.1f} MB" for r in runs[:20]]
+        self.runs_md.content = (f"{len(runs)} job folder(s), {total / 1e6:.1f} MB in all" +
+                                ("\n" + "\n".join(lines) if lines else ""))
+        names = [r["name"] for r in runs if r["state"] != "running"] or ["(none)"]
+        self.runs_dd.options = names
+        self.runs_delete.disabled = names == ["(none)"]
 
     def show_job(self, status) -> None:
         """Progress bar, status line and the reward / distance curve of the job (``app.jobs.JobStatus``)."""

@@ -45,9 +45,12 @@ from collections.abc import Callable
 
 import yaml
 
+from modbot import files
+
 PROGRESS_FILE = "progress.json"
 CONFIG_FILE = "config.yaml"
 LOG_FILE = "log.txt"
+JOB_FILE = "job.json"  # the trainer's process id, so that a restarted server finds a job it lost
 FINAL_NAMES = ("checkpoint-final.pt", "final.pt", "policy.pt")
 
 
@@ -135,6 +138,23 @@ class JobManager:
         self._status: JobStatus | None = None
         self._log = None
         self._cancelled = False
+        self.stopped_orphans = self._stop_orphans()
+
+    def _stop_orphans(self) -> list[str]:
+        """Jobs an earlier server left running (it was killed without a chance to stop them): stopped now, so that
+        two jobs never run at once and none runs unseen; their progress files say so. Returns their names."""
+        stopped = []
+        if not self.runs_dir.is_dir():
+            return stopped
+        for run in sorted(p for p in self.runs_dir.iterdir() if p.is_dir()):
+            pid = _job_pid(run)
+            if pid is not None and _is_trainer_of(pid, run):
+                _stop_group(pid, self.grace_s)
+                stopped.append(run.name)
+            if pid is not None:
+                mark_ended(run, "stopped", "the server that ran this job went away; resume it from the command "
+                           f"line with modbot train --resume {run}")
+        return stopped
 
     # --- control ----------------------------------------------------------------------------------------------
     def start(self, config: dict, name: str | None = None) -> JobStatus:
@@ -153,7 +173,7 @@ class JobManager:
             run_dir.mkdir(parents=True)
             config = {**dict(config), "name": run_dir.name}
             config_path = run_dir / CONFIG_FILE
-            config_path.write_text(yaml.safe_dump(config, sort_keys=False))
+            files.write_text(config_path, yaml.safe_dump(config, sort_keys=False))
             cmd = self.command(config_path, run_dir)
             self._log = open(run_dir / LOG_FILE, "wb")
             env = dict(os.environ if self.env is None else self.env)
@@ -163,6 +183,7 @@ class JobManager:
             except OSError as err:
                 self._log.close()
                 raise JobError(f"cannot start the trainer ({' '.join(cmd[:4])} ...): {err}") from None
+            files.write_text(run_dir / JOB_FILE, json.dumps({"pid": self._proc.pid, "started": time.time()}))
             self._cancelled = False
             self._status = JobStatus(name=run_dir.name, run_dir=str(run_dir), state="running",
                                      iterations=int(config.get("iterations", 0) or 0), started=time.time())
@@ -181,6 +202,7 @@ class JobManager:
             except subprocess.TimeoutExpired:
                 os.killpg(pgid, signal.SIGKILL)
                 self._proc.wait(self.grace_s)
+            _kill_group(pgid)  # simulation workers that outlived the trainer
             self.poll()
             return True
 
@@ -225,6 +247,7 @@ class JobManager:
 
     def _finish(self, st: JobStatus, rc: int) -> None:
         self._read_progress(st)
+        mark_ended(Path(st.run_dir), "cancelled" if self._cancelled else ("done" if rc == 0 else "failed"))
         st.returncode = rc
         st.ended = time.time()
         if self._log is not None:
@@ -259,6 +282,43 @@ class JobManager:
             return None
         return JobStatus(**{**st.__dict__, "history": list(st.history)})
 
+    def runs(self) -> list[dict]:
+        """Every job folder under ``runs_dir``, newest first: name, state, disk use (bytes), checkpoint."""
+        if not self.runs_dir.is_dir():
+            return []
+        with self._lock:
+            running = self._status.run_dir if self._status and self._status.state == "running" else None
+        out = []
+        for run in self.runs_dir.iterdir():
+            if not run.is_dir():
+                continue
+            try:
+                state = json.loads((run / PROGRESS_FILE).read_text()).get("status", "?")
+            except (OSError, ValueError, AttributeError):
+                state = "not started"
+            ckpt = find_checkpoint(run)
+            out.append({"name": run.name, "state": "running" if str(run) == running else state,
+                        "bytes": disk_use(run), "checkpoint": str(ckpt) if ckpt else None,
+                        "mtime": run.stat().st_mtime})
+        return sorted(out, key=lambda r: r["mtime"], reverse=True)
+
+    def delete(self, name: str) -> int:
+        """Remove the job folder ``name`` (not the running job's); returns the bytes freed."""
+        import shutil
+
+        run = self.runs_dir / str(name)
+        if not name or Path(name).name != name or name in (".", "..") or not run.is_dir() or run.is_symlink():
+            raise JobError(f"no job {name!r} in {self.runs_dir}")
+        with self._lock:
+            current = self.poll()
+            if current is not None and current.state == "running" and Path(current.run_dir) == run:
+                raise JobError(f"job {name} is running; cancel it first")
+            freed = disk_use(run)
+            shutil.rmtree(run)
+            if self._status is not None and Path(self._status.run_dir) == run:
+                self._status = None
+        return freed
+
     def finished_checkpoints(self) -> list[Path]:
         """Checkpoints of finished runs under ``runs_dir`` (newest first), earlier server runs included."""
         if not self.runs_dir.is_dir():
@@ -272,3 +332,68 @@ class JobManager:
                 if ckpt is not None:
                     out.append(ckpt)
         return sorted(out, key=lambda p: p.stat().st_mtime, reverse=True)
+
+
+# --- processes and progress files of jobs ------------------------------------------------------------------------
+def _job_pid(run_dir: Path) -> int | None:
+    try:
+        pid = json.loads((run_dir / JOB_FILE).read_text()).get("pid")
+    except (OSError, ValueError, AttributeError):
+        return None
+    return pid if isinstance(pid, int) and pid > 0 else None
+
+
+def _is_trainer_of(pid: int, run_dir: Path) -> bool:
+    """Whether process ``pid`` is alive and is the trainer of ``run_dir`` (not another process that got its id)."""
+    try:
+        cmdline = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
+    except OSError:
+        return False
+    return str(run_dir).encode() in cmdline and b"train" in cmdline
+
+
+def _kill_group(pgid: int) -> None:
+    try:
+        os.killpg(pgid, signal.SIGKILL)
+    except (ProcessLookupError, PermissionError):
+        pass
+
+
+def _stop_group(pid: int, grace_s: float) -> None:
+    """SIGTERM to the process group ``pid`` leads, SIGKILL after ``grace_s`` if it is still there."""
+    try:
+        os.killpg(pid, signal.SIGTERM)
+    except (ProcessLookupError, PermissionError):
+        return
+    deadline = time.time() + grace_s
+    while time.time() < deadline:
+        try:
+            os.killpg(pid, 0)
+        except ProcessLookupError:
+            return
+        time.sleep(0.1)
+    _kill_group(pid)
+
+
+def mark_ended(run_dir: Path, status: str, message: str = "") -> None:
+    """Rewrite ``progress.json`` with ``status`` if it still says "running" (a trainer killed outright cannot)."""
+    path = Path(run_dir) / PROGRESS_FILE
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return
+    if isinstance(data, dict) and data.get("status") == "running":
+        data.update(status=status, **({"message": message} if message else {}))
+        files.write_text(path, json.dumps(data, indent=1))
+
+
+def disk_use(folder: Path) -> int:
+    """Bytes of the files under ``folder`` (links not followed)."""
+    total = 0
+    for path in Path(folder).rglob("*"):
+        try:
+            if path.is_file() and not path.is_symlink():
+                total += path.stat().st_size
+        except OSError:
+            pass
+    return total

@@ -22,6 +22,7 @@ from pathlib import Path
 
 from app import options
 from app.jobs import JobManager, trainer_command
+from app.origin import OriginPolicy, guarded_handshake, is_loopback, parse_origin
 from app.session import Session, SessionLimit
 from modbot import paths
 
@@ -39,6 +40,8 @@ class StudioConfig:
     lite: bool = False
     fps: float = 40.0
     runs_dir: str | None = None  # training runs; default MODBOT_HOME/runs/app
+    allow_origins: tuple[str, ...] = ()  # web origins besides the studio's own (a proxy in front of it)
+    allow_remote: bool = False  # listen on a non-loopback --host: the studio then has no login, say so
 
 
 class Studio:
@@ -54,6 +57,12 @@ class Studio:
         lo, hi, _ = options.HEIGHT_RANGE_CM
         if not lo <= cfg.height_cm <= hi:
             raise ValueError(f"--height-cm {cfg.height_cm:g}: allowed {lo:g}..{hi:g}")
+        if not is_loopback(cfg.host) and not cfg.allow_remote:
+            raise ValueError(f"--host {cfg.host}: the studio has no login, and every machine that reaches "
+                             f"{cfg.host} could drive it and start training jobs; add --allow-remote to listen there "
+                             "anyway (on a trusted network only), or keep the default 127.0.0.1")
+        for origin in cfg.allow_origins:
+            parse_origin(origin)  # ValueError naming the bad --allow-origin
         runs_dir = Path(cfg.runs_dir) if cfg.runs_dir else paths.home() / "runs" / "app"
         self.jobs = JobManager(runs_dir, command=job_command)
         if cfg.checkpoint in (None, ""):
@@ -68,7 +77,13 @@ class Studio:
         self.sessions: dict[int, Session] = {}
         self._waiting: dict[int, object] = {}
         self._lock = threading.RLock()
-        self.server = viser.ViserServer(host=cfg.host, port=cfg.port, label="modbot studio", verbose=False)
+        self.origins = OriginPolicy(cfg.host, cfg.allow_origins, port=lambda: self.port, remote=cfg.allow_remote)
+        with guarded_handshake(self.origins) as guard:
+            self.server = viser.ViserServer(host=cfg.host, port=cfg.port, label="modbot studio", verbose=False)
+        if not guard["installed"]:  # fail closed: a studio without the check is open to every web page
+            self.server.stop()
+            raise RuntimeError("the studio could not install its Origin/Host check on viser's server (an "
+                               "unexpected viser version?); refusing to serve without it")
         self.server.on_client_connect(self._on_connect)
         self.server.on_client_disconnect(self._on_disconnect)
         self._stop = threading.Event()
@@ -161,10 +176,14 @@ class Studio:
                                            status.phase)
         finished_now = status is not None and status.state == "done" and \
             (self._last_job_key is None or self._last_job_key[:2] != key[:2])
+        new_state = (self._last_job_key or (None, None))[:2] != (key or (None, None))[:2]
         self._last_job_key = key
+        runs = self.jobs.runs() if new_state else None  # a job started or ended: its folder list changed
         for s in self.session_list():
             try:
                 s.show_job(status)
+                if runs is not None:
+                    s.gui.show_job_runs(runs)
                 if finished_now:
                     s.refresh_controllers()
                     s.notify("Training finished", f"{status.name}: checkpoint {status.checkpoint} is in the "
@@ -185,15 +204,27 @@ class Studio:
 
     def stop(self) -> None:
         self._stop.set()
-        for s in self.session_list():
-            s.close()
-        self.jobs.shutdown()
-        self.server.stop()
+        try:
+            self.jobs.shutdown()  # first: a session that fails to close must not leave the trainer running
+        finally:
+            for s in self.session_list():
+                try:
+                    s.close()
+                except Exception:
+                    traceback.print_exc()
+            self.server.stop()
 
 
 # --- CLI -----------------------------------------------------------------------------------------------------------
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--host", default="127.0.0.1", help="interface to listen on (default: loopback only)")
+    parser.add_argument("--host", default="127.0.0.1", help="interface to listen on (default: loopback only; "
+                        "any other needs --allow-remote)")
+    parser.add_argument("--allow-remote", action="store_true",
+                        help="allow a --host other than loopback (0.0.0.0: every network): anyone who reaches it "
+                             "can use the studio, it has no login")
+    parser.add_argument("--allow-origin", action="append", default=[], metavar="URL",
+                        help="also accept pages from this web origin, e.g. https://studio.example.org when a proxy "
+                             "serves the studio there; repeatable (default: only the studio's own address)")
     parser.add_argument("--port", type=int, default=8080, help="port (default 8080; the next free one if busy)")
     parser.add_argument("--design", default=options.DEFAULT_DESIGN,
                         help="start design: a name in designs/, a group (its first design) or a port string "
@@ -213,26 +244,41 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def config_from_args(args: argparse.Namespace) -> StudioConfig:
     return StudioConfig(host=args.host, port=args.port, design=args.design, terrain=args.terrain,
                         height_cm=args.height_cm, seed=args.seed, checkpoint=args.checkpoint,
-                        max_sessions=args.max_sessions, lite=args.lite, fps=args.fps, runs_dir=args.runs_dir)
+                        max_sessions=args.max_sessions, lite=args.lite, fps=args.fps, runs_dir=args.runs_dir,
+                        allow_origins=tuple(args.allow_origin), allow_remote=args.allow_remote)
 
 
 def serve(args: argparse.Namespace) -> int:
     from modbot.design.design import DesignError
     from modbot.terrain import TerrainError
 
+    from modbot.cli import stop_on_sigterm
+
+    stop_on_sigterm()  # a service manager's or kill's SIGTERM stops the studio and its training job as Ctrl-C does
     try:
         studio = Studio(config_from_args(args))
     except (DesignError, TerrainError, ValueError, FileNotFoundError) as err:
-        print(f"modbot-serve: error: {err}", file=sys.stderr)
+        print(f"modbot-serve: error: {' '.join(str(err).split())}", file=sys.stderr)
         return 2
-    print(f"modbot studio: {studio.url}  (design {studio.initial_design.to_string()}, terrain "
-          f"{args.terrain} {args.height_cm:g} cm, controller {studio.initial_controller}; Ctrl-C stops)", flush=True)
+    except KeyboardInterrupt:
+        return 130
     try:
+        if not is_loopback(args.host):
+            print(f"modbot-serve: warning: listening on {args.host}: anyone who can reach this machine can drive "
+                  "the studio and start training jobs (it has no login)", file=sys.stderr)
+        for name in studio.jobs.stopped_orphans:
+            print(f"modbot-serve: stopped training job {name}, left running by an earlier server", file=sys.stderr)
+        print(f"modbot studio: {studio.url}  (design {studio.initial_design.to_string()}, terrain "
+              f"{args.terrain} {args.height_cm:g} cm, controller {studio.initial_controller}; Ctrl-C stops)",
+              flush=True)
         while True:
             time.sleep(3600)
     except KeyboardInterrupt:
         pass
     finally:
+        import signal
+
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)  # a second SIGTERM must not cut the clean-up short
         studio.stop()
     return 0
 

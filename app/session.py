@@ -370,6 +370,24 @@ class Session:
     def show_job(self, status) -> None:
         self.gui.show_job(status)
 
+    def job_runs(self) -> list[dict]:
+        """The studio's job folders (``JobManager.runs``), for the Train tab's list."""
+        return self.studio.jobs.runs()
+
+    def delete_job(self, name: str) -> None:
+        """Delete one finished job folder (its data, checkpoints and logs), then refresh every tab's lists."""
+        from app.jobs import JobError
+
+        try:
+            freed = self.studio.jobs.delete(name)
+        except JobError as err:
+            self.notify("Delete job: not done", str(err))
+            return
+        self.notify("Job deleted", f"{name}: {freed / 1e6:.1f} MB freed", "success")
+        for s in self.studio.session_list():
+            s.refresh_controllers()
+            s.gui.show_job_runs(s.job_runs())
+
     # --- Display (called from the worker thread) ----------------------------------------------------------------
     def robot_built(self, slot: str, design: Design, link_names, positions, wxyz) -> None:
         view = self.robot_view if slot == "main" else self.ghost_view

@@ -6,9 +6,11 @@ undo/redo; an edit that makes the draft invalid sets ``error`` (a human-readable
 ``design`` at the last valid one, so the robot stays runnable. Mirror mode applies a port edit to the port and
 its left-right twin (``CATALOG.body.ports[i].mirror``).
 
-Saving: ``check_save_name`` enforces safe file names (``modbot.design.design.check_name``: no paths, no dots),
-refuses the reserved ``groups`` and reports whether the name already exists in ``designs/``;
-``save_design`` refuses to overwrite an existing design unless ``overwrite=True`` (the UI asks first).
+Saving goes to the user's designs folder (``modbot.paths.user_designs_dir()``), never to the shipped ``designs/``:
+``check_save_name`` enforces safe file names (``modbot.design.design.check_name``: no paths, no dots) and refuses
+port strings, group names and shipped designs' names (``modbot.design.library.check_user_name``), and reports
+whether the user already has a design of that name; ``save_design`` refuses to overwrite it unless
+``overwrite=True`` (the UI asks first).
 """
 
 from __future__ import annotations
@@ -18,12 +20,11 @@ from pathlib import Path
 
 from modbot import paths
 from modbot.design.catalog import CATALOG
-from modbot.design.design import LETTER_TO_TYPE, NUM_PORTS, TYPE_TO_LETTER, Design, DesignError, check_name
-from modbot.design.library import GROUPS_FILE
+from modbot.design.design import LETTER_TO_TYPE, NUM_PORTS, TYPE_TO_LETTER, Design, DesignError
+from modbot.design.library import check_user_name
 
 Ports = tuple  # tuple[str | None, ...] of length 6
 MODULE_CHOICES = {"leg": "leg", "wheel": "wheel", "empty": None}
-RESERVED_NAMES = {GROUPS_FILE.removesuffix(".json")}
 
 
 def mirror_port(port: int) -> int:
@@ -171,31 +172,31 @@ def _module_kind(module: str | None) -> str | None:
 
 # --- saving ---------------------------------------------------------------------------------------------------
 class NeedsConfirmation(DesignError):
-    """Saving would overwrite an existing design; ask the user, then save with ``overwrite=True``."""
+    """Saving would overwrite one of the user's own designs; ask the user, then save with ``overwrite=True``."""
 
 
 def check_save_name(name: str, directory: Path | None = None) -> tuple[str, bool]:
-    """(clean name, whether ``designs/NAME.json`` already exists); DesignError for unusable names."""
+    """(clean name, whether the user's ``NAME.json`` already exists); DesignError for names that cannot be a user
+    design's: unsafe file names, port strings, group names and shipped designs' names
+    (``modbot.design.library.check_user_name``)."""
     name = str(name).strip()
     if not name:
         raise DesignError("name: empty; type a name (letters, digits, '_' and '-')")
     if name.endswith(".json"):
         raise DesignError(f"name {name!r}: give the name without '.json'")
-    check_name(name)
-    if name.lower() in RESERVED_NAMES:
-        raise DesignError(f"name {name!r} is reserved (designs/{GROUPS_FILE} lists the design groups)")
-    directory = Path(directory or paths.designs_dir())
+    check_user_name(name)
+    directory = Path(directory or paths.user_designs_dir())
     return name, (directory / f"{name}.json").exists()
 
 
 def save_design(design: Design, name: str, directory: Path | None = None, overwrite: bool = False,
                 description: str = "") -> Path:
-    """Write ``design`` as ``designs/NAME.json``; NeedsConfirmation if that file exists and not ``overwrite``."""
+    """Write ``design`` as ``NAME.json`` in the user's designs folder (atomically); NeedsConfirmation if that file
+    exists and not ``overwrite``. Shipped designs are never written."""
     name, exists = check_save_name(name, directory)
-    directory = Path(directory or paths.designs_dir())
+    directory = Path(directory or paths.user_designs_dir())
     path = directory / f"{name}.json"
     if exists and not overwrite:
         raise NeedsConfirmation(f"design {name!r} already exists in {directory}; confirm to overwrite it")
-    directory.mkdir(parents=True, exist_ok=True)
     Design(design.ports, name=name, description=description or design.description).save(path)
     return path

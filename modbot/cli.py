@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from modbot import __version__
+from modbot.files import check_output_path
 
 
 def _cmd_designs(args: argparse.Namespace) -> int:
@@ -36,7 +37,7 @@ def _cmd_urdf(args: argparse.Namespace) -> int:
     designs = resolve(args.design)
     if len(designs) != 1:
         raise ValueError(f"design {args.design!r} names {len(designs)} designs; `modbot urdf` writes one")
-    out = Path(args.output or f"{designs[0].to_string()}.urdf")
+    out = check_output_path(args.output or f"{designs[0].to_string()}.urdf", "-o/--output")
     write_urdf(designs[0], out)
     print(f"wrote {out} ({designs[0].num_joints} actuated joints)")
     return 0
@@ -50,6 +51,9 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     designs = resolve_all(args.design)
     for terrain in args.terrain:
         load_terrain_spec(terrain)  # fail before any episode runs
+    _check_controller(args.controller, designs, "--controller")
+    if args.out:
+        check_output_path(args.out, "--out")
     rows = evaluate(args.controller, designs, args.terrain, args.height_cm, episodes=args.episodes,
                     steps=args.steps, seed=args.seed, workers=args.workers, progress=not args.quiet)
     print(format_table(rows))
@@ -67,7 +71,13 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
     for terrain in args.seen_terrain + args.unseen_terrain:
         load_terrain_spec(terrain)
-    result = compare(args.controller, args.baseline, resolve_all(args.seen_design), resolve_all(args.unseen_design),
+    seen, unseen = resolve_all(args.seen_design), resolve_all(args.unseen_design)
+    _check_controller(args.controller, seen + unseen, "--controller")
+    if not args.baseline_from:
+        _check_controller(args.baseline, seen + unseen, "--baseline")
+    if args.out:
+        check_output_path(args.out, "--out")
+    result = compare(args.controller, args.baseline, seen, unseen,
                      args.seen_terrain, args.unseen_terrain, args.height_cm, episodes=args.episodes,
                      steps=args.steps, seed=args.seed, workers=args.workers, progress=not args.quiet,
                      baseline_from=args.baseline_from)
@@ -89,7 +99,17 @@ def _cmd_model_report(args: argparse.Namespace) -> int:
     from modbot.evaluate import write_json
     from modbot.train.model_report import format_report, model_report
 
-    rows = model_report(args.checkpoint, resolve_all(args.design), args.terrain, args.height_cm,
+    from modbot.terrain import load_terrain_spec
+    from modbot.train.checkpoint import CheckpointError, load_policy_file
+
+    designs = resolve_all(args.design)
+    for terrain in args.terrain:
+        load_terrain_spec(terrain)
+    if load_policy_file(Path(args.checkpoint))["model"] is None:
+        raise CheckpointError(f"checkpoint {args.checkpoint}: has no dynamics model to report on")
+    if args.out:
+        check_output_path(args.out, "--out")
+    rows = model_report(args.checkpoint, designs, args.terrain, args.height_cm,
                         episodes=args.episodes, steps=args.steps, horizon=args.horizon, seed=args.seed)
     print(format_report(rows))
     if args.out:
@@ -102,15 +122,50 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     from modbot.bench import run_benchmark
 
     options = {"run_dir": args.run_dir} if args.what == "learn" and args.run_dir else {}
+    if args.out:
+        check_output_path(args.out, "--out")
     return run_benchmark(args.what, args.out, **options)
+
+
+def _check_controller(spec: str, designs: list, option: str) -> None:
+    """Build ``spec`` for every design here, before any worker starts: an unknown name, a damaged or foreign
+    checkpoint or one that never saw a design's modules fails in one line, not in a worker's traceback."""
+    from modbot.control.registry import make_controller
+
+    for design in designs:
+        try:
+            make_controller(spec, design)
+        except KeyError as err:  # e.g. a checkpoint whose config lacks a field the controller reads
+            raise ValueError(f"{option} {spec}: unusable ({err})") from None
+
+
+def positive_int(text: str) -> int:
+    """argparse type: a whole number of at least 1 (``--episodes 0`` would average no episodes into NaN)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {value}")
+    return value
+
+
+def non_negative_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}") from None
+    if not value >= 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text}")
+    return value
 
 
 def _protocol_arguments(p: argparse.ArgumentParser, out_help: str) -> None:
     """The evaluation protocol's options, shared by ``eval`` and ``compare``."""
-    p.add_argument("--episodes", type=int, default=10, help="perturbed starts per cell")
-    p.add_argument("--steps", type=int, default=200, help="control steps per episode (12 per second)")
+    p.add_argument("--episodes", type=positive_int, default=10, help="perturbed starts per cell")
+    p.add_argument("--steps", type=positive_int, default=200, help="control steps per episode (12 per second)")
     p.add_argument("--seed", type=int, default=0, help="seed of the perturbations and terrain jitter")
-    p.add_argument("--workers", type=int, default=None, help="worker processes (default: one per core)")
+    p.add_argument("--workers", type=positive_int, default=None, help="worker processes (default: one per core)")
     p.add_argument("--out", help=out_help)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -135,7 +190,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--design", action="append", required=True,
                    help="design name, group (train/test), JSON path or port string; repeatable")
     p.add_argument("--terrain", action="append", required=True, help="terrain name or spec path; repeatable")
-    p.add_argument("--height-cm", action="append", type=float, default=None,
+    p.add_argument("--height-cm", action="append", type=non_negative_float, default=None,
                    help="feature height, cm; repeatable (default 10)")
     _protocol_arguments(p, "write the rows as JSON here")
     p.set_defaults(func=_cmd_eval)
@@ -152,7 +207,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seen-terrain", action="append", default=None,
                    help="training terrains (default: stairs, curbs)")
     p.add_argument("--unseen-terrain", action="append", default=None, help="held-out terrains (default: staggered)")
-    p.add_argument("--height-cm", action="append", type=float, default=None,
+    p.add_argument("--height-cm", action="append", type=non_negative_float, default=None,
                    help="feature heights, cm; repeatable (default: 2 and 10)")
     _protocol_arguments(p, "write cells and table as JSON here")
     p.set_defaults(func=_cmd_compare)
@@ -167,10 +222,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("checkpoint", help="policy file (.pt) with a model")
     p.add_argument("--design", action="append", required=True, help="designs or groups; repeatable")
     p.add_argument("--terrain", action="append", default=None, help="terrains (default: flat); repeatable")
-    p.add_argument("--height-cm", type=float, default=0.0, help="feature height, cm")
-    p.add_argument("--episodes", type=int, default=4, help="held-out episodes per design × terrain × controller")
-    p.add_argument("--steps", type=int, default=60, help="control steps per held-out episode")
-    p.add_argument("--horizon", type=int, default=10, help="open-loop prediction horizon, steps")
+    p.add_argument("--height-cm", type=non_negative_float, default=0.0, help="feature height, cm")
+    p.add_argument("--episodes", type=positive_int, default=4,
+                   help="held-out episodes per design × terrain × controller")
+    p.add_argument("--steps", type=positive_int, default=60, help="control steps per held-out episode")
+    p.add_argument("--horizon", type=positive_int, default=10, help="open-loop prediction horizon, steps")
     p.add_argument("--seed", type=int, default=12345, help="seed of the held-out episodes")
     p.add_argument("--out", help="write the report as JSON here")
     p.set_defaults(func=_cmd_model_report)
@@ -188,7 +244,12 @@ def user_errors() -> tuple[type[Exception], ...]:
     from modbot.design.design import DesignError
     from modbot.terrain import TerrainError
 
-    return DesignError, TerrainError, ValueError, FileNotFoundError, FileExistsError
+    return DesignError, TerrainError, ValueError, FileNotFoundError, FileExistsError, NotADirectoryError
+
+
+def _one_line(err: Exception) -> str:
+    """The error's message on one line (a message quoting a multi-line input stays one line of stderr)."""
+    return " ".join(str(err).split()) or type(err).__name__
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -204,11 +265,28 @@ def main(argv: list[str] | None = None) -> int:
                 setattr(args, key, value)
     if args.command == "model-report" and args.terrain is None:
         args.terrain = ["flat"]
+    stop_on_sigterm()
     try:
         return args.func(args)
     except user_errors() as err:
-        print(f"modbot {args.command}: error: {err}", file=sys.stderr)
+        print(f"modbot {args.command}: error: {_one_line(err)}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f"modbot {args.command}: stopped", file=sys.stderr)
+        return 130
+
+
+def stop_on_sigterm() -> None:
+    """SIGTERM (``kill``, a studio cancelling its job, a service manager) stops the command as Ctrl-C does:
+    through its ``finally`` blocks, so a trainer closes its workers and marks its progress stopped."""
+    import signal
+    import threading
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt
+
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, interrupt)
 
 
 if __name__ == "__main__":

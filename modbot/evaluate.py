@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from modbot import files
 from modbot.design.design import Design
 from modbot.sim.parallel import EpisodeJob, run_jobs
 
@@ -48,4 +49,4 @@ def write_json(data: list | dict, path: str | Path) -> None:
     """Evaluation rows, reports and tables as indented JSON (parent folders created)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(data, indent=2) + "\n")
+    files.write_text(path, json.dumps(data, indent=2) + "\n")

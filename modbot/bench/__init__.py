@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from modbot import paths
+from modbot import files, paths
 
 
 def run_benchmark(what: str, out: str | None = None, **options) -> int:
@@ -19,7 +19,7 @@ def run_benchmark(what: str, out: str | None = None, **options) -> int:
     figures = bench(**options)
     path = Path(out) if out else paths.home() / "bench" / "results" / f"{what}.json"
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(figures, indent=2) + "\n")
+    files.write_text(path, json.dumps(figures, indent=2) + "\n")
     print(json.dumps(figures, indent=2))
     print(f"wrote {path}")
     return 0

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
+from modbot import files
 from modbot.design.catalog import CATALOG
 
 ModuleType = Literal["leg", "wheel"]
@@ -23,6 +24,7 @@ NUM_PORTS = 6
 LETTER_TO_TYPE = {"l": "leg", "w": "wheel", "n": None}
 TYPE_TO_LETTER = {"leg": "l", "wheel": "w", None: "n"}
 SAFE_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$")
+MAX_JSON_BYTES = 64 * 1024  # a design is a few hundred bytes; anything far larger is not one
 
 
 class DesignError(ValueError):
@@ -123,10 +125,15 @@ class Design:
                     raise DesignError(f"{source}: {label} given twice")
             return dict(pairs)
 
+        if len(text) > MAX_JSON_BYTES:
+            raise DesignError(f"{source}: {len(text)} characters; a design file holds at most {MAX_JSON_BYTES}")
         try:
             data = json.loads(text, object_pairs_hook=no_duplicates)
         except json.JSONDecodeError as err:
             raise DesignError(f"{source}: malformed JSON at line {err.lineno}, column {err.colno}: {err.msg}") from None
+        except RecursionError:  # e.g. [[[[...]]]] nested deeper than Python's parser goes
+            raise DesignError(f"{source}: JSON nested too deeply; a design is one object of name, ports and "
+                              "description") from None
         return cls.from_dict(data, source)
 
     def to_dict(self) -> dict:
@@ -143,13 +150,16 @@ class Design:
     def load(cls, path: str | Path) -> Design:
         path = Path(path)
         try:
-            text = path.read_text()
+            with open(path, encoding="utf-8") as f:
+                text = f.read(MAX_JSON_BYTES + 1)  # no more than a design can need, whatever the file holds
         except OSError as err:
             raise DesignError(f"{path}: cannot read design file ({err.strerror})") from None
+        except UnicodeDecodeError:
+            raise DesignError(f"{path}: not a UTF-8 text file") from None
         return cls.from_json(text, source=str(path))
 
     def save(self, path: str | Path) -> None:
-        Path(path).write_text(self.to_json())
+        files.write_text(path, self.to_json())
 
     # --- graph ----------------------------------------------------------------------------------------------
     @property

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 import yourdfpy
 
+from modbot import files
 from modbot.design.catalog import CATALOG, Catalog, Joint
 from modbot.design.design import Design
 
@@ -200,8 +201,7 @@ def urdf_string(design: Design, catalog: Catalog = CATALOG) -> str:
 
 def write_urdf(design: Design, path: str | Path, catalog: Catalog = CATALOG) -> Path:
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(urdf_string(design, catalog))
+    files.write_text(path, urdf_string(design, catalog))
     return path
 
 

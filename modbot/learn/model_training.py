@@ -169,6 +169,16 @@ class ModelTrainer:
         self.generator = torch.Generator().manual_seed(self.config.seed)
         self.total_steps = 0
 
+    def state_dict(self) -> dict:
+        """What the next ``fit`` depends on besides the model: Adam's moments and the minibatch generator."""
+        return {"optimizer": self.optimizer.state_dict(), "generator": self.generator.get_state(),
+                "total_steps": self.total_steps}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.generator.set_state(state["generator"])
+        self.total_steps = int(state["total_steps"])
+
     # --- losses -------------------------------------------------------------------------------------------
     def window_loss(self, designs: Sequence[str], batches: Sequence[tuple[Tensor, Tensor, Tensor]]) -> Tensor:
         """Composite loss of per-design windows ``[(states (b,H+1,S), actions (b,H,A), heightmaps)]``."""
@@ -264,6 +274,10 @@ class ModelTrainer:
         if has_val:
             gen = torch.Generator().manual_seed(cfg.seed + 1)
             val_rows = [torch.randperm(len(w), generator=gen)[:cfg.max_val_windows] for w in val_w]
+        # the last good weights: the model as given (the last fit's, normalisers too), or the best validated ones of
+        # this fit; a NaN/inf puts them back, with Adam's moments as they were (a diverged step's are unusable)
+        good_state = copy.deepcopy(self.model.state_dict())
+        good_optimizer = copy.deepcopy(self.optimizer.state_dict())
         if cfg.refit_normalizers:
             self._fit_normalizers(train)
         self.model.requires_grad_(True)
@@ -288,29 +302,38 @@ class ModelTrainer:
                 if cfg.keep_best:
                     best_state = copy.deepcopy(self.model.state_dict())
 
-        check_val(0)
-        for step in range(1, steps + 1):
-            batches = []
-            for w, w_new, n_new in zip(train_w, newest_w, b_new):
-                parts = [x.gather(torch.randint(len(x), (n,), generator=self.generator))
-                         for x, n in ((w, b - n_new), (w_new, n_new)) if n]
-                batches.append(parts[0] if len(parts) == 1 else _concat(parts))
-            loss = self.window_loss(designs, batches)
-            if not torch.isfinite(loss):
-                raise NonFiniteLossError(
-                    f"model training: non-finite loss ({loss.item()}) at step {step}; check the dataset for "
-                    "NaN/inf states, actions or heightmaps, or lower the learning rate")
-            self.optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            if cfg.grad_clip > 0:
-                torch.nn.utils.clip_grad_norm_(self.model.parameters(), cfg.grad_clip)
-            self.optimizer.step()
-            self.total_steps += 1
-            history["train_loss"].append(loss.item())
-            if step % cfg.eval_every == 0 or step == steps:
-                check_val(step)
-            if callback is not None:
-                callback({"step": step, "loss": history["train_loss"][-1]})
+        try:
+            check_val(0)
+            for step in range(1, steps + 1):
+                batches = []
+                for w, w_new, n_new in zip(train_w, newest_w, b_new):
+                    parts = [x.gather(torch.randint(len(x), (n,), generator=self.generator))
+                             for x, n in ((w, b - n_new), (w_new, n_new)) if n]
+                    batches.append(parts[0] if len(parts) == 1 else _concat(parts))
+                loss = self.window_loss(designs, batches)
+                if not torch.isfinite(loss):
+                    raise NonFiniteLossError(
+                        f"model training: non-finite loss ({loss.item()}) at step {step}; check the dataset for "
+                        "NaN/inf states, actions or heightmaps, or lower the learning rate")
+                self.optimizer.zero_grad(set_to_none=True)
+                loss.backward()
+                if cfg.grad_clip > 0:
+                    torch.nn.utils.clip_grad_norm_(self.model.parameters(), cfg.grad_clip)
+                self.optimizer.step()
+                self.total_steps += 1
+                history["train_loss"].append(loss.item())
+                if step % cfg.eval_every == 0 or step == steps:
+                    check_val(step)
+                if callback is not None:
+                    callback({"step": step, "loss": history["train_loss"][-1]})
+            if not all(torch.isfinite(p).all() for p in self.model.parameters()):
+                raise NonFiniteLossError(f"model training: non-finite weights after step {steps}")
+        except NonFiniteLossError as err:
+            self.model.load_state_dict(best_state if best_state is not None else good_state)
+            self.optimizer.load_state_dict(good_optimizer)
+            self.model.eval()
+            kept = "its best validated weights of this fit" if best_state is not None else "the weights it had"
+            raise NonFiniteLossError(f"{err}; the model is back at {kept}") from None
         if best_state is not None:
             self.model.load_state_dict(best_state)
         history["best_val"] = best_val if has_val else None

@@ -25,6 +25,10 @@ TYPE_FIELDS: dict[str, tuple[str, ...]] = {
     "staggered": ("tread", "steps", "stagger"),
 }
 OPTIONAL_FIELDS = ("tread", "steps", "length", "period", "stagger")
+# The grid is rasterised at 2 cm (``geometry.GRID_RESOLUTION``): a bound on its area bounds its memory (2 million
+# cells, 16 MB as float64) before anything is allocated; the shipped terrains are 16 m x 6 m (96 m², 240 000 cells).
+MAX_AREA_M2 = 800.0
+MAX_SIDE_M = 400.0
 
 
 class TerrainError(ValueError):
@@ -34,19 +38,22 @@ class TerrainError(ValueError):
 class TerrainSpec(BaseModel):
     """The layout of one terrain type; feature heights come from the curriculum level, not from here."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
     name: str = Field(min_length=1, description="Terrain name (defaults to the file name without .json).")
     type: TerrainType = Field(description="Layout family: flat, stairs, curbs or staggered.")
     description: str = Field("", description="Why these dimensions suit the robot.")
     x_min: float = Field(-2.0, description="Back edge of the terrain along world x, m (the robot starts at x=0).")
-    length_x: float = Field(16.0, gt=0, description="Total extent of the terrain along x from x_min, m.")
-    width: float = Field(6.0, gt=0, description="Extent along y, centred on y=0, m; features span all of it.")
+    length_x: float = Field(16.0, gt=0, le=MAX_SIDE_M,
+                            description="Total extent of the terrain along x from x_min, m.")
+    width: float = Field(6.0, gt=0, le=MAX_SIDE_M,
+                         description="Extent along y, centred on y=0, m; features span all of it.")
     start_x: float = Field(1.0, description="World x where the first feature (riser or curb) begins, m.")
     height_jitter: float = Field(
         0.5, ge=0, le=1, description="Each feature height is uniform in [(1-jitter)*H, H], H the level height; 0-1.")
     tread: float | None = Field(None, gt=0, description="Stairs/staggered: run between risers on one side, m.")
-    steps: int | None = Field(None, ge=1, description="Stairs/staggered: number of risers; the last runs to the end.")
+    steps: int | None = Field(None, ge=1, le=10_000,
+                              description="Stairs/staggered: number of risers; the last runs to the end.")
     length: float | None = Field(None, gt=0, description="Curbs: block length along x, m.")
     period: float | None = Field(None, gt=0, description="Curbs: distance between the fronts of successive blocks, m.")
     stagger: float | None = Field(None, ge=0, description="Staggered: how far the right half (y<0) lags the left, m.")
@@ -54,6 +61,10 @@ class TerrainSpec(BaseModel):
     @model_validator(mode="after")
     def _check_layout(self) -> TerrainSpec:
         needed = TYPE_FIELDS[self.type]
+        if self.length_x * self.width > MAX_AREA_M2:
+            raise ValueError(f"fields 'length_x' x 'width' = {self.length_x:g} m x {self.width:g} m = "
+                             f"{self.length_x * self.width:g} m² exceeds the {MAX_AREA_M2:g} m² a terrain grid may "
+                             "cover (2 cm cells)")
         for field in OPTIONAL_FIELDS:
             given = getattr(self, field) is not None
             if field in needed and not given:

@@ -11,13 +11,12 @@ Two kinds:
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from modbot import __version__
+from modbot import __version__, files
 from modbot.design.design import Design
 from modbot.learn import ModularDynamics, ModularPolicy, PolicyController
 from modbot.sim.layout import ACTION_FIELDS, BODY_OBS, CONTROL_DT, STATE_FIELDS
@@ -32,14 +31,7 @@ class CheckpointError(ValueError):
 
 def atomic_save(obj: object, path: Path) -> None:
     """Write to a temporary file, flush it to disk, then rename: a crash never leaves a half-written file."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "wb") as f:
-        torch.save(obj, f)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    files.torch_save(obj, path)
 
 
 def safe_load(path: Path) -> dict:
@@ -47,8 +39,76 @@ def safe_load(path: Path) -> dict:
         return torch.load(Path(path), map_location="cpu", weights_only=True)
     except FileNotFoundError:
         raise CheckpointError(f"checkpoint {path}: file not found") from None
-    except Exception as err:  # corrupted files or pickles with code are refused here
-        raise CheckpointError(f"checkpoint {path}: cannot be read safely ({type(err).__name__}: {err})") from None
+    except IsADirectoryError:
+        raise CheckpointError(f"checkpoint {path}: is a directory, not a checkpoint file") from None
+    except Exception as err:  # corrupted or torn files, or pickles with code, are refused here
+        raise CheckpointError(f"checkpoint {path}: cannot be read safely ({type(err).__name__}: "
+                              f"{str(err).splitlines()[0] if str(err) else ''})") from None
+
+
+def _first_line(err: Exception) -> str:
+    text = str(err).strip()
+    return text.splitlines()[0] if text else type(err).__name__
+
+
+def _require(data: object, keys: tuple[str, ...], what: str) -> dict:
+    if not isinstance(data, dict):
+        raise CheckpointError(f"{what}: expected a mapping, got {type(data).__name__}")
+    missing = [k for k in keys if k not in data]
+    if missing:
+        raise CheckpointError(f"{what}: missing {', '.join(missing)}")
+    return data
+
+
+def _check_finite(network: torch.nn.Module, what: str) -> None:
+    bad = [name for name, t in network.state_dict().items()
+           if torch.is_floating_point(t) and not torch.isfinite(t).all()]
+    if bad:
+        raise CheckpointError(f"{what}: non-finite (NaN/inf) weights in {bad[0]}"
+                              + (f" and {len(bad) - 1} more" if len(bad) > 1 else ""))
+
+
+def _build(cls, data: object, what: str):
+    """``cls.from_checkpoint(data)``, with every way a bad checkpoint fails turned into a ``CheckpointError``: a
+    missing key, a config the architecture refuses, weights that do not fit the config, NaN/inf weights."""
+    _require(data, ("kind", "config", "state_dict"), what)
+    try:
+        network = cls.from_checkpoint(data)
+    except (KeyError, TypeError, ValueError, RuntimeError) as err:  # ValidationError is a ValueError
+        raise CheckpointError(f"{what}: weights and config disagree or are incomplete ({_first_line(err)})") \
+            from None
+    _check_finite(network, what)
+    return network
+
+
+def build_policy(data: object, path: Path | str) -> ModularPolicy:
+    return _build(ModularPolicy, data, f"checkpoint {path}: policy")
+
+
+def build_model(data: object, path: Path | str) -> ModularDynamics:
+    return _build(ModularDynamics, data, f"checkpoint {path}: model")
+
+
+RUN_STATE_KEYS = ("iteration", "policy", "model", "policy_opt", "curriculum", "best", "chunks", "starts", "envs",
+                  "rng", "log")
+
+
+def check_run_state(state: object, path: Path) -> dict:
+    """A ``run-state.pt``'s contents, checked: every key resume reads, finite weights that fit their configs."""
+    state = _require(state, RUN_STATE_KEYS, f"run state {path}")
+    if not isinstance(state["iteration"], int) or state["iteration"] < 0:
+        raise CheckpointError(f"run state {path}: iteration {state['iteration']!r} is not a count")
+    build_policy(state["policy"], path)
+    for member in [state["model"], *state.get("ensemble", [])]:
+        build_model(member, path)
+    _require(state["log"], ("rows", "events"), f"run state {path}: log")
+    _require(state["rng"], ("numpy", "torch"), f"run state {path}: rng")
+    return state
+
+
+def load_chunk(path: Path) -> dict:
+    """One data chunk of a run, checked for the arrays a ``TrajectoryData`` is built from."""
+    return _require(safe_load(path), ("design", "states", "actions", "heightmaps"), f"data chunk {path}")
 
 
 def module_layouts() -> dict:
@@ -79,12 +139,24 @@ def policy_file(policy: ModularPolicy, model: ModularDynamics | None, config: di
     }
 
 
+POLICY_FILE_KEYS = ("format", "module_types", "trained_module_types", "policy", "model", "config", "designs",
+                    "terrains")
+
+
 def load_policy_file(path: Path) -> dict:
+    """A policy file's contents, validated: the format, every key a reader uses, a policy (and model) whose weights
+    fit their configs and are finite. A torn, foreign or damaged file raises ``CheckpointError``."""
     data = safe_load(path)
     if not isinstance(data, dict) or data.get("format") != POLICY_FORMAT:
         found = data.get("format") if isinstance(data, dict) else type(data).__name__
         raise CheckpointError(f"checkpoint {path}: not a modbot policy file (format {found!r}, "
                               f"expected {POLICY_FORMAT!r})")
+    _require(data, POLICY_FILE_KEYS, f"checkpoint {path}")
+    if not isinstance(data["config"], dict):
+        raise CheckpointError(f"checkpoint {path}: config is {type(data['config']).__name__}, not a mapping")
+    build_policy(data["policy"], path)
+    if data["model"] is not None:
+        build_model(data["model"], path)
     return data
 
 
@@ -115,9 +187,10 @@ def load_policy_controller(path: str | Path, design: Design, control_dt: float =
     path = Path(path)
     data = load_policy_file(path)
     check_design(data, design, path)
-    trained_dt = data["config"].get("sim", {}).get("control_dt", control_dt)
+    sim = data["config"].get("sim", {})
+    trained_dt = sim.get("control_dt", control_dt) if isinstance(sim, dict) else control_dt
     if abs(trained_dt - control_dt) > 1e-9:
         raise CheckpointError(f"checkpoint {path}: trained at control_dt={trained_dt:g} s, asked for {control_dt:g} s")
-    policy = ModularPolicy.from_checkpoint(data["policy"])
+    policy = build_policy(data["policy"], path)
     policy.eval()
     return LearnedController(policy, design, name=path.name)

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import yaml
 
-from modbot import paths
+from modbot import files, paths
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -29,16 +29,38 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def parse_overrides(items: list[str]) -> dict:
+    """``--set FIELD=VALUE`` items as nested overrides; VALUE is YAML. A malformed item, a VALUE that is not YAML
+    and a FIELD given both as a value and as a group of fields (``iterations=3`` and ``iterations.x=1``) raise
+    ``ConfigError`` naming the item."""
+    from modbot.train.config import ConfigError
+
     out: dict = {}
     for item in items:
         if "=" not in item:
-            raise ValueError(f"--set {item!r}: expected FIELD=VALUE, e.g. iterations=3")
+            raise ConfigError(f"--set {item!r}: expected FIELD=VALUE, e.g. iterations=3")
         key, value = item.split("=", 1)
-        node = out
         *parents, leaf = key.split(".")
-        for p in parents:
+        if not all(key.split(".")):
+            raise ConfigError(f"--set {item!r}: empty field name in {key!r}; fields are separated by single dots, "
+                              "e.g. policy_opt.lr=1e-3")
+        try:
+            parsed = yaml.safe_load(value)
+        except yaml.YAMLError as err:
+            mark = getattr(err, "problem_mark", None)
+            where = f" at column {mark.column + 1}" if mark else ""
+            raise ConfigError(f"--set {item!r}: the value is not valid YAML{where} (e.g. a list is [a, b])") \
+                from None
+        except RecursionError:
+            raise ConfigError(f"--set {item!r}: the value is nested too deeply") from None
+        node = out
+        for depth, p in enumerate(parents):
             node = node.setdefault(p, {})
-        node[leaf] = yaml.safe_load(value)
+            if not isinstance(node, dict):
+                field = ".".join(parents[:depth + 1])
+                raise ConfigError(f"--set {item!r}: {field} was set to a value, so it has no field {leaf!r}")
+        if isinstance(node.get(leaf), dict) and not isinstance(parsed, dict):
+            raise ConfigError(f"--set {item!r}: fields of {key} were set too; set either {key} or its fields")
+        node[leaf] = parsed
     return out
 
 
@@ -58,8 +80,12 @@ def with_seed(items: list[str], seed: int | None) -> list[str]:
 
 
 def run(args: argparse.Namespace) -> int:
+    from modbot.train.checkpoint import load_policy_file
     from modbot.train.config import load_config, resume_config
     from modbot.train.trainer import BEST_POLICY, Trainer
+
+    if args.export:
+        files.check_output_path(args.export, "--export")  # before hours of training, not after
 
     if args.resume:
         if args.seed is not None:
@@ -75,25 +101,28 @@ def run(args: argparse.Namespace) -> int:
     final = trainer.run()
     print(f"final policy: {final}; best: {final.with_name(BEST_POLICY)}")
     if args.export:
-        import shutil
-
-        Path(args.export).parent.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(final.with_name(BEST_POLICY), args.export)
+        best = final.with_name(BEST_POLICY)
+        load_policy_file(best)  # a damaged policy-best.pt is refused, never exported
+        files.copy_file(best, args.export)
         print(f"exported the best policy to {args.export}")
     return 0
 
 
 def main(argv: list[str] | None = None) -> int:
     """The trainer on its own (``modbot-serve --train``); ``modbot train`` reaches ``run`` through ``modbot.cli``."""
-    from modbot.cli import user_errors
+    from modbot.cli import stop_on_sigterm, user_errors
 
     parser = argparse.ArgumentParser(prog="modbot train", description=__doc__)
     add_arguments(parser)
+    stop_on_sigterm()
     try:
         return run(parser.parse_args(argv))
     except user_errors() as err:
-        print(f"modbot train: error: {err}", file=sys.stderr)
+        print(f"modbot train: error: {' '.join(str(err).split())}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("modbot train: stopped", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -4,11 +4,13 @@ it can be reproduced exactly; YAML presets in ``modbot/train/presets/`` are part
 
 from __future__ import annotations
 
+import typing
 from pathlib import Path
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, NonNegativeFloat, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, NonNegativeFloat, ValidationError, field_validator, model_validator
 
+from modbot import files
 from modbot.learn import DynamicsConfig, EnsembleDraw, ModelTrainConfig, PolicyConfig, PolicyOptConfig, RewardConfig
 from modbot.sim.config import NoiseConfig, SimConfig
 
@@ -140,8 +142,21 @@ class TrainConfig(BaseModel):
                              f">= 2 (got {self.ensemble_size})")
         return self
 
+    @field_validator("terrains")
+    @classmethod
+    def _terrains_exist(cls, names: list[str]) -> list[str]:
+        """Every terrain loads now, not when the curriculum first rises to it hours into the run."""
+        from modbot.terrain import TerrainError, load_terrain_spec
+
+        for name in names:
+            try:
+                load_terrain_spec(name)
+            except TerrainError as err:
+                raise ValueError(str(err)) from None
+        return names
+
     def dump(self, path: Path) -> None:
-        path.write_text(yaml.safe_dump(self.model_dump(mode="json"), sort_keys=False))
+        files.write_text(path, yaml.safe_dump(self.model_dump(mode="json"), sort_keys=False))
 
 
 def _merge(base: dict, override: dict) -> dict:
@@ -160,27 +175,69 @@ def load_config(source: str | Path, overrides: dict | None = None) -> TrainConfi
             names = ", ".join(sorted(p.stem for p in PRESETS_DIR.glob("*.yaml")))
             raise ConfigError(f"config {source!r}: no such preset ({names}) and not a .yaml path")
         path = preset
+    return validate_config(_merge(read_yaml(path), overrides or {}), str(path))
+
+
+def read_yaml(path: Path) -> dict:
+    """A YAML mapping of config fields; unreadable, malformed or not a mapping raises ``ConfigError``."""
     try:
         data = yaml.safe_load(path.read_text()) or {}
-    except OSError as err:
-        raise ConfigError(f"config {path}: cannot read ({err.strerror})") from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise ConfigError(f"config {path}: cannot read ({getattr(err, 'strerror', None) or err})") from None
     except yaml.YAMLError as err:
         mark = getattr(err, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
         raise ConfigError(f"config {path}: malformed YAML{where}") from None
+    except RecursionError:
+        raise ConfigError(f"config {path}: YAML nested too deeply") from None
     if not isinstance(data, dict):
         raise ConfigError(f"config {path}: expected a mapping of fields, got {type(data).__name__}")
-    return validate_config(_merge(data, overrides or {}), str(path))
+    return data
+
+
+def _bool_for_number(data: dict, model: type[BaseModel], prefix: str = "") -> str | None:
+    """The first field given ``true``/``false`` where the config wants a number: YAML's booleans are ints to
+    pydantic (``iterations: true`` would read as 1), and no number field of a config means a yes/no."""
+    for key, value in data.items():
+        field = model.model_fields.get(key) if isinstance(key, str) else None
+        if field is None:
+            continue
+        kinds = [field.annotation, *typing.get_args(field.annotation)]
+        nested = next((k for k in kinds if isinstance(k, type) and issubclass(k, BaseModel)), None)
+        if nested is not None and isinstance(value, dict):
+            found = _bool_for_number(value, nested, f"{prefix}{key}.")
+            if found:
+                return found
+        elif isinstance(value, bool) and bool not in kinds and any(k in (int, float) for k in kinds):
+            return f"{prefix}{key}"
+        elif isinstance(value, list) and bool not in kinds:
+            items = [a for k in kinds for a in typing.get_args(k)]
+            if any(a in (int, float) for a in items) and bool not in items and any(isinstance(v, bool) for v in value):
+                return f"{prefix}{key}"
+    return None
 
 
 def validate_config(data: dict, source: str) -> TrainConfig:
     """``data`` as a :class:`TrainConfig`; a bad field raises :class:`ConfigError` naming ``source`` and the field."""
+    flagged = _bool_for_number(data, TrainConfig)
+    if flagged:
+        raise ConfigError(f"config {source}: field {flagged}: a number is needed, got a yes/no value "
+                          f"({_lookup(data, flagged)!r})")
     try:
         return TrainConfig.model_validate(data)
     except ValidationError as err:
         first = err.errors()[0]
         field = ".".join(str(p) for p in first["loc"])
-        raise ConfigError(f"config {source}: field {field}: {first['msg']} (got {first.get('input')!r})") from None
+        got = repr(first.get("input"))
+        got = got if len(got) <= 80 else got[:77] + "..."
+        message = first["msg"].removeprefix("Value error, ")
+        raise ConfigError(f"config {source}: field {field}: {message} (got {got})") from None
+
+
+def _lookup(data: dict, dotted: str) -> object:
+    for key in dotted.split("."):
+        data = data[key]
+    return data
 
 
 # Fields a resumed run may change: how long it goes on, how its final policy is picked and how many processes and
@@ -201,4 +258,21 @@ def resume_config(run_dir: Path, overrides: dict | None = None) -> TrainConfig:
         raise ConfigError(f"--resume {run_dir}: field {refused[0]} cannot change in a resumed run (allowed: "
                           f"{', '.join(RESUME_OVERRIDES)}); start a new run, or fine-tune from its policy with "
                           "init_checkpoint")
-    return validate_config(_merge(yaml.safe_load(saved.read_text()), overrides), str(saved))
+    data = read_yaml(saved)
+    missing = [k for k in _saved_fields(Path(run_dir)) if k not in data]
+    if missing:  # a torn or hand-cut file: defaults would silently stand in for what the run was trained with
+        raise ConfigError(f"--resume {run_dir}: config.yaml lacks field(s) {', '.join(missing)} that the run "
+                          "was started with (a damaged file?); restore it from the run's own record")
+    return validate_config(_merge(data, overrides), str(saved))
+
+
+def _saved_fields(run_dir: Path) -> list[str]:
+    """The config fields the run state recorded (none for run states written before it recorded them)."""
+    import torch
+
+    try:
+        state = torch.load(run_dir / "run-state.pt", map_location="cpu", weights_only=True)
+    except Exception:  # a missing or damaged run state is reported when the trainer loads it
+        return []
+    config = state.get("config") if isinstance(state, dict) else None
+    return list(config) if isinstance(config, dict) else []

@@ -18,6 +18,7 @@ from pathlib import Path
 import torch
 
 import modbot
+from modbot import files
 from modbot.cores import usable_cores
 
 ENVIRONMENT = "environment.json"
@@ -78,7 +79,7 @@ def current_environment(seed: int) -> dict[str, str | int]:
 
 
 def write_environment(run_dir: Path, seed: int) -> None:
-    (run_dir / ENVIRONMENT).write_text(json.dumps(current_environment(seed), indent=1) + "\n")
+    files.write_text(run_dir / ENVIRONMENT, json.dumps(current_environment(seed), indent=1) + "\n")
 
 
 def environment_changes(run_dir: Path, seed: int) -> list[str]:

@@ -5,14 +5,15 @@ NaN/inf, resumes), ``curves.png`` (redrawn every iteration) and ``progress.json`
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
-import os
 import time
 from pathlib import Path
 
 from tqdm import tqdm
 
+from modbot import files
 from modbot.learn.reward import REWARD_TERMS
 
 CURVES = [("eval_distance", "eval distance (m)"), ("imagined_reward", "imagined return (T steps)"),
@@ -21,10 +22,13 @@ CURVES = [("eval_distance", "eval distance (m)"), ("imagined_reward", "imagined 
           ("action_std", "policy action std (× max speed)")]
 
 
+POLICY_STEPS = "policy_steps.csv"
+EVENTS = "events.csv"
+METRICS = "metrics.csv"
+
+
 def _write_json(path: Path, data: dict) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(data, indent=1))
-    os.replace(tmp, path)
+    files.write_text(path, json.dumps(data, indent=1))
 
 
 class RunLog:
@@ -34,6 +38,7 @@ class RunLog:
         self.progress = progress
         self.rows: list[dict] = []
         self.events: list[dict] = []
+        self._step_rows: list[dict] = []  # this iteration's policy steps, written with its metrics row
         self.phase_name = "starting"
         self.iteration_now = 0
         self.started = time.time()
@@ -64,36 +69,56 @@ class RunLog:
 
     # --- records --------------------------------------------------------------------------------------------------
     def policy_step(self, iteration: int, stats: dict) -> None:
-        path = self.dir / "policy_steps.csv"
         terms = {f"term_{k}": v for k, v in stats.get("terms", {}).items()}
-        fields = ["iteration", "step", "reward", *[k for k in stats if k.startswith("reward_")], "loss", "entropy",
-                  "lr", "reverted", "skipped", "seconds", *[f"term_{k}" for k in REWARD_TERMS]]
-        new = not path.exists()
-        with open(path, "a", newline="") as f:
-            writer = csv.DictWriter(f, fields, extrasaction="ignore")
-            if new:
-                writer.writeheader()
-            writer.writerow({"iteration": iteration, **stats, **terms})
+        self._step_rows.append({"iteration": iteration, **stats, **terms})
         if stats.get("reverted"):
             self.event(iteration, "lr_revert",
                        f"validation reward fell: policy reverted, lr now {stats['lr_after']:.2e}")
         if stats.get("skipped"):
             self.event(iteration, "nonfinite", "NaN/inf loss or gradient: step skipped and policy reverted")
 
+    def _write_policy_steps(self) -> None:
+        """``policy_steps.csv`` as it was plus this iteration's rows, replaced whole: the file only ever holds
+        finished iterations (the header comes from the first row written)."""
+        if not self._step_rows:
+            return
+        path = self.dir / POLICY_STEPS
+        old = path.read_text() if path.exists() else ""
+        first = self._step_rows[0]
+        fields = ["iteration", "step", "reward", *[k for k in first if k.startswith("reward_")], "loss", "entropy",
+                  "lr", "reverted", "skipped", "seconds", *[f"term_{k}" for k in REWARD_TERMS]]
+        buffer = io.StringIO(newline="")
+        writer = csv.DictWriter(buffer, fields, extrasaction="ignore")
+        if not old:
+            writer.writeheader()
+        writer.writerows(self._step_rows)
+        files.write_text(path, old + buffer.getvalue())
+        self._step_rows = []
+
     def event(self, iteration: int, kind: str, message: str) -> None:
         self.events.append({"time": time.time(), "iteration": iteration, "kind": kind, "message": message})
-        with open(self.dir / "events.csv", "a", newline="") as f:
-            csv.writer(f).writerow([self.events[-1]["time"], iteration, kind, message])
+        self._write_events()
         tqdm.write(f"[iteration {iteration}] {kind}: {message}")
+
+    def _write_events(self) -> None:
+        buffer = io.StringIO(newline="")
+        writer = csv.writer(buffer)
+        for e in self.events:
+            writer.writerow([e["time"], e["iteration"], e["kind"], e["message"]])
+        files.write_text(self.dir / EVENTS, buffer.getvalue())
+
+    def _write_metrics(self) -> None:
+        buffer = io.StringIO(newline="")
+        writer = csv.DictWriter(buffer, list(dict.fromkeys(k for r in self.rows for k in r)))
+        writer.writeheader()
+        writer.writerows(self.rows)
+        files.write_text(self.dir / METRICS, buffer.getvalue())
 
     def iteration(self, row: dict) -> None:
         total_iterations = self._total
         self.rows.append(row)
-        with open(self.dir / "metrics.csv", "w", newline="") as f:
-            fields = list(dict.fromkeys(k for r in self.rows for k in r))
-            writer = csv.DictWriter(f, fields)
-            writer.writeheader()
-            writer.writerows(self.rows)
+        self._write_policy_steps()
+        self._write_metrics()
         self.plot()
         eta = self._eta(total_iterations)
         tqdm.write(f"iteration {row['iteration']}/{total_iterations}: eval distance {row['eval_distance']:.2f} m, "
@@ -121,17 +146,42 @@ class RunLog:
             ax.set_xlabel("iteration")
             ax.grid(alpha=0.3)
         fig.tight_layout()
-        tmp = self.dir / ".curves.tmp.png"
-        fig.savefig(tmp, dpi=80)
+        image = io.BytesIO()
+        fig.savefig(image, format="png", dpi=80)
         plt.close(fig)
-        os.replace(tmp, self.dir / "curves.png")
+        files.write_bytes(self.dir / "curves.png", image.getvalue())
 
     def finish(self, final_policy: Path) -> None:
         self.phase_name = "done"
         self._progress(self._total, status="done", checkpoint=str(final_policy))
 
+    def stopped(self, status: str, message: str) -> None:
+        """``progress.json`` says the run ended without finishing (``failed``, ``stopped``), so that no reader
+        waits on a run that shows "running" for ever."""
+        self._progress(self._total, status=status, message=message)
+
     def state_dict(self) -> dict:
         return {"rows": self.rows, "events": self.events}
 
-    def load_state_dict(self, state: dict) -> None:
+    def load_state_dict(self, state: dict, iteration: int) -> None:
+        """The log of the last finished iteration (``iteration``): rows and events from the run state, and the
+        files on disk cut back to them, so that the iteration in progress when the run stopped appears once."""
         self.rows, self.events = list(state["rows"]), list(state["events"])
+        self._step_rows = []
+        path = self.dir / POLICY_STEPS
+        if path.exists():
+            lines = path.read_text().splitlines(keepends=True)
+            kept = lines[:1]
+            if lines:
+                width = len(next(csv.reader(lines[:1])))
+                for line in lines[1:]:
+                    fields = next(csv.reader([line]), [])
+                    # a torn last line has too few fields (or no line end); rows past the last finished
+                    # iteration are from the iteration that will now run again
+                    if line.endswith("\n") and len(fields) == width and fields[0].isdigit() \
+                            and int(fields[0]) <= iteration:
+                        kept.append(line)
+            files.write_text(path, "".join(kept))
+        self._write_events()
+        if self.rows:
+            self._write_metrics()

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import shutil
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -30,6 +29,7 @@ import numpy as np
 import torch
 import yaml
 
+from modbot import files
 from modbot.design.design import Design
 from modbot.design.library import groups as design_groups, resolve_all
 from modbot.learn import (
@@ -47,7 +47,17 @@ from modbot.learn.policy import geometric_mean_std
 from modbot.sim.parallel import EpisodeJob, WorkerPool
 from modbot.sim.rollout import Trajectory
 from modbot.terrain import TorchHeightGrid, make_terrain
-from modbot.train.checkpoint import atomic_save, load_policy_file, policy_file, safe_load
+from modbot.train.checkpoint import (
+    CheckpointError,
+    atomic_save,
+    build_model,
+    build_policy,
+    check_run_state,
+    load_chunk,
+    load_policy_file,
+    policy_file,
+    safe_load,
+)
 from modbot.train.config import ConfigError, TrainConfig
 from modbot.train.curriculum import Curriculum
 from modbot.train.environment import environment_changes, write_environment
@@ -129,9 +139,9 @@ class Trainer:
         write_environment(self.run_dir, self.config.seed)
         if self.config.init_checkpoint:
             data = load_policy_file(Path(self.config.init_checkpoint))
-            self.policy = ModularPolicy.from_checkpoint(data["policy"])
+            self.policy = build_policy(data["policy"], self.config.init_checkpoint)
             if data.get("model") is not None:
-                self.models = [ModularDynamics.from_checkpoint(data["model"]) for _ in self.models]
+                self.models = [build_model(data["model"], self.config.init_checkpoint) for _ in self.models]
                 self._make_model_trainers()
 
     def _make_model_trainers(self) -> None:
@@ -233,11 +243,17 @@ class Trainer:
         steps = self.config.model_steps_first if self.iteration == 1 else self.config.model.steps
         datasets = [chunk for chunks in self.data.values() for chunk in chunks]
         bar = self.log.bar(steps * len(self.models), f"it {self.iteration} model")
-        results = [t.fit(datasets, steps=steps, callback=lambda s: bar.update()) for t in self.model_trainers]
+        results = []
+        for k, trainer in enumerate(self.model_trainers):
+            try:
+                results.append(trainer.fit(datasets, steps=steps, callback=lambda s: bar.update()))
+            except NonFiniteLossError as err:  # the fit put the member back at its last good weights
+                member = f"member {k}: " if len(self.model_trainers) > 1 else ""
+                self.log.event(self.iteration, "model_nonfinite", f"{member}{err}")
         bar.close()
         fitted = [r for r in results if r["best_val"] is not None]
         if not fitted:
-            return {"best_val": None}
+            return {"best_val": None if len(results) == len(self.models) else float("nan")}
         # the loss before the fit is last iteration's model on this fit's held-out trajectories (the newest data
         # among them); a best step at the end of the fit says the step budget, not the data, limited the model
         return {"best_val": float(np.mean([r["best_val"] for r in fitted])),
@@ -309,9 +325,22 @@ class Trainer:
             bar.set_postfix(reward=f"{stats['reward']:.3f}", lr=f"{stats['lr']:.1e}")
             self.log.policy_step(self.iteration, stats)
 
-        opt.run(self.config.policy_steps, callback=on_step)
+        before = {k: v.detach().clone() for k, v in self.policy.state_dict().items()}
+        try:
+            opt.run(self.config.policy_steps, callback=on_step)
+            self.policy_opt_state = opt.optimizer.state_dict()
+        except NonFiniteLossError as err:
+            # the optimiser has gone back to its last validated weights; should those not be finite either, the
+            # iteration ends with the policy it began with. Adam's moments went through the diverging steps: the
+            # next iteration starts them afresh.
+            if not all(torch.isfinite(p).all() for p in self.policy.parameters()):
+                self.policy.load_state_dict(before)
+                kept = "the policy this iteration started from"
+            else:
+                kept = "its last validated weights"
+            self.policy_opt_state = None
+            self.log.event(self.iteration, "policy_nonfinite", f"{err}; the policy is back at {kept}")
         bar.close()
-        self.policy_opt_state = opt.optimizer.state_dict()
         return opt
 
     def design_weights(self) -> list[float]:
@@ -356,7 +385,7 @@ class Trainer:
         eval distance on the hardest curriculum levels reached as ``policy-best.pt``."""
         if self.best is None or (progress, distance) > self.best:
             self.best = (progress, distance)
-            shutil.copyfile(policy_path, self.run_dir / BEST_POLICY)
+            files.copy_file(policy_path, self.run_dir / BEST_POLICY)
 
     def _maybe_restart_from_best(self, progress: int, distance: float) -> bool:
         """A policy optimised through a learned model can exploit the model's errors and lose in simulation what
@@ -375,11 +404,7 @@ class Trainer:
         self.iteration += 1
         t0 = time.perf_counter()
         self.log.phase(self.iteration, "model")
-        try:
-            model_result = self.fit_model()
-        except NonFiniteLossError as err:
-            self.log.event(self.iteration, "model_nonfinite", str(err))
-            model_result = {"best_val": float("nan")}
+        model_result = self.fit_model()
         t_model = time.perf_counter()
         self.log.phase(self.iteration, "policy")
         opt = self.optimise_policy()
@@ -388,7 +413,7 @@ class Trainer:
         self.export_policy(latest)
         if self.config.select_top:
             (self.run_dir / POLICY_DIR).mkdir(exist_ok=True)
-            shutil.copyfile(latest, self._iteration_policy(self.iteration))
+            files.copy_file(latest, self._iteration_policy(self.iteration))
         self.log.phase(self.iteration, "eval")
         distances, eval_runs = self.evaluate(latest)
         level_before, progress_before = self.curriculum.level, self.curriculum.progress
@@ -438,6 +463,12 @@ class Trainer:
             while self.iteration < self.config.iterations:
                 self.run_iteration()
             self.select_best()
+        except BaseException as err:  # progress.json must not go on saying "running" (readers poll it)
+            stopped = isinstance(err, (KeyboardInterrupt, SystemExit))
+            self.log.stopped("stopped" if stopped else "failed",
+                             f"{'stopped' if stopped else type(err).__name__} in iteration {self.iteration}; "
+                             f"--resume {self.run_dir} goes on from iteration {self._saved_iteration()}")
+            raise
         finally:
             if self._pool is not None:
                 self._pool.close()
@@ -446,6 +477,12 @@ class Trainer:
         self.export_policy(final)
         self.log.finish(final)
         return final
+
+    def _saved_iteration(self) -> int:
+        try:
+            return int(safe_load(self.run_dir / RUN_STATE)["iteration"]) + 1
+        except (CheckpointError, KeyError, TypeError, ValueError):
+            return 1
 
     def _iteration_policy(self, iteration: int) -> Path:
         return self.run_dir / POLICY_DIR / f"iter{iteration:03d}.pt"
@@ -490,13 +527,13 @@ class Trainer:
                 result["distance"] = float(np.mean(list(per_design.values())))
             results.append({**result, "per_design": per_design})
         winner = max(results, key=lambda r: r["distance"])
-        shutil.copyfile(self._iteration_policy(winner["iteration"]), self.run_dir / BEST_POLICY)
+        files.copy_file(self._iteration_policy(winner["iteration"]), self.run_dir / BEST_POLICY)
         heights = {d.to_string(): self.curriculum.top_height(d.to_string()) if fixed is None else height
                    for d in self.designs}
         selection = {"height_cm": heights, "episodes": self.config.select_episodes,
                      "validation_designs": [d.to_string() for d in self.select_designs],
                      "winner": winner["iteration"], "candidates": results}
-        (self.run_dir / SELECTION).write_text(json.dumps(selection, indent=1))
+        files.write_text(self.run_dir / SELECTION, json.dumps(selection, indent=1))
         self.log.event(self.iteration, "select_best",
                        f"iteration {winner['iteration']}: {winner['distance']:.2f} m over {len(starts)} episodes "
                        f"(its first eval {winner['first_eval']:.2f} m; {len(results)} candidates)")
@@ -517,6 +554,10 @@ class Trainer:
                            "env": [e for _, e in v]} for d, v in self.starts.items()},
             "envs": [[e.terrain, e.height_cm] for e in sorted(self._envs.values(), key=lambda e: e.index)],
             "rng": {"numpy": self.rng.bit_generator.state, "torch": torch.get_rng_state()},
+            # the model fits go on from their Adam moments and minibatch draws: without them a resumed run's next
+            # fit differs from an uninterrupted one's
+            "model_trainers": [t.state_dict() for t in self.model_trainers],
+            "config": self.config.model_dump(mode="json"),  # what config.yaml must hold to resume
             "log": self.log.state_dict(),
         }, self.run_dir / RUN_STATE)
 
@@ -535,11 +576,13 @@ class Trainer:
         path = self.run_dir / RUN_STATE
         if not path.exists():
             raise FileNotFoundError(f"--resume {self.run_dir}: no {RUN_STATE} there (nothing to resume)")
-        state = safe_load(path)
+        state = check_run_state(safe_load(path), path)
         self.iteration = int(state["iteration"])
-        self.policy = ModularPolicy.from_checkpoint(state["policy"])
-        self.models = [ModularDynamics.from_checkpoint(m) for m in [state["model"], *state.get("ensemble", [])]]
+        self.policy = build_policy(state["policy"], path)
+        self.models = [build_model(m, path) for m in [state["model"], *state.get("ensemble", [])]]
         self._make_model_trainers()
+        for trainer, saved in zip(self.model_trainers, state.get("model_trainers", [])):
+            trainer.load_state_dict(saved)
         self.policy_opt_state = state["policy_opt"]
         self.curriculum.load_state_dict(state["curriculum"])
         self.best = tuple(state["best"]) if state["best"] is not None else None
@@ -549,15 +592,21 @@ class Trainer:
             self.env(terrain, height)
         self.chunks = []
         for name in state["chunks"]:
-            chunk = safe_load(self.run_dir / name)
-            self.data[chunk["design"]].append(TrajectoryData(chunk["design"], chunk["states"], chunk["actions"],
-                                                             chunk["heightmaps"]))
+            chunk = load_chunk(self.run_dir / name)
+            if chunk["design"] not in self.data:
+                raise CheckpointError(f"data chunk {self.run_dir / name}: design {chunk['design']!r} is not one of "
+                                      f"the run's ({', '.join(self.data)})")
+            try:
+                data = TrajectoryData(chunk["design"], chunk["states"], chunk["actions"], chunk["heightmaps"])
+            except (TypeError, ValueError) as err:
+                raise CheckpointError(f"data chunk {self.run_dir / name}: {err}") from None
+            self.data[chunk["design"]].append(data)
             self.chunks.append(name)
         for design, saved in state["starts"].items():
             self.starts[design] = [(s.numpy(), int(e)) for s, e in zip(saved["states"], saved["env"])]
         self.rng.bit_generator.state = state["rng"]["numpy"]
         torch.set_rng_state(state["rng"]["torch"])
-        self.log.load_state_dict(state["log"])
+        self.log.load_state_dict(state["log"], self.iteration)
         self.log.event(self.iteration, "resumed", f"from iteration {self.iteration}")
         changes = environment_changes(self.run_dir, self.config.seed)
         if changes:  # the rest of the run is no longer what an uninterrupted run would have computed
