@@ -170,8 +170,16 @@ def _protocol_arguments(p: argparse.ArgumentParser, out_help: str) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """Bad arguments are one line on stderr (``modbot eval: error: argument --episodes: ...``) and exit code 2, as
+    every other bad input; ``--help`` shows the usage."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {' '.join(message.split())} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="modbot", description=__doc__)
+    parser = OneLineParser(prog="modbot", description=__doc__)
     parser.add_argument("--version", action="version", version=f"modbot {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 

@@ -126,7 +126,8 @@ class Design:
             return dict(pairs)
 
         if len(text) > MAX_JSON_BYTES:
-            raise DesignError(f"{source}: {len(text)} characters; a design file holds at most {MAX_JSON_BYTES}")
+            raise DesignError(f"{source}: more than {MAX_JSON_BYTES} characters, too long for a design (a few "
+                              "hundred characters of name, ports and description)")
         try:
             data = json.loads(text, object_pairs_hook=no_duplicates)
         except json.JSONDecodeError as err:

@@ -112,7 +112,9 @@ def main(argv: list[str] | None = None) -> int:
     """The trainer on its own (``modbot-serve --train``); ``modbot train`` reaches ``run`` through ``modbot.cli``."""
     from modbot.cli import stop_on_sigterm, user_errors
 
-    parser = argparse.ArgumentParser(prog="modbot train", description=__doc__)
+    from modbot.cli import OneLineParser
+
+    parser = OneLineParser(prog="modbot train", description=__doc__)
     add_arguments(parser)
     stop_on_sigterm()
     try:

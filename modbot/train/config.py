@@ -45,6 +45,11 @@ class DataConfig(BaseModel):
                                    "above flat ground; 0: as collected (every level reached gets as many episodes)")
     face_forward: bool = Field(True, description="turn start states to heading 0 (the policy does not observe "
                                "heading: starts facing every way would cancel the forward reward's gradient)")
+    max_transitions: int | None = Field(1_500_000, ge=1, description="the most simulated transitions a run keeps "
+                                        "as model data, over all designs; past it the oldest chunks are dropped "
+                                        "from memory and deleted from data/ (a transition takes about 2.1 KB, "
+                                        "the paper preset gathers 1.3 million in 40 iterations: 2.7 GB; None: "
+                                        "no limit)")
     start_yaw_spread: float = Field(0.0, ge=0, le=1.5, description="turn each start state (after face_forward) by "
                                     "a fresh uniform angle in ± this each iteration, rad: on features the heightmap "
                                     "shows the turn, and the forward and yaw rewards pay for steering back")

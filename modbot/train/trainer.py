@@ -95,6 +95,7 @@ class Trainer:
         self._make_model_trainers()
         self.data: dict[str, list[TrajectoryData]] = {d.to_string(): [] for d in self.designs}
         self.chunks: list[str] = []
+        self._unlisted: list[str] = []  # pruned chunks whose files go after the next save_state
         self.starts: dict[str, list[tuple[np.ndarray, int]]] = {d.to_string(): [] for d in self.designs}
         self.policy_opt_state: dict | None = None
         self.best: tuple[int, float] | None = None  # (curriculum progress, eval distance) of policy-best.pt
@@ -215,6 +216,33 @@ class Trainer:
             self.chunks.append(name)
             self.data[design].append(chunk)
         self._add_starts(runs)
+        self._prune_data()
+
+    def _prune_data(self) -> None:
+        """Drop the oldest chunks while the run holds more than ``data.max_transitions``, keeping each design's
+        newest chunk. Their files go once the run state no longer lists them (``save_state``): a run stopped in
+        between resumes from the state that still does."""
+        cap = self.config.data.max_transitions
+        if cap is None:
+            return
+        dropped = 0
+        for name in list(self.chunks):
+            if self.data_transitions <= cap:
+                break
+            design = self._chunk_design(name)
+            if len(self.data[design]) <= 1:
+                continue
+            chunk = self.data[design].pop(0)  # a design's chunks are in the order self.chunks lists them
+            self.chunks.remove(name)
+            self._unlisted.append(name)
+            dropped += chunk.num_trajectories * chunk.horizon
+        if dropped:
+            self.log.event(self.iteration, "data_pruned", f"dropped the oldest {dropped} transitions "
+                           f"(data.max_transitions {cap}); {self.data_transitions} kept")
+
+    def _chunk_design(self, name: str) -> str:
+        """The design of chunk ``data/TAG-DESIGN-STEPS.pt``."""
+        return Path(name).stem.rsplit("-", 2)[1]
 
     def _add_starts(self, runs: list[tuple[EpisodeJob, Trajectory]]) -> None:
         """Keep simulated states (with their terrain) as policy-optimisation start states, newest first."""
@@ -560,6 +588,9 @@ class Trainer:
             "config": self.config.model_dump(mode="json"),  # what config.yaml must hold to resume
             "log": self.log.state_dict(),
         }, self.run_dir / RUN_STATE)
+        for name in self._unlisted:
+            (self.run_dir / name).unlink(missing_ok=True)
+        self._unlisted = []
 
     def _record_resume_overrides(self) -> None:
         """A resumed run given new ``iterations`` / ``select_*`` keeps its config.yaml true to what it now does."""
