@@ -100,7 +100,7 @@ def _cmd_model_report(args: argparse.Namespace) -> int:
     from modbot.train.model_report import format_report, model_report
 
     from modbot.terrain import load_terrain_spec
-    from modbot.train.checkpoint import CheckpointError, load_policy_file
+    from modbot.learn.policy_file import CheckpointError, load_policy_file
 
     designs = resolve_all(args.design)
     for terrain in args.terrain:

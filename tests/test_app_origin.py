@@ -31,7 +31,7 @@ def studio(tmp_path):
 
 def _http(port: int, host: str, origin: str | None = None, upgrade: bool = False) -> int:
     """The status code of a raw request naming ``host`` (as a DNS-rebound page's browser would)."""
-    lines = [f"GET / HTTP/1.1", f"Host: {host}"]
+    lines = ["GET / HTTP/1.1", f"Host: {host}"]
     if origin:
         lines.append(f"Origin: {origin}")
     if upgrade:

@@ -14,7 +14,7 @@ import yaml
 
 from modbot.cli import main
 from modbot.learn import ModularPolicy, PolicyConfig
-from modbot.train.checkpoint import policy_file
+from modbot.learn.policy_file import policy_file
 from modbot.train.config import TrainConfig
 
 

@@ -9,7 +9,7 @@ import torch
 
 from modbot.cli import main
 from modbot.learn import PolicyOptimizer
-from modbot.train.checkpoint import load_policy_file
+from modbot.learn.policy_file import load_policy_file
 
 TINY = ["iterations=1", "workers=1", "torch_threads=1", "model_steps_first=40", "policy_steps=12",
         "eval_steps=20", "data.policy_steps=20", "policy_opt.validate_every=4"]

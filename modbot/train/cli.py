@@ -1,9 +1,9 @@
-"""``modbot train`` / ``modbot-serve --train``: run, resume or fine-tune a training run headless."""
+"""The options and the run of ``modbot train`` (also behind ``modbot-serve --train`` and the studio's training
+jobs): run, resume or fine-tune a training run headless. ``modbot.cli`` parses and reports errors."""
 
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 import yaml
@@ -80,7 +80,7 @@ def with_seed(items: list[str], seed: int | None) -> list[str]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from modbot.train.checkpoint import load_policy_file
+    from modbot.learn.policy_file import load_policy_file
     from modbot.train.config import load_config, resume_config
     from modbot.train.trainer import BEST_POLICY, Trainer
 
@@ -106,26 +106,3 @@ def run(args: argparse.Namespace) -> int:
         files.copy_file(best, args.export)
         print(f"exported the best policy to {args.export}")
     return 0
-
-
-def main(argv: list[str] | None = None) -> int:
-    """The trainer on its own (``modbot-serve --train``); ``modbot train`` reaches ``run`` through ``modbot.cli``."""
-    from modbot.cli import stop_on_sigterm, user_errors
-
-    from modbot.cli import OneLineParser
-
-    parser = OneLineParser(prog="modbot train", description=__doc__)
-    add_arguments(parser)
-    stop_on_sigterm()
-    try:
-        return run(parser.parse_args(argv))
-    except user_errors() as err:
-        print(f"modbot train: error: {' '.join(str(err).split())}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("modbot train: stopped", file=sys.stderr)
-        return 130
-
-
-if __name__ == "__main__":
-    sys.exit(main())
