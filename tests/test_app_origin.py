@@ -10,7 +10,8 @@ from websockets.exceptions import InvalidStatus
 from websockets.sync.client import connect
 
 from app.origin import OriginPolicy
-from app.server import Studio, StudioConfig, main
+from app.serve import main
+from app.server import Studio, StudioConfig
 
 PROTOCOL = [f"viser-v{viser.__version__}"]
 

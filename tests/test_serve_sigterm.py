@@ -18,7 +18,7 @@ ROOT = Path(__file__).parent.parent
 
 SERVER_WITH_A_JOB = """
 import sys
-from app import server
+from app import serve, server
 
 start = server.Studio.__init__
 
@@ -28,7 +28,7 @@ def with_job(self, *args, **kwargs):  # as if a browser had pressed Start traini
     print("JOB", status.run_dir, flush=True)
 
 server.Studio.__init__ = with_job
-sys.exit(server.main(sys.argv[1:]))
+sys.exit(serve.main(sys.argv[1:]))
 """
 
 
