@@ -149,6 +149,8 @@ class JobManager:
         for run in sorted(p for p in self.runs_dir.iterdir() if p.is_dir()):
             pid = _job_pid(run)
             if pid is not None and _is_trainer_of(pid, run):
+                if _owned_by_a_studio(pid):
+                    continue  # another studio on the same folder runs it: not lost, not ours to stop
                 _stop_group(pid, self.grace_s)
                 stopped.append(run.name)
             if pid is not None:
@@ -350,6 +352,19 @@ def _is_trainer_of(pid: int, run_dir: Path) -> bool:
     except OSError:
         return False
     return str(run_dir).encode() in cmdline and b"train" in cmdline
+
+
+STUDIO_MARKERS = (b"modbot-serve", b"app.serve", b"app.server")
+
+
+def _owned_by_a_studio(pid: int) -> bool:
+    """Whether the parent of process ``pid`` is a live studio (a job whose studio died has another parent)."""
+    try:
+        ppid = int(Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[1])
+        parent = Path(f"/proc/{ppid}/cmdline").read_bytes()
+    except (OSError, ValueError, IndexError):
+        return False
+    return any(marker in parent for marker in STUDIO_MARKERS)
 
 
 def _kill_group(pgid: int) -> None:

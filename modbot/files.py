@@ -17,6 +17,14 @@ from pathlib import Path
 from typing import IO
 
 
+def _read_umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+_UMASK = _read_umask()  # once, at import: os.umask only reads by writing, which races other threads' writes
+
 def _fsync_dir(directory: Path) -> None:
     try:
         fd = os.open(directory, os.O_RDONLY)
@@ -44,7 +52,7 @@ def atomic_open(path: str | Path, mode: str = "w", newline: str | None = None) -
             yield f
             f.flush()
             os.fsync(f.fileno())
-        os.chmod(tmp, 0o644 & ~_umask())
+        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; a written file gets the usual mode
         os.replace(tmp, path)
     except BaseException:
         tmp.unlink(missing_ok=True)
@@ -52,14 +60,9 @@ def atomic_open(path: str | Path, mode: str = "w", newline: str | None = None) -
     _fsync_dir(path.parent)
 
 
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
 def write_text(path: str | Path, text: str) -> None:
-    with atomic_open(path, "w") as f:
+    """``text`` as it is (UTF-8, line ends not translated)."""
+    with atomic_open(path, "w", newline="") as f:
         f.write(text)
 
 

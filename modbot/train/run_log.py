@@ -31,6 +31,12 @@ def _write_json(path: Path, data: dict) -> None:
     files.write_text(path, json.dumps(data, indent=1))
 
 
+def _read_raw(path: Path) -> str:
+    """A CSV file's text with its line ends as written (csv ends rows with CRLF)."""
+    with open(path, newline="", encoding="utf-8") as f:
+        return f.read()
+
+
 class RunLog:
     def __init__(self, run_dir: Path, total_iterations: int, progress: bool = True):
         self.dir = Path(run_dir)
@@ -83,7 +89,7 @@ class RunLog:
         if not self._step_rows:
             return
         path = self.dir / POLICY_STEPS
-        old = path.read_text() if path.exists() else ""
+        old = _read_raw(path) if path.exists() else ""
         first = self._step_rows[0]
         fields = ["iteration", "step", "reward", *[k for k in first if k.startswith("reward_")], "loss", "entropy",
                   "lr", "reverted", "skipped", "seconds", *[f"term_{k}" for k in REWARD_TERMS]]
@@ -170,7 +176,7 @@ class RunLog:
         self._step_rows = []
         path = self.dir / POLICY_STEPS
         if path.exists():
-            lines = path.read_text().splitlines(keepends=True)
+            lines = _read_raw(path).splitlines(keepends=True)
             kept = lines[:1]
             if lines:
                 width = len(next(csv.reader(lines[:1])))

@@ -182,30 +182,32 @@ def test_session_limit_queue_and_close_on_disconnect(tab, studio, browser):
 
 
 def test_save_checks_names_and_confirms_overwrite(tab, tmp_path, monkeypatch):
-    import shutil
-
     from modbot import paths
     from modbot.design.design import Design
 
     page, session = tab
-    home = tmp_path / "home"
-    for sub in ("designs", "terrains"):
-        shutil.copytree(paths.home() / sub, home / sub)
-    monkeypatch.setenv("MODBOT_HOME", str(home))  # saving writes into this copy, not the repository
+    shipped = {p.name: p.read_bytes() for p in paths.designs_dir().iterdir()}
+    mine = paths.user_designs_dir()  # the test's own user folder (tests/conftest.py)
     fill_text(page, session.gui.name_txt, "Name", "../escape")
     page.get_by_role("button", name="Save design").click()
     page_shows(page, "not a safe file name")
     fill_text(page, session.gui.ports_txt, "Port string", "wnllnw")
     page.get_by_role("button", name="Apply port string").click()
     wait_for(lambda: session.onscreen == "wnllnw", what="typed design on screen")
-    fill_text(page, session.gui.name_txt, "Name", "lwllwl")  # a shipped design: asks first
+    fill_text(page, session.gui.name_txt, "Name", "lwllwl")  # a shipped design and a port string: refused
     page.get_by_role("button", name="Save design").click()
-    page_shows(page, "Overwrite design 'lwllwl'?")
-    assert Design.load(home / "designs" / "lwllwl.json").to_string() == "lwllwl"
-    page.get_by_role("button", name="Overwrite").click()
-    page_shows(page, "Design saved")
-    assert Design.load(home / "designs" / "lwllwl.json").to_string() == "wnllnw"
+    page_shows(page, "is a port string")
+    assert {p.name: p.read_bytes() for p in paths.designs_dir().iterdir()} == shipped
     fill_text(page, session.gui.name_txt, "Name", "my-bot")
     page.get_by_role("button", name="Save design").click()
-    wait_for(lambda: (home / "designs" / "my-bot.json").exists(), what="the new design file")
+    wait_for(lambda: (mine / "my-bot.json").exists(), what="the new design file")
+    fill_text(page, session.gui.ports_txt, "Port string", "llllll")
+    page.get_by_role("button", name="Apply port string").click()
+    wait_for(lambda: session.onscreen == "llllll", what="the hexapod on screen")
+    page.get_by_role("button", name="Save design").click()  # the user's own design: asks first
+    page_shows(page, "Overwrite design 'my-bot'?")
+    assert Design.load(mine / "my-bot.json").to_string() == "wnllnw"
+    page.get_by_role("button", name="Overwrite").click()
+    page_shows(page, "Design saved")
+    assert Design.load(mine / "my-bot.json").to_string() == "llllll"
     wait_for(lambda: "my-bot" in session.gui.design_dd.options, what="the saved design in the load list")
