@@ -124,3 +124,27 @@ def test_training_config_from_the_train_tab():
                         0, False)
     with pytest.raises(ValueError, match="preset"):
         options.train_preset("../../etc/passwd")
+
+
+def test_job_folders_are_listed_with_their_size_and_deleted(tmp_path, trainer):
+    jobs = JobManager(tmp_path / "runs", command=trainer("ok"))
+    jobs.start({"iterations": 3})
+    done = wait_state(jobs, {"done"}, timeout=30)
+    (tmp_path / "runs" / done.name / "data").mkdir()
+    (tmp_path / "runs" / done.name / "data" / "chunk.pt").write_bytes(b"x" * 10_000)
+    listed = {r["name"]: r for r in jobs.runs()}
+    assert listed[done.name]["bytes"] >= 10_000
+    assert listed[done.name]["checkpoint"].endswith("checkpoint-final.pt")
+    for bad in ("..", "../runs", "/etc", "", "nope"):
+        with pytest.raises(JobError, match="no job"):
+            jobs.delete(bad)
+    slow = JobManager(tmp_path / "runs", command=trainer("slow"), grace_s=2)
+    running = slow.start({"iterations": 3})
+    try:
+        with pytest.raises(JobError, match="is running; cancel it first"):
+            slow.delete(running.name)
+        assert slow.delete(done.name) >= 10_000
+        assert not (tmp_path / "runs" / done.name).exists()
+        assert [r["name"] for r in slow.runs()] == [running.name]
+    finally:
+        slow.cancel()
