@@ -9,7 +9,7 @@ import numpy as np
 from modbot.design.design import Design
 from modbot.learn.controller import PolicyController
 from modbot.learn.policy import ModularPolicy
-from modbot.learn.policy_file import CheckpointError, check_design, load_policy_file
+from modbot.learn.policy_file import CheckpointError, build_policy, check_design, load_policy_file
 from modbot.sim.layout import CONTROL_DT
 
 
@@ -31,9 +31,10 @@ def load_policy_controller(path: str | Path, design: Design, control_dt: float =
     path = Path(path)
     data = load_policy_file(path)
     check_design(data, design, path)
-    trained_dt = data["config"].get("sim", {}).get("control_dt", control_dt)
+    sim = data["config"].get("sim", {})
+    trained_dt = sim.get("control_dt", control_dt) if isinstance(sim, dict) else control_dt
     if abs(trained_dt - control_dt) > 1e-9:
         raise CheckpointError(f"checkpoint {path}: trained at control_dt={trained_dt:g} s, asked for {control_dt:g} s")
-    policy = ModularPolicy.from_checkpoint(data["policy"])
+    policy = build_policy(data["policy"], path)
     policy.eval()
     return LearnedController(policy, design, name=path.name)

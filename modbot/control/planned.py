@@ -17,7 +17,7 @@ from modbot.learn.graph import compile_batch
 from modbot.learn.height_grid import TorchHeightGrid
 from modbot.learn.model_env import rollout
 from modbot.learn.policy import ModularPolicy
-from modbot.learn.policy_file import check_design, load_policy_file
+from modbot.learn.policy_file import build_model, build_policy, check_design, load_policy_file
 from modbot.terrain import Terrain
 
 
@@ -63,6 +63,6 @@ def load_planned_noise_controller(path, design: Design, terrain: Terrain, steps:
     check_design(data, design, path)
     if data.get("model") is None:
         raise ValueError(f"checkpoint {path}: has no dynamics model, cannot plan actions")
-    policy = ModularPolicy.from_checkpoint(data["policy"]).eval()
-    model = ModularDynamics.from_checkpoint(data["model"]).eval()
+    policy = build_policy(data["policy"], path).eval()
+    model = build_model(data["model"], path).eval()
     return PlannedNoiseController(policy, model, design, terrain, steps, noise)

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import shutil
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -26,6 +25,7 @@ import numpy as np
 import torch
 import yaml
 
+from modbot import files
 from modbot.design.design import Design
 from modbot.design.library import resolve_all
 from modbot.learn import (
@@ -43,7 +43,17 @@ from modbot.control.parallel import EpisodeJob, WorkerPool
 from modbot.sim.rollout import Trajectory
 from modbot.learn.height_grid import TorchHeightGrid
 from modbot.terrain import make_terrain
-from modbot.learn.policy_file import atomic_save, load_policy_file, policy_file, safe_load
+from modbot.learn.policy_file import (
+    CheckpointError,
+    atomic_save,
+    build_model,
+    build_policy,
+    check_run_state,
+    load_chunk,
+    load_policy_file,
+    policy_file,
+    safe_load,
+)
 from modbot.train.config import ConfigError, TrainConfig
 from modbot.train.curriculum import Curriculum
 from modbot.train.environment import environment_changes, write_environment
@@ -80,6 +90,7 @@ class Trainer:
         self.model_trainer = ModelTrainer(self.model, config.model)
         self.data: dict[str, list[TrajectoryData]] = {d.to_string(): [] for d in self.designs}
         self.chunks: list[str] = []
+        self._unlisted: list[str] = []  # pruned chunks whose files go after the next save_state
         self.starts: dict[str, list[tuple[np.ndarray, int]]] = {d.to_string(): [] for d in self.designs}
         self.policy_opt_state: dict | None = None
         self.best: tuple[int, float] | None = None  # (curriculum progress, eval distance) of policy-best.pt
@@ -103,9 +114,9 @@ class Trainer:
         write_environment(self.run_dir, self.config.seed)
         if self.config.init_checkpoint:
             data = load_policy_file(Path(self.config.init_checkpoint))
-            self.policy = ModularPolicy.from_checkpoint(data["policy"])
+            self.policy = build_policy(data["policy"], self.config.init_checkpoint)
             if data.get("model") is not None:
-                self.model = ModularDynamics.from_checkpoint(data["model"])
+                self.model = build_model(data["model"], self.config.init_checkpoint)
                 self.model_trainer = ModelTrainer(self.model, self.config.model)
 
     @property
@@ -168,6 +179,33 @@ class Trainer:
             self.chunks.append(name)
             self.data[design].append(chunk)
         self._add_starts(runs)
+        self._prune_data()
+
+    def _prune_data(self) -> None:
+        """Drop the oldest chunks while the run holds more than ``data.max_transitions``, keeping each design's
+        newest chunk. Their files go once the run state no longer lists them (``save_state``): a run stopped in
+        between resumes from the state that still does."""
+        cap = self.config.data.max_transitions
+        if cap is None:
+            return
+        dropped = 0
+        for name in list(self.chunks):
+            if self.data_transitions <= cap:
+                break
+            design = self._chunk_design(name)
+            if len(self.data[design]) <= 1:
+                continue
+            chunk = self.data[design].pop(0)  # a design's chunks are in the order self.chunks lists them
+            self.chunks.remove(name)
+            self._unlisted.append(name)
+            dropped += chunk.num_trajectories * chunk.horizon
+        if dropped:
+            self.log.event(self.iteration, "data_pruned", f"dropped the oldest {dropped} transitions "
+                           f"(data.max_transitions {cap}); {self.data_transitions} kept")
+
+    def _chunk_design(self, name: str) -> str:
+        """The design of chunk ``data/TAG-DESIGN-STEPS.pt``."""
+        return Path(name).stem.rsplit("-", 2)[1]
 
     def _add_starts(self, runs: list[tuple[EpisodeJob, Trajectory]]) -> None:
         """Keep simulated states (with their terrain) as policy-optimisation start states, newest first."""
@@ -194,8 +232,13 @@ class Trainer:
         steps = self.config.model_steps_first if self.iteration == 1 else self.config.model.steps
         datasets = [chunk for chunks in self.data.values() for chunk in chunks]
         bar = self.log.bar(steps, f"it {self.iteration} model")
-        result = self.model_trainer.fit(datasets, steps=steps, callback=lambda s: bar.update())
-        bar.close()
+        try:
+            result = self.model_trainer.fit(datasets, steps=steps, callback=lambda s: bar.update())
+        except NonFiniteLossError as err:  # the fit put the model back at its last good weights
+            self.log.event(self.iteration, "model_nonfinite", str(err))
+            return {"best_val": float("nan")}
+        finally:
+            bar.close()
         if result["best_val"] is None:
             return {"best_val": None}
         # the loss before the fit is last iteration's model on this fit's held-out trajectories (the newest data
@@ -246,9 +289,22 @@ class Trainer:
             bar.set_postfix(reward=f"{stats['reward']:.3f}", lr=f"{stats['lr']:.1e}")
             self.log.policy_step(self.iteration, stats)
 
-        opt.run(self.config.policy_steps, callback=on_step)
+        before = {k: v.detach().clone() for k, v in self.policy.state_dict().items()}
+        try:
+            opt.run(self.config.policy_steps, callback=on_step)
+            self.policy_opt_state = opt.optimizer.state_dict()
+        except NonFiniteLossError as err:
+            # the optimiser has gone back to its last validated weights; should those not be finite either, the
+            # iteration ends with the policy it began with. Adam's moments went through the diverging steps: the
+            # next iteration starts them afresh.
+            if not all(torch.isfinite(p).all() for p in self.policy.parameters()):
+                self.policy.load_state_dict(before)
+                kept = "the policy this iteration started from"
+            else:
+                kept = "its last validated weights"
+            self.policy_opt_state = None
+            self.log.event(self.iteration, "policy_nonfinite", f"{err}; the policy is back at {kept}")
         bar.close()
-        self.policy_opt_state = opt.optimizer.state_dict()
         return opt
 
     def evaluate(self, policy_path: Path) -> tuple[dict[str, float], list[tuple[EpisodeJob, Trajectory]]]:
@@ -282,17 +338,13 @@ class Trainer:
         eval distance on the hardest curriculum levels reached as ``policy-best.pt``."""
         if self.best is None or (progress, distance) > self.best:
             self.best = (progress, distance)
-            shutil.copyfile(policy_path, self.run_dir / BEST_POLICY)
+            files.copy_file(policy_path, self.run_dir / BEST_POLICY)
 
     def run_iteration(self) -> dict:
         self.iteration += 1
         t0 = time.perf_counter()
         self.log.phase(self.iteration, "model")
-        try:
-            model_result = self.fit_model()
-        except NonFiniteLossError as err:
-            self.log.event(self.iteration, "model_nonfinite", str(err))
-            model_result = {"best_val": float("nan")}
+        model_result = self.fit_model()
         t_model = time.perf_counter()
         self.log.phase(self.iteration, "policy")
         opt = self.optimise_policy()
@@ -301,7 +353,7 @@ class Trainer:
         self.export_policy(latest)
         if self.config.select_top:
             (self.run_dir / POLICY_DIR).mkdir(exist_ok=True)
-            shutil.copyfile(latest, self._iteration_policy(self.iteration))
+            files.copy_file(latest, self._iteration_policy(self.iteration))
         self.log.phase(self.iteration, "eval")
         distances, eval_runs = self.evaluate(latest)
         level_before, progress_before = self.curriculum.level, self.curriculum.progress
@@ -349,6 +401,12 @@ class Trainer:
             while self.iteration < self.config.iterations:
                 self.run_iteration()
             self.select_best()
+        except BaseException as err:  # progress.json must not go on saying "running" (readers poll it)
+            stopped = isinstance(err, (KeyboardInterrupt, SystemExit))
+            self.log.stopped("stopped" if stopped else "failed",
+                             f"{'stopped' if stopped else type(err).__name__} in iteration {self.iteration}; "
+                             f"--resume {self.run_dir} goes on from iteration {self._saved_iteration()}")
+            raise
         finally:
             if self._pool is not None:
                 self._pool.close()
@@ -357,6 +415,12 @@ class Trainer:
         self.export_policy(final)
         self.log.finish(final)
         return final
+
+    def _saved_iteration(self) -> int:
+        try:
+            return int(safe_load(self.run_dir / RUN_STATE)["iteration"]) + 1
+        except (CheckpointError, KeyError, TypeError, ValueError):
+            return 1
 
     def _iteration_policy(self, iteration: int) -> Path:
         return self.run_dir / POLICY_DIR / f"iter{iteration:03d}.pt"
@@ -399,12 +463,12 @@ class Trainer:
                 result["distance"] = float(np.mean(list(per_design.values())))
             results.append({**result, "per_design": per_design})
         winner = max(results, key=lambda r: r["distance"])
-        shutil.copyfile(self._iteration_policy(winner["iteration"]), self.run_dir / BEST_POLICY)
+        files.copy_file(self._iteration_policy(winner["iteration"]), self.run_dir / BEST_POLICY)
         heights = {d.to_string(): self.curriculum.top_height(d.to_string()) if fixed is None else height
                    for d in self.designs}
         selection = {"height_cm": heights, "episodes": self.config.select_episodes,
                      "winner": winner["iteration"], "candidates": results}
-        (self.run_dir / SELECTION).write_text(json.dumps(selection, indent=1))
+        files.write_text(self.run_dir / SELECTION, json.dumps(selection, indent=1))
         self.log.event(self.iteration, "select_best",
                        f"iteration {winner['iteration']}: {winner['distance']:.2f} m over {len(starts)} episodes "
                        f"(its first eval {winner['first_eval']:.2f} m; {len(results)} candidates)")
@@ -424,8 +488,15 @@ class Trainer:
                            "env": [e for _, e in v]} for d, v in self.starts.items()},
             "envs": [[e.terrain, e.height_cm] for e in sorted(self._envs.values(), key=lambda e: e.index)],
             "rng": {"numpy": self.rng.bit_generator.state, "torch": torch.get_rng_state()},
+            # the model fits go on from their Adam moments and minibatch draws: without them a resumed run's next
+            # fit differs from an uninterrupted one's
+            "model_trainer": self.model_trainer.state_dict(),
+            "config": self.config.model_dump(mode="json"),  # what config.yaml must hold to resume
             "log": self.log.state_dict(),
         }, self.run_dir / RUN_STATE)
+        for name in self._unlisted:
+            (self.run_dir / name).unlink(missing_ok=True)
+        self._unlisted = []
 
     def _record_resume_overrides(self) -> None:
         """A resumed run given new ``iterations`` / ``select_*`` keeps its config.yaml true to what it now does."""
@@ -442,14 +513,16 @@ class Trainer:
         path = self.run_dir / RUN_STATE
         if not path.exists():
             raise FileNotFoundError(f"--resume {self.run_dir}: no {RUN_STATE} there (nothing to resume)")
-        state = safe_load(path)
+        state = check_run_state(safe_load(path), path)
         self.iteration = int(state["iteration"])
-        self.policy = ModularPolicy.from_checkpoint(state["policy"])
+        self.policy = build_policy(state["policy"], path)
         if state.get("ensemble"):
             raise ConfigError(f"--resume {self.run_dir}: the run trains a model ensemble, an option this version "
                               "no longer has")
-        self.model = ModularDynamics.from_checkpoint(state["model"])
+        self.model = build_model(state["model"], path)
         self.model_trainer = ModelTrainer(self.model, self.config.model)
+        if state.get("model_trainer") is not None:
+            self.model_trainer.load_state_dict(state["model_trainer"])
         self.policy_opt_state = state["policy_opt"]
         self.curriculum.load_state_dict(state["curriculum"])
         self.best = tuple(state["best"]) if state["best"] is not None else None
@@ -459,15 +532,21 @@ class Trainer:
             self.env(terrain, height)
         self.chunks = []
         for name in state["chunks"]:
-            chunk = safe_load(self.run_dir / name)
-            self.data[chunk["design"]].append(TrajectoryData(chunk["design"], chunk["states"], chunk["actions"],
-                                                             chunk["heightmaps"]))
+            chunk = load_chunk(self.run_dir / name)
+            if chunk["design"] not in self.data:
+                raise CheckpointError(f"data chunk {self.run_dir / name}: design {chunk['design']!r} is not one of "
+                                      f"the run's ({', '.join(self.data)})")
+            try:
+                data = TrajectoryData(chunk["design"], chunk["states"], chunk["actions"], chunk["heightmaps"])
+            except (TypeError, ValueError) as err:
+                raise CheckpointError(f"data chunk {self.run_dir / name}: {err}") from None
+            self.data[chunk["design"]].append(data)
             self.chunks.append(name)
         for design, saved in state["starts"].items():
             self.starts[design] = [(s.numpy(), int(e)) for s, e in zip(saved["states"], saved["env"])]
         self.rng.bit_generator.state = state["rng"]["numpy"]
         torch.set_rng_state(state["rng"]["torch"])
-        self.log.load_state_dict(state["log"])
+        self.log.load_state_dict(state["log"], self.iteration)
         self.log.event(self.iteration, "resumed", f"from iteration {self.iteration}")
         changes = environment_changes(self.run_dir, self.config.seed)
         if changes:  # the rest of the run is no longer what an uninterrupted run would have computed

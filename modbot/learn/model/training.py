@@ -154,6 +154,16 @@ class ModelTrainer:
         self.generator = torch.Generator().manual_seed(self.config.seed)
         self.total_steps = 0
 
+    def state_dict(self) -> dict:
+        """What the next ``fit`` depends on besides the model: Adam's moments and the minibatch generator."""
+        return {"optimizer": self.optimizer.state_dict(), "generator": self.generator.get_state(),
+                "total_steps": self.total_steps}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.generator.set_state(state["generator"])
+        self.total_steps = int(state["total_steps"])
+
     # --- losses -------------------------------------------------------------------------------------------
     def window_loss(self, designs: Sequence[str], batches: Sequence[tuple[Tensor, Tensor, Tensor]]) -> Tensor:
         """One-step loss of per-design transitions ``[(states (b,2,S), actions (b,1,A), heightmaps (b,2,21,21))]``."""
@@ -231,6 +241,10 @@ class ModelTrainer:
         if has_val:
             gen = torch.Generator().manual_seed(cfg.seed + 1)
             val_rows = [torch.randperm(len(w), generator=gen)[:cfg.max_val_windows] for w in val_w]
+        # the last good weights: the model as given (the last fit's, normalisers too), or the best validated ones of
+        # this fit; a NaN/inf puts them back, with Adam's moments as they were (a diverged step's are unusable)
+        good_state = copy.deepcopy(self.model.state_dict())
+        good_optimizer = copy.deepcopy(self.optimizer.state_dict())
         if cfg.refit_normalizers:
             self._fit_normalizers(train)
         self.model.requires_grad_(True)
@@ -254,25 +268,34 @@ class ModelTrainer:
                 if cfg.keep_best:
                     best_state = copy.deepcopy(self.model.state_dict())
 
-        check_val(0)
-        for step in range(1, steps + 1):
-            batches = [w.gather(torch.randint(len(w), (b,), generator=self.generator)) for w in train_w]
-            loss = self.window_loss(designs, batches)
-            if not torch.isfinite(loss):
-                raise NonFiniteLossError(
-                    f"model training: non-finite loss ({loss.item()}) at step {step}; check the dataset for "
-                    "NaN/inf states, actions or heightmaps, or lower the learning rate")
-            self.optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            if cfg.grad_clip > 0:
-                torch.nn.utils.clip_grad_norm_(self.model.parameters(), cfg.grad_clip)
-            self.optimizer.step()
-            self.total_steps += 1
-            history["train_loss"].append(loss.item())
-            if step % cfg.eval_every == 0 or step == steps:
-                check_val(step)
-            if callback is not None:
-                callback({"step": step, "loss": history["train_loss"][-1]})
+        try:
+            check_val(0)
+            for step in range(1, steps + 1):
+                batches = [w.gather(torch.randint(len(w), (b,), generator=self.generator)) for w in train_w]
+                loss = self.window_loss(designs, batches)
+                if not torch.isfinite(loss):
+                    raise NonFiniteLossError(
+                        f"model training: non-finite loss ({loss.item()}) at step {step}; check the dataset for "
+                        "NaN/inf states, actions or heightmaps, or lower the learning rate")
+                self.optimizer.zero_grad(set_to_none=True)
+                loss.backward()
+                if cfg.grad_clip > 0:
+                    torch.nn.utils.clip_grad_norm_(self.model.parameters(), cfg.grad_clip)
+                self.optimizer.step()
+                self.total_steps += 1
+                history["train_loss"].append(loss.item())
+                if step % cfg.eval_every == 0 or step == steps:
+                    check_val(step)
+                if callback is not None:
+                    callback({"step": step, "loss": history["train_loss"][-1]})
+            if not all(torch.isfinite(p).all() for p in self.model.parameters()):
+                raise NonFiniteLossError(f"model training: non-finite weights after step {steps}")
+        except NonFiniteLossError as err:
+            self.model.load_state_dict(best_state if best_state is not None else good_state)
+            self.optimizer.load_state_dict(good_optimizer)
+            self.model.eval()
+            kept = "its best validated weights of this fit" if best_state is not None else "the weights it had"
+            raise NonFiniteLossError(f"{err}; the model is back at {kept}") from None
         if best_state is not None:
             self.model.load_state_dict(best_state)
         history["best_val"] = best_val if has_val else None
