@@ -1,6 +1,9 @@
-"""The paper's hand-made baseline: an alternating tripod gait for legs and differential drive for wheels.
+"""The paper's hand-made baseline: an alternating tripod gait for legs and differential drive for wheels, and the
+same two-group gait for every other design (``modbot.design.gait_plan`` picks the family: a trot for four legs,
+a pentapod gait for five, legs plus wheels, differential drive, or "cannot walk").
 
-Legs are given the gait they would have on a hexapod: ports 1, 3, 5 and ports 2, 4, 6 alternate stance and swing.
+On a hexapod, ports 1, 3, 5 and ports 2, 4, 6 alternate stance and swing; other designs alternate the two leg
+groups of their plan, each foot's home turned by the plan's hip offset.
 Each foot follows a Cartesian path in the body frame (a straight stance stroke along x on the ground, a raised
 half-sine swing back) that analytic inverse kinematics turns into joint targets. Wheels steer to roll along x (the
 middle ports at steer 0, the corners at ±π/3, as a car's wheels would sit) and are driven at the gait's ground
@@ -21,7 +24,13 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from modbot.design.catalog import CATALOG
 from modbot.design.design import Design
+from modbot.design.gait_plan import GaitPlan, plan_gait
+from modbot.design.support import foot_home
 from modbot.sim.layout import CONTROL_DT
+
+
+class CannotWalkError(ValueError):
+    """The design has no hand-made gait: the message says why (from its gait plan)."""
 
 
 class TripodConfig(BaseModel):
@@ -39,20 +48,24 @@ class TripodConfig(BaseModel):
 class TripodController:
     name = "tripod"
 
-    def __init__(self, design: Design, control_dt: float = CONTROL_DT, config: TripodConfig | None = None):
+    def __init__(self, design: Design, control_dt: float = CONTROL_DT, config: TripodConfig | None = None,
+                 plan: GaitPlan | None = None):
         self.design = design
         self.dt = control_dt
         self.config = config or TripodConfig()
+        self.plan = plan or plan_gait(design)
+        if not self.plan.walks:
+            raise CannotWalkError(f"design {design.to_string()} cannot walk: {self.plan.reason}")
+        self.family = self.plan.family
         leg, body = CATALOG.leg, CATALOG.body
         self._shoulder_z = body.half_thickness + leg.shoulder_height
         self._leg_speeds = np.array([j.max_speed for j in leg.joints])
         self._feet = {}  # port -> nominal foot centre in the body frame
+        self._phase = {}  # port -> where in the cycle its stance starts
         for node in design.modules:
             if node.type == "leg":
-                p = body.ports[node.port - 1]
-                reach = body.port_radius + leg.upper_length
-                self._feet[node.port] = np.array([reach * math.cos(p.angle), reach * math.sin(p.angle),
-                                                  self._shoulder_z - leg.lower_length])
+                self._feet[node.port] = foot_home(node.port, self.plan.hip_offsets.get(node.port, 0.0))
+                self._phase[node.port] = self.plan.phase_offset(node.port)
         self.t = 0.0
 
     def reset(self, seed: int | None = None) -> None:
@@ -61,7 +74,7 @@ class TripodController:
     # --- legs -------------------------------------------------------------------------------------------------
     def _foot_target(self, port: int, t: float, turn: float) -> np.ndarray:
         cfg = self.config
-        phase = (t / cfg.period + (0.0 if port % 2 == 1 else 0.5)) % 1.0
+        phase = (t / cfg.period + self._phase[port]) % 1.0
         home = self._feet[port]
         half = cfg.period / 2
         # Stroke: displacement of a stance foot relative to the body over half a cycle (moves back, counter-turns).

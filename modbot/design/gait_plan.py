@@ -1,0 +1,191 @@
+"""Which hand-made gait a design gets, and why: the plan the baseline controller follows and the stability check
+reports.
+
+Every gait here alternates two groups of legs, each in stance for half of a cycle and in swing for the other half,
+as the paper's tripod does; wheels never lift, so they are support in both halves, and they drive. A plan fixes
+the groups and where each foot stands (its hip turned from radial); the support each half leaves must hold the
+centre of mass through the whole stance stroke (feet from ``stroke/2`` ahead to ``stroke/2`` behind home).
+
+Families, chosen from the design:
+
+- ``tripod``: six legs, ports 1, 3, 5 against 2, 4, 6 (the paper's baseline, unchanged).
+- ``legs+wheels``: legs and wheels where the tripod's port grouping already leaves a supporting polygon in both
+  halves (the shipped four-leg/two-wheel designs): the tripod as before, wheels driving at its ground speed.
+- ``trot`` (four legs), ``pentapod`` (five legs), ``legs+wheels`` (other mixes): the two groups and hip turns
+  that keep the centre of mass best supported, found by search. A four-legged trot stands on two diagonal
+  feet at a time: the support is a line, and the body stays up because the swinging pair lands within half a
+  cycle (a dynamically balanced gait, as real trotting quadrupeds). Such a gait is accepted when that line passes
+  within ``DYNAMIC_TOLERANCE`` of the centre of mass over the whole stroke.
+- ``drive``: wheels only, differential drive.
+- ``none``: the design cannot walk; ``reason`` says why (it cannot stand, or no grouping of its legs keeps it
+  supported while half of them swing).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import numpy as np
+
+from modbot.design.design import Design
+from modbot.design.support import centre_of_mass, foot_home, support_margin, wheel_contact
+
+MIN_MARGIN = 0.03  # m: static support margin a standing robot and a statically stable gait must keep
+DYNAMIC_TOLERANCE = 0.06  # m: how far a dynamically balanced gait's support may leave the centre of mass
+SPEED = 0.30  # m/s: the tripod's ground speed (``TripodConfig.speed``)
+PERIOD = 1.0  # s: the tripod's cycle (``TripodConfig.period``)
+STROKE = SPEED * PERIOD / 2  # m: how far a stance foot travels back relative to the body
+HIP_OFFSETS = tuple(math.radians(a) for a in (-30, 0, 30))  # leaves ±30° of the hip's ±60° for the stroke
+TRIPOD_GROUPS = ((1, 3, 5), (2, 4, 6))
+FAMILIES = ("tripod", "legs+wheels", "trot", "pentapod", "drive", "none")
+
+
+@dataclass(frozen=True)
+class GaitPlan:
+    """``groups``: the two leg groups (ports) that alternate, the first in stance over the first half of a cycle;
+    ``hip_offsets``: per leg port, the hip turn of its home foot (rad, counter-clockwise from radial);
+    ``phase_margins``: the worst support margin (m) over the stroke while each group is the one in stance;
+    ``standing_margin``: all feet and wheels down at home."""
+
+    design: str
+    family: str
+    groups: tuple[tuple[int, ...], tuple[int, ...]]
+    hip_offsets: dict[int, float] = field(default_factory=dict)
+    standing_margin: float = 0.0
+    phase_margins: tuple[float, ...] = ()
+    reason: str = ""
+
+    @property
+    def walks(self) -> bool:
+        return self.family != "none"
+
+    @property
+    def balance(self) -> str:
+        """``static`` when the support polygon holds the centre of mass at every instant, else ``dynamic``."""
+        worst = min(self.phase_margins, default=self.standing_margin)
+        return "static" if worst >= MIN_MARGIN else "dynamic"
+
+    def phase_offset(self, port: int) -> float:
+        """Where in the cycle a leg's stance starts: 0 for the first group, ½ for the second."""
+        return 0.0 if port in self.groups[0] else 0.5
+
+
+def _stance_points(legs: list[int], offsets: dict[int, float], wheels: np.ndarray, shift: float) -> np.ndarray:
+    feet = [foot_home(p, offsets.get(p, 0.0))[:2] + (shift, 0.0) for p in legs]
+    return np.array(feet + list(wheels)).reshape(-1, 2)
+
+
+def phase_margin(stance_legs: list[int], offsets: dict[int, float], wheels: np.ndarray, com: np.ndarray) -> float:
+    """Worst support margin while ``stance_legs`` (and every wheel) carry the robot: the stance feet at the start,
+    middle and end of their stroke (ahead of, at and behind home)."""
+    if not stance_legs and len(wheels) == 0:
+        return -math.inf
+    return min(support_margin(_stance_points(stance_legs, offsets, wheels, s), com)
+               for s in (STROKE / 2, 0.0, -STROKE / 2))
+
+
+def _standing(legs: list[int], offsets: dict[int, float], wheels: np.ndarray, com: np.ndarray) -> float:
+    return support_margin(_stance_points(legs, offsets, wheels, 0.0), com)
+
+
+def _partitions(legs: list[int]):
+    """Every split of the legs into two groups (the first holding the lowest port), the empty group included."""
+    first, rest = legs[0], legs[1:]
+    for mask in range(2 ** len(rest)):
+        a = (first, *(p for i, p in enumerate(rest) if mask >> i & 1))
+        yield a, tuple(p for p in legs if p not in a)
+
+
+def _finish(design: Design, family: str, groups, offsets: dict[int, float], reason: str) -> GaitPlan:
+    legs = [n.port for n in design.modules if n.type == "leg"]
+    wheels = np.array([wheel_contact(n.port) for n in design.modules if n.type == "wheel"]).reshape(-1, 2)
+    com = centre_of_mass(design, offsets)
+    standing = _standing(legs, offsets, wheels, com)
+    margins = tuple(phase_margin(list(g), offsets, wheels, com) for g in groups) if legs else ()
+    return GaitPlan(design.to_string(), family, groups, offsets, standing, margins, reason)
+
+
+@lru_cache(maxsize=1024)
+def _plan(letters: str) -> GaitPlan:
+    design = Design.from_string(letters)
+    legs = [n.port for n in design.modules if n.type == "leg"]
+    wheel_ports = [n.port for n in design.modules if n.type == "wheel"]
+    wheels = np.array([wheel_contact(p) for p in wheel_ports]).reshape(-1, 2)
+    com0 = centre_of_mass(design)
+
+    if not legs:
+        plan = _finish(design, "drive", ((), ()), {}, "wheels only: differential drive")
+        if plan.standing_margin < MIN_MARGIN:
+            return _cannot(plan, _why_cannot_stand(plan, len(wheel_ports)))
+        return plan
+
+    tripod = tuple(tuple(p for p in g if p in legs) for g in TRIPOD_GROUPS)
+    if len(legs) == 6:
+        return _finish(design, "tripod", tripod, {}, "six legs: alternating tripod")
+    if wheel_ports:
+        plan = _finish(design, "legs+wheels", tripod, {}, "")
+        if min(plan.phase_margins) >= MIN_MARGIN and plan.standing_margin >= MIN_MARGIN:
+            return _with_reason(plan, "legs in the tripod's port groups, wheels driving")
+
+    # Search: the two groups and hip turns whose worse half keeps the centre of mass best supported (beyond
+    # MIN_MARGIN no more is needed), then the widest stance, then the smallest hip turns.
+    phase_cache: dict = {}
+
+    def phase(group: tuple[int, ...], turns: tuple[float, ...]) -> float:
+        key = (group, turns)
+        if key not in phase_cache:
+            phase_cache[key] = phase_margin(list(group), dict(zip(group, turns)), wheels, com0)
+        return phase_cache[key]
+
+    best: tuple | None = None
+    for a, b in _partitions(legs):
+        for combo in itertools.product(HIP_OFFSETS, repeat=len(legs)):
+            offsets = dict(zip(legs, combo))
+            worst = min(phase(g, tuple(offsets[p] for p in g)) for g in (a, b))
+            key = (round(min(worst, MIN_MARGIN), 2), round(min(_standing(legs, offsets, wheels, com0), 0.1), 2),
+                   -sum(abs(x) for x in combo))
+            if best is None or key > best[0]:
+                best = (key, (a, b), offsets)
+    _, groups, offsets = best
+    offsets = {p: a for p, a in offsets.items() if a != 0.0}
+    family = "legs+wheels" if wheel_ports else {4: "trot", 5: "pentapod"}.get(len(legs), "trot")
+    plan = _finish(design, family, groups, offsets, "")
+    worst = min(plan.phase_margins)
+    if plan.standing_margin < MIN_MARGIN:
+        return _cannot(plan, _why_cannot_stand(plan, len(legs) + len(wheel_ports)))
+    if worst < -DYNAMIC_TOLERANCE:
+        return _cannot(plan, f"no split of its {len(legs)} legs into two alternating groups keeps it supported: "
+                             f"with the best one ({_groups_text(groups)}) the centre of mass is "
+                             f"{-worst * 100:.0f} cm outside the support while a group swings")
+    swing = " / ".join(_groups_text((g,)) for g in groups)
+    return _with_reason(plan, f"{len(legs)} legs alternating {swing}" + (", wheels driving" if wheel_ports else ""))
+
+
+def _groups_text(groups) -> str:
+    return " and ".join("legs " + "+".join(map(str, g)) if g else "no legs" for g in groups)
+
+
+def _why_cannot_stand(plan: GaitPlan, n_contacts: int) -> str:
+    if n_contacts < 3:
+        return f"it cannot stand: {n_contacts} ground contact(s) span no area (three are needed)"
+    where = "outside" if plan.standing_margin < 0 else "too close to the edge of"
+    return (f"it cannot stand: the centre of mass is {where} the support of its feet and wheels "
+            f"(margin {plan.standing_margin * 100:.1f} cm, {MIN_MARGIN * 100:.0f} cm needed)")
+
+
+def _cannot(plan: GaitPlan, reason: str) -> GaitPlan:
+    return GaitPlan(plan.design, "none", plan.groups, plan.hip_offsets, plan.standing_margin, plan.phase_margins,
+                    reason)
+
+
+def _with_reason(plan: GaitPlan, reason: str) -> GaitPlan:
+    return GaitPlan(plan.design, plan.family, plan.groups, plan.hip_offsets, plan.standing_margin,
+                    plan.phase_margins, reason)
+
+
+def plan_gait(design: Design) -> GaitPlan:
+    """The baseline gait for ``design`` (cached per port string)."""
+    return _plan(design.to_string())
