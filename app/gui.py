@@ -71,6 +71,15 @@ def graph_svg(ports, size: int = 190) -> str:
     return "".join(parts)
 
 
+def stability_readout(design) -> str:
+    """One line of the static stability check (``modbot designs --check``) for the design being simulated."""
+    from modbot.design.stability import check_design
+
+    report = check_design(design)
+    mark = "✓" if report.accepted else "✗"
+    return f"<small>{mark} **Stability** — {html.escape(report.summary())}</small>"
+
+
 def graph_listing(design) -> str:
     nodes = ", ".join(f"{n.index}:{n.label}" for n in design.nodes)
     edges = ", ".join(f"{a}–{b}" for a, b in design.edges)
@@ -107,6 +116,7 @@ class StudioGui:
         self.redo_btn = gui.add_button("Redo")
         self.redo_btn.on_click(guarded(s, "Redo")(lambda e: s.redo()))
         self.design_md = gui.add_markdown("")
+        self.stability_md = gui.add_markdown("")  # static stability check: margin, verdict, gait family
         self.onscreen_md = gui.add_markdown("")
         self.graph = gui.add_html("")
         with gui.add_folder("Load"):
@@ -155,6 +165,7 @@ class StudioGui:
             name = editor.design.name
             status = f"**Design** `{draft}`" + (f" ({name})" if name and name != draft else "")
         self.design_md.content = status
+        self.stability_md.content = stability_readout(editor.design)
         self.graph.content = graph_svg(editor.ports) + \
             f'<div style="font-size:11px;color:#555">{graph_listing(editor.design)}</div>'
         self.undo_btn.disabled = not editor.can_undo

@@ -12,6 +12,12 @@ from modbot import __version__
 def _cmd_designs(args: argparse.Namespace) -> int:
     from modbot.design.library import available, groups, resolve
 
+    if args.check:
+        from modbot.design.stability import check_design, format_report
+
+        designs = resolve(args.check)
+        print("\n".join(format_report(check_design(d)) for d in designs))
+        return 0
     for name in available():
         design = resolve(name)[0]
         print(f"{name:<12} {design.to_string()}  {design.description}")
@@ -50,6 +56,14 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     designs = resolve_all(args.design)
     for terrain in args.terrain:
         load_terrain_spec(terrain)  # fail before any episode runs
+    if args.controller == "tripod":
+        from modbot.design.gait_plan import plan_gait
+
+        for design in designs:
+            plan = plan_gait(design)
+            if not plan.walks:
+                raise ValueError(f"design {design.to_string()}: the tripod baseline cannot walk it: {plan.reason} "
+                                 f"(see `modbot designs --check {design.to_string()}`)")
     rows = evaluate(args.controller, designs, args.terrain, args.height_cm, episodes=args.episodes,
                     steps=args.steps, seed=args.seed, workers=args.workers, progress=not args.quiet)
     print(format_table(rows))
@@ -102,6 +116,12 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     from modbot.bench import run_benchmark
 
     options = {"run_dir": args.run_dir} if args.what == "learn" and args.run_dir else {}
+    if args.what == "gaits":
+        for name in ("episodes", "steps", "sample"):
+            value = getattr(args, name)
+            if value is not None and value < 1:
+                raise ValueError(f"--{name}: expected a positive integer, got {value}")
+        options = {"episodes": args.episodes or 2, "steps": args.steps or 200, "sample": args.sample}
     return run_benchmark(args.what, args.out, **options)
 
 
@@ -120,7 +140,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"modbot {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
-    p = sub.add_parser("designs", help="list shipped designs and groups")
+    p = sub.add_parser("designs", help="list shipped designs and groups, or check one's stability")
+    p.add_argument("--check", metavar="DESIGN",
+                   help="print the static stability check of a design (name, group, JSON path or port string): "
+                        "support margin, contacts, gait family and verdict")
     p.set_defaults(func=_cmd_designs)
     p = sub.add_parser("terrains", help="list terrain specs")
     p.set_defaults(func=_cmd_terrains)
@@ -131,7 +154,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_urdf)
 
     p = sub.add_parser("eval", help="the paper's protocol: perturbed starts, N steps, distance forward")
-    p.add_argument("--controller", default="tripod", help="tripod, zero, or a policy checkpoint path (.pt)")
+    p.add_argument("--controller", default="tripod",
+                   help="tripod (the hand-made gait for the design: tripod, trot, pentapod, legs+wheels or "
+                        "differential drive), zero, or a policy checkpoint path (.pt)")
     p.add_argument("--design", action="append", required=True,
                    help="design name, group (train/test), JSON path or port string; repeatable")
     p.add_argument("--terrain", action="append", required=True, help="terrain name or spec path; repeatable")
@@ -176,9 +201,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_model_report)
 
     p = sub.add_parser("bench", help="benchmarks that print and save JSON figures")
-    p.add_argument("what", choices=["sim", "learn"], help="which benchmark")
+    p.add_argument("what", choices=["sim", "learn", "gaits"], help="which benchmark")
     p.add_argument("--out", default=None, help="JSON output (default: bench/results/WHAT.json)")
     p.add_argument("--run-dir", help="learn: read MBRL phase times from this training run's metrics.csv")
+    p.add_argument("--episodes", type=int, default=None, help="gaits: episodes per design (default 2)")
+    p.add_argument("--steps", type=int, default=None, help="gaits: control steps per episode (default 200)")
+    p.add_argument("--sample", type=int, default=None,
+                   help="gaits: evaluate this many accepted designs per gait family instead of all")
     p.set_defaults(func=_cmd_bench)
     return parser
 

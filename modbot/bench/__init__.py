@@ -9,17 +9,20 @@ from modbot import paths
 
 
 def run_benchmark(what: str, out: str | None = None, **options) -> int:
-    """``options`` go to the benchmark (``learn``: ``run_dir``)."""
+    """``options`` go to the benchmark (``learn``: ``run_dir``; ``gaits``: ``episodes``, ``steps``, ``sample``)."""
     if what == "sim":
         from modbot.bench.sim import benchmark_sim as bench
     elif what == "learn":
         from modbot.bench.learn import benchmark_learn as bench
+    elif what == "gaits":
+        from modbot.bench.gaits import benchmark_gaits as bench
     else:
-        raise ValueError(f"benchmark {what!r}: unknown; available: sim, learn")
+        raise ValueError(f"benchmark {what!r}: unknown; available: sim, learn, gaits")
     figures = bench(**options)
     path = Path(out) if out else paths.home() / "bench" / "results" / f"{what}.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(figures, indent=2) + "\n")
-    print(json.dumps(figures, indent=2))
+    # Per-design rows go to the file only: hundreds of them would bury the summary.
+    print(json.dumps({k: v for k, v in figures.items() if k != "per_design"}, indent=2))
     print(f"wrote {path}")
     return 0

@@ -15,7 +15,9 @@ BUILTIN = ("tripod", "zero", "spline")
 
 def make_controller(spec: str, design: Design, control_dt: float = CONTROL_DT, terrain=None,
                     steps: int = 200) -> Controller:
-    """``spec``: ``tripod`` (the hand-made baseline), ``zero``, ``spline`` or ``spline:SCALE`` (random smooth
+    """``spec``: ``tripod`` (the hand-made baseline: the gait family ``modbot.design.gait_plan`` picks for the
+    design, a tripod, trot, pentapod gait, legs plus wheels or differential drive; raises ``CannotWalkError``,
+    a ``ValueError`` saying why, for a design that cannot walk), ``zero``, ``spline`` or ``spline:SCALE`` (random smooth
     commands, knots of std SCALE × max speed; default 0.6), the path of a
     policy checkpoint (``.pt``: mean action), or ``planned:NOISE:PATH`` (the checkpoint's policy planned through
     its model for ``steps`` steps on ``terrain``, plus correlated noise of std NOISE; used for training data)."""

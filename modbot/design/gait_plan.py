@@ -79,12 +79,12 @@ def _stance_points(legs: list[int], offsets: dict[int, float], wheels: np.ndarra
 
 
 def phase_margin(stance_legs: list[int], offsets: dict[int, float], wheels: np.ndarray, com: np.ndarray) -> float:
-    """Worst support margin while ``stance_legs`` (and every wheel) carry the robot: the stance feet at the start,
-    middle and end of their stroke (ahead of, at and behind home)."""
+    """Worst support margin while ``stance_legs`` (and every wheel) carry the robot, over their stroke (feet from
+    ahead of to behind home). The margin of a fixed point in a polygon that translates along a line is concave in
+    the translation (a signed distance to a convex set is convex), so the worst is at one end of the stroke."""
     if not stance_legs and len(wheels) == 0:
         return -math.inf
-    return min(support_margin(_stance_points(stance_legs, offsets, wheels, s), com)
-               for s in (STROKE / 2, 0.0, -STROKE / 2))
+    return min(support_margin(_stance_points(stance_legs, offsets, wheels, s), com) for s in (STROKE / 2, -STROKE / 2))
 
 
 def _standing(legs: list[int], offsets: dict[int, float], wheels: np.ndarray, com: np.ndarray) -> float:
@@ -130,8 +130,7 @@ def _plan(letters: str) -> GaitPlan:
         if min(plan.phase_margins) >= MIN_MARGIN and plan.standing_margin >= MIN_MARGIN:
             return _with_reason(plan, "legs in the tripod's port groups, wheels driving")
 
-    # Search: the two groups and hip turns whose worse half keeps the centre of mass best supported (beyond
-    # MIN_MARGIN no more is needed), then the widest stance, then the smallest hip turns.
+    # Search: the two groups and hip turns that make the best gait (see ``_rank``), then the smallest hip turns.
     phase_cache: dict = {}
 
     def phase(group: tuple[int, ...], turns: tuple[float, ...]) -> float:
@@ -140,12 +139,19 @@ def _plan(letters: str) -> GaitPlan:
             phase_cache[key] = phase_margin(list(group), dict(zip(group, turns)), wheels, com0)
         return phase_cache[key]
 
+    standing_cache: dict = {}
+
+    def standing(combo: tuple[float, ...], offsets: dict[int, float]) -> float:
+        if combo not in standing_cache:
+            standing_cache[combo] = _standing(legs, offsets, wheels, com0)
+        return standing_cache[combo]
+
     best: tuple | None = None
     for a, b in _partitions(legs):
         for combo in itertools.product(HIP_OFFSETS, repeat=len(legs)):
             offsets = dict(zip(legs, combo))
             worst = min(phase(g, tuple(offsets[p] for p in g)) for g in (a, b))
-            key = (round(min(worst, MIN_MARGIN), 2), round(min(_standing(legs, offsets, wheels, com0), 0.1), 2),
+            key = (*_rank(worst, lambda c=combo, o=offsets: standing(c, o)),
                    -sum(abs(x) for x in combo))
             if best is None or key > best[0]:
                 best = (key, (a, b), offsets)
@@ -162,6 +168,19 @@ def _plan(letters: str) -> GaitPlan:
                              f"{-worst * 100:.0f} cm outside the support while a group swings")
     swing = " / ".join(_groups_text((g,)) for g in groups)
     return _with_reason(plan, f"{len(legs)} legs alternating {swing}" + (", wheels driving" if wheel_ports else ""))
+
+
+def _rank(worst: float, standing) -> tuple:
+    """How good a gait with worst swing-phase margin ``worst`` is: statically stable beats dynamically balanced
+    beats neither; within the first two, the wider standing margin wins (capped at 15 cm). A trot stays up because
+    its swinging feet catch the body as it rocks, so what keeps it from tipping over sideways is how wide the feet
+    stand, not how close the support line passes to the centre of mass (turning the feet in to pass closer made
+    ``lnllnl`` flip in both episodes tried). Among gaits that fail, the least bad one gives the reason."""
+    if worst >= MIN_MARGIN:
+        return 2, round(min(standing(), 0.15), 2), round(worst, 3)
+    if worst >= -DYNAMIC_TOLERANCE:
+        return 1, round(min(standing(), 0.15), 2), round(worst, 3)
+    return 0, round(worst, 3), 0.0
 
 
 def _groups_text(groups) -> str:

@@ -1,0 +1,119 @@
+"""The static stability check, the gait family each design gets, and the baseline walking on designs of every
+family."""
+
+from __future__ import annotations
+
+import math
+import re
+
+import numpy as np
+import pybullet as pb
+import pytest
+
+from modbot.cli import main
+from modbot.control.registry import make_controller
+from modbot.control.tripod import CannotWalkError, TripodController
+from modbot.design.catalog import CATALOG
+from modbot.design.design import Design
+from modbot.design.gait_plan import DYNAMIC_TOLERANCE, MIN_MARGIN, plan_gait
+from modbot.design.stability import check_design, format_report
+from modbot.design.support import centre_of_mass, support_margin
+from modbot.sim.rollout import run_episode
+from modbot.sim.simulator import Simulator
+from modbot.terrain import make_terrain
+
+
+def test_support_margin_inside_outside_and_degenerate():
+    square = [(-1, -1), (1, -1), (1, 1), (-1, 1)]
+    assert support_margin(square, np.array([0.0, 0.0])) == pytest.approx(1.0)
+    assert support_margin(square, np.array([0.5, 0.0])) == pytest.approx(0.5)
+    assert support_margin(square, np.array([3.0, 0.0])) == pytest.approx(-2.0)
+    assert support_margin(square, np.array([2.0, 2.0])) == pytest.approx(-math.sqrt(2))
+    # Two feet, or feet on one line, span no area: never positive, minus the distance to the segment.
+    assert support_margin([(0, 0), (2, 0)], np.array([1.0, 0.0])) == pytest.approx(0.0)
+    assert support_margin([(0, 0), (1, 0), (2, 0)], np.array([1.0, 0.5])) == pytest.approx(-0.5)
+    assert support_margin([(0, 0)], np.array([0.0, 3.0])) == pytest.approx(-3.0)
+
+
+@pytest.mark.parametrize("letters", ["llllll", "lwllwl", "lnllnl", "wnwnwn"])
+def test_centre_of_mass_matches_the_simulated_robot(letters):
+    """The catalog's lumped masses put the centre of mass where PyBullet's links do, standing at home."""
+    design = Design.from_string(letters)
+    with Simulator(design, make_terrain("flat", 0.0)) as sim:
+        c, r = sim.client, sim.robot
+        for j, q in zip(sim.joints, sim.standing):
+            pb.resetJointState(r, j, float(q), physicsClientId=c)
+        pb.resetBasePositionAndOrientation(r, (0, 0, 1), (0, 0, 0, 1), physicsClientId=c)
+        total, moment = 0.0, np.zeros(3)
+        links = [-1, *range(pb.getNumJoints(r, physicsClientId=c))]
+        for link in links:
+            mass = pb.getDynamicsInfo(r, link, physicsClientId=c)[0]
+            pos = (pb.getBasePositionAndOrientation(r, physicsClientId=c)[0] if link == -1
+                   else pb.getLinkState(r, link, physicsClientId=c)[0])
+            total += mass
+            moment += mass * np.array(pos)
+    # PyBullet places the base's centre of mass (com_x ahead of the plate centre) at the base position.
+    plate_centre = np.array([-CATALOG.body.com_x, 0.0])
+    simulated = moment[:2] / total - plate_centre
+    assert np.allclose(simulated, centre_of_mass(design), atol=0.005)
+
+
+@pytest.mark.parametrize("letters, family", [
+    ("llllll", "tripod"), ("lwllwl", "legs+wheels"), ("wllllw", "legs+wheels"), ("lnllnl", "trot"),
+    ("llllln", "pentapod"), ("wwwwww", "drive"), ("wnwnwn", "drive"), ("lwnwln", "legs+wheels"),
+])
+def test_each_design_gets_its_family(letters, family):
+    report = check_design(Design.from_string(letters))
+    assert report.accepted and report.family == family
+    assert report.standing_margin >= MIN_MARGIN
+    assert min(report.phase_margins, default=report.standing_margin) >= -DYNAMIC_TOLERANCE
+
+
+def test_shipped_mixed_designs_keep_the_tripod_port_groups():
+    """The four-leg/two-wheel designs of the shipped results walk as before: legs on odd ports against even."""
+    for letters in ("wllllw", "lwllwl", "llwwll", "wlllwl", "lwlwll", "llwllw"):
+        plan = plan_gait(Design.from_string(letters))
+        assert plan.family == "legs+wheels" and plan.balance == "static" and not plan.hip_offsets
+        assert all(p % 2 == 1 for p in plan.groups[0]) and all(p % 2 == 0 for p in plan.groups[1])
+
+
+@pytest.mark.parametrize("letters, fragment", [
+    ("llnnnn", "cannot stand: 2 ground contact(s)"),
+    ("wnnnnw", "cannot stand: 2 ground contact(s)"),
+    ("wwwnnn", "cannot stand: the centre of mass is outside"),
+    ("lnlnln", "no split of its 3 legs"),
+    ("nlllln", "no split of its 4 legs"),
+])
+def test_designs_that_cannot_walk_say_why(letters, fragment):
+    design = Design.from_string(letters)
+    report = check_design(design)
+    assert not report.accepted and report.family == "none"
+    assert fragment in report.reason
+    with pytest.raises(CannotWalkError, match=f"design {letters} cannot walk: .*{re.escape(fragment)}"):
+        make_controller("tripod", design)
+
+
+def test_designs_check_prints_margin_verdict_and_contacts(capsys):
+    assert main(["designs", "--check", "lnllnl"]) == 0
+    out = capsys.readouterr().out
+    assert "design lnllnl: ACCEPTED" in out and "gait family: trot" in out
+    assert "standing support margin: +" in out
+    assert out.count(" leg   at x ") == 4
+    assert main(["designs", "--check", "lnlnln"]) == 0
+    assert "REJECTED — cannot walk" in capsys.readouterr().out
+    assert main(["designs", "--check", "lxl"]) == 2
+
+
+def test_eval_of_a_design_that_cannot_walk_is_a_one_line_error(capsys, tmp_path):
+    out = tmp_path / "rows.json"
+    code = main(["eval", "--controller", "tripod", "--design", "lnlnln", "--terrain", "flat", "--episodes", "1",
+                 "--steps", "5", "--quiet", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == 2 and not out.exists()
+    assert err.count("\n") == 1 and "lnlnln" in err and "cannot walk" in err
+
+
+def test_format_report_lists_each_stance_phase():
+    text = format_report(check_design(Design.from_string("lwllwl")))
+    assert "legs 1+3 in stance" in text and "legs 4+6 in stance" in text
+    assert "port 2 wheel" in text and "port 5 wheel" in text
