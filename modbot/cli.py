@@ -114,6 +114,7 @@ def _cmd_model_report(args: argparse.Namespace) -> int:
 
 def _cmd_bench(args: argparse.Namespace) -> int:
     from modbot.bench import run_benchmark
+    from modbot.design.library import resolve_all
 
     options = {"run_dir": args.run_dir} if args.what == "learn" and args.run_dir else {}
     if args.what == "gaits":
@@ -121,7 +122,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             value = getattr(args, name)
             if value is not None and value < 1:
                 raise ValueError(f"--{name}: expected a positive integer, got {value}")
-        options = {"episodes": args.episodes or 2, "steps": args.steps or 200, "sample": args.sample}
+        options = {"episodes": args.episodes or 2, "steps": args.steps or 200, "sample": args.sample,
+                   "designs": [d.to_string() for d in resolve_all(args.design)] if args.design else None}
     return run_benchmark(args.what, args.out, **options)
 
 
@@ -208,6 +210,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--steps", type=int, default=None, help="gaits: control steps per episode (default 200)")
     p.add_argument("--sample", type=int, default=None,
                    help="gaits: evaluate this many accepted designs per gait family instead of all")
+    p.add_argument("--design", action="append", default=None,
+                   help="gaits: only these designs (names, groups or port strings; repeatable; default: all 728)")
     p.set_defaults(func=_cmd_bench)
     return parser
 

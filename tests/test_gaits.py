@@ -117,3 +117,40 @@ def test_format_report_lists_each_stance_phase():
     text = format_report(check_design(Design.from_string("lwllwl")))
     assert "legs 1+3 in stance" in text and "legs 4+6 in stance" in text
     assert "port 2 wheel" in text and "port 5 wheel" in text
+
+
+SHORT_STEPS = 96  # 8 s: the protocol's 200-step targets scaled to the episode's length
+# One design or more per family: six legs, four legs (each arrangement of the two empty ports that the check
+# accepts), five legs, legs plus wheels (all six ports filled, and with empty ports), wheels only (with empties).
+WALKERS = ["llllll", "lnllnl", "llllln", "lwllwl", "llwwll", "lwllnl", "llnwnl", "wlnwnl", "wnwnlw", "wwwwww",
+           "wnwnwn", "wwnwwn"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("letters", WALKERS)
+def test_baseline_walks_every_family_on_flat_ground(letters):
+    design = Design.from_string(letters)
+    report = check_design(design)
+    assert report.accepted, report.reason
+    six_limbs = all(p is not None for p in design.ports)
+    target = (4.5 if six_limbs else 3.0) * SHORT_STEPS / 200
+    with Simulator(design, make_terrain("flat", 10.0)) as sim:
+        controller = make_controller("tripod", design, sim.config.control_dt)
+        assert isinstance(controller, TripodController) and controller.family == report.family
+        run = run_episode(sim, controller, SHORT_STEPS, seed=0)
+    assert not run.flipped
+    assert run.distance >= target, f"{letters} ({report.family}) walked {run.distance:.2f} m < {target:.2f} m"
+
+
+def test_four_leg_arrangements_are_accepted_or_refused_by_the_check():
+    """Of the four-legged designs without wheels, those the two-group gait cannot keep supported are refused
+    (they cannot walk with it), the others accepted; the corner quadruped trots."""
+    verdicts = {}
+    for empties in ((1, 2), (1, 3), (1, 4), (1, 5), (1, 6), (2, 3), (2, 4), (2, 5), (2, 6), (3, 4), (3, 5), (3, 6),
+                    (4, 5), (4, 6), (5, 6)):
+        letters = "".join("n" if p in empties else "l" for p in range(1, 7))
+        report = check_design(Design.from_string(letters))
+        verdicts[letters] = report.family
+        assert report.family in ("trot", "none")
+        assert report.accepted == (min(report.phase_margins) >= -DYNAMIC_TOLERANCE)
+    assert verdicts["lnllnl"] == "trot" and verdicts["nlllln"] == "none"
