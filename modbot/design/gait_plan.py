@@ -39,6 +39,7 @@ SPEED = 0.30  # m/s: the tripod's ground speed (``TripodConfig.speed``)
 PERIOD = 1.0  # s: the tripod's cycle (``TripodConfig.period``)
 STROKE = SPEED * PERIOD / 2  # m: how far a stance foot travels back relative to the body
 HIP_OFFSETS = tuple(math.radians(a) for a in (-30, 0, 30))  # leaves ±30° of the hip's ±60° for the stroke
+FINE_HIP_OFFSETS = tuple(math.radians(a) for a in range(-40, 41, 10))  # ±40° leaves ±20°: the stroke needs ±16°
 TRIPOD_GROUPS = ((1, 3, 5), (2, 4, 6))
 FAMILIES = ("tripod", "legs+wheels", "trot", "pentapod", "drive", "none")
 
@@ -146,19 +147,30 @@ def _plan(letters: str) -> GaitPlan:
             standing_cache[combo] = _standing(legs, offsets, wheels, com0)
         return standing_cache[combo]
 
-    best: tuple | None = None
+    def rank(a: tuple[int, ...], b: tuple[int, ...], combo: tuple[float, ...]) -> tuple:
+        offsets = dict(zip(legs, combo))
+        worst = min(phase(g, tuple(offsets[p] for p in g)) for g in (a, b))
+        return (*_rank(worst, lambda: standing(combo, offsets)), -round(sum(abs(x) for x in combo), 6))
+
+    per_split = []
     for a, b in _partitions(legs):
-        for combo in itertools.product(HIP_OFFSETS, repeat=len(legs)):
-            offsets = dict(zip(legs, combo))
-            worst = min(phase(g, tuple(offsets[p] for p in g)) for g in (a, b))
-            key = (*_rank(worst, lambda c=combo, o=offsets: standing(c, o)),
-                   -sum(abs(x) for x in combo))
-            if best is None or key > best[0]:
-                best = (key, (a, b), offsets)
-    _, groups, offsets = best
-    offsets = {p: a for p, a in offsets.items() if a != 0.0}
+        per_split.append(max(((rank(a, b, combo), (a, b), combo)
+                              for combo in itertools.product(HIP_OFFSETS, repeat=len(legs))), key=_first))
     family = "legs+wheels" if wheel_ports else {4: "trot", 5: "pentapod"}.get(len(legs), "trot")
-    plan = _finish(design, family, groups, offsets, "")
+
+    def finish(entry: tuple) -> GaitPlan:
+        _, groups, combo = entry
+        return _finish(design, family, groups, {p: a for p, a in zip(legs, combo) if a != 0.0}, "")
+
+    plan = finish(max(per_split, key=_first))  # ties: the first split and turns in search order
+    if not _acceptable(plan):
+        # No gait on the coarse grid (the search ranks with the centre of mass of radial legs, the verdict uses
+        # the true one): refine each split's hip turns on a finer, wider grid (one leg at a time, keeping a change
+        # when the gait ranks better), turning feet further to centre the support, and judge each with the
+        # true centre of mass.
+        refined = [finish(_refine(rank, *entry)) for entry in per_split]
+        plan = max(refined, key=_verdict_rank)
+    groups = plan.groups
     worst = min(plan.phase_margins)
     if plan.standing_margin < MIN_MARGIN:
         return _cannot(plan, _why_cannot_stand(plan, len(legs) + len(wheel_ports)))
@@ -168,6 +180,38 @@ def _plan(letters: str) -> GaitPlan:
                              f"{-worst * 100:.0f} cm outside the support while a group swings")
     swing = " / ".join(_groups_text((g,)) for g in groups)
     return _with_reason(plan, f"{len(legs)} legs alternating {swing}" + (", wheels driving" if wheel_ports else ""))
+
+
+def _acceptable(plan: GaitPlan) -> bool:
+    return plan.standing_margin >= MIN_MARGIN and min(plan.phase_margins) >= -DYNAMIC_TOLERANCE
+
+
+def _verdict_rank(plan: GaitPlan) -> tuple:
+    """``_rank`` on a finished plan: acceptable first, static before dynamic, then the wider stance."""
+    worst = min(plan.phase_margins)
+    if not _acceptable(plan):
+        return 0, round(worst, 3), 0.0
+    return 1 + (worst >= MIN_MARGIN), round(min(plan.standing_margin, 0.15), 2), round(worst, 3)
+
+
+def _first(entry: tuple) -> tuple:
+    return entry[0]
+
+
+def _refine(rank, key: tuple, groups: tuple, combo: tuple[float, ...], rounds: int = 3) -> tuple:
+    """Coordinate ascent of ``rank`` over ``FINE_HIP_OFFSETS``, from ``combo``."""
+    combo = list(combo)
+    for _ in range(rounds):
+        improved = False
+        for i in range(len(combo)):
+            for turn in FINE_HIP_OFFSETS:
+                trial = (*combo[:i], turn, *combo[i + 1:])
+                trial_key = rank(*groups, trial)
+                if trial_key > key:
+                    key, combo, improved = trial_key, list(trial), True
+        if not improved:
+            break
+    return key, groups, tuple(combo)
 
 
 def _rank(worst: float, standing) -> tuple:
