@@ -56,14 +56,6 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     designs = resolve_all(args.design)
     for terrain in args.terrain:
         load_terrain_spec(terrain)  # fail before any episode runs
-    if args.controller == "tripod":
-        from modbot.design.gait_plan import plan_gait
-
-        for design in designs:
-            plan = plan_gait(design)
-            if not plan.walks:
-                raise ValueError(f"design {design.to_string()}: the tripod baseline cannot walk it: {plan.reason} "
-                                 f"(see `modbot designs --check {design.to_string()}`)")
     rows = evaluate(args.controller, designs, args.terrain, args.height_cm, episodes=args.episodes,
                     steps=args.steps, seed=args.seed, workers=args.workers, progress=not args.quiet)
     print(format_table(rows))

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from modbot.design.design import Design
-from modbot.evaluate import evaluate
+from modbot.evaluate import evaluate, refuse_designs_that_cannot_walk
 
 
 def compare(controller: str, baseline: str, seen_designs: Sequence[Design], unseen_designs: Sequence[Design],
@@ -27,6 +27,9 @@ def compare(controller: str, baseline: str, seen_designs: Sequence[Design], unse
     seen_names = {d.to_string() for d in seen_designs}
     designs = list(seen_designs) + [d for d in unseen_designs if d.to_string() not in seen_names]
     terrains = list(seen_terrains) + [t for t in unseen_terrains if t not in seen_terrains]
+    if "tripod" in (controller, baseline) and baseline_from is None:
+        refuse_designs_that_cannot_walk(designs)  # before either controller's episodes are spent
+
     def run(name: str) -> list[dict]:
         return evaluate(name, designs, terrains, list(heights_cm), episodes=episodes, steps=steps, seed=seed,
                         workers=workers, progress=progress)

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from modbot.design.design import Design
+from modbot.design.gait_plan import plan_gait
 from modbot.control.parallel import EpisodeJob, run_jobs
 
 
@@ -16,6 +17,8 @@ def evaluate(controller: str, designs: list[Design], terrains: list[str], height
              progress: bool = True) -> list[dict]:
     """One row per design × terrain × height: the distance of each episode, their mean and std (m), and the mean
     heading error at the end (rad; how far the robot has turned away from +x, where a policy loses distance)."""
+    if controller == "tripod":
+        refuse_designs_that_cannot_walk(designs)
     cells = [(d, t, h) for h in heights_cm for t in terrains for d in designs]
     jobs = [EpisodeJob(design=d.to_string(), terrain=t, height_cm=h, controller=controller,
                        seed=seed * 1000 + k, steps=steps, terrain_seed=seed)
@@ -31,6 +34,15 @@ def evaluate(controller: str, designs: list[Design], terrains: list[str], height
                      "flipped": int(sum(r.flipped for r in runs)),
                      "end_abs_yaw": round(float(np.mean([r.heading_error for r in runs])), 4)})
     return rows
+
+
+def refuse_designs_that_cannot_walk(designs: list[Design]) -> None:
+    """The baseline would only stand still on them: say so before any episode runs."""
+    for design in designs:
+        plan = plan_gait(design)
+        if not plan.walks:
+            raise ValueError(f"design {design.to_string()}: the tripod baseline cannot walk it: {plan.reason} "
+                             f"(see `modbot designs --check {design.to_string()}`)")
 
 
 def format_table(rows: list[dict]) -> str:

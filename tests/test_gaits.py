@@ -90,7 +90,11 @@ def test_designs_that_cannot_walk_say_why(letters, fragment):
     assert not report.accepted and report.family == "none"
     assert fragment in report.reason
     with pytest.raises(CannotWalkError, match=f"design {letters} cannot walk: .*{re.escape(fragment)}"):
-        make_controller("tripod", design)
+        TripodController(design)
+    # Through the registry (the studio, training): a controller that stands still and says why.
+    controller = make_controller("tripod", design)
+    assert controller.family == "none" and fragment in controller.reason
+    assert not np.any(controller.act(np.zeros(12 + 6 * 6), None))
 
 
 def test_designs_check_prints_margin_verdict_and_contacts(capsys):
@@ -154,3 +158,11 @@ def test_four_leg_arrangements_are_accepted_or_refused_by_the_check():
         assert report.family in ("trot", "none")
         assert report.accepted == (min(report.phase_margins) >= -DYNAMIC_TOLERANCE)
     assert verdicts["lnllnl"] == "trot" and verdicts["nlllln"] == "none"
+
+
+def test_compare_refuses_a_design_the_baseline_cannot_walk_before_any_episode():
+    from modbot.compare import compare
+
+    with pytest.raises(ValueError, match="design lnlnln: the tripod baseline cannot walk it"):
+        compare("zero", "tripod", [Design.from_string("lwllwl")], [Design.from_string("lnlnln")], ["flat"],
+                ["curbs"], [2.0], episodes=1, steps=2, workers=1, progress=False)

@@ -5,8 +5,9 @@ from __future__ import annotations
 from pathlib import Path
 
 from modbot.control.spline import SplineController, ZeroController
-from modbot.control.tripod import TripodController
+from modbot.control.tripod import CannotWalkController, TripodController
 from modbot.design.design import Design
+from modbot.design.gait_plan import plan_gait
 from modbot.sim.controller import Controller
 from modbot.sim.layout import CONTROL_DT
 
@@ -16,13 +17,16 @@ BUILTIN = ("tripod", "zero", "spline")
 def make_controller(spec: str, design: Design, control_dt: float = CONTROL_DT, terrain=None,
                     steps: int = 200) -> Controller:
     """``spec``: ``tripod`` (the hand-made baseline: the gait family ``modbot.design.gait_plan`` picks for the
-    design, a tripod, trot, pentapod gait, legs plus wheels or differential drive; raises ``CannotWalkError``,
-    a ``ValueError`` saying why, for a design that cannot walk), ``zero``, ``spline`` or ``spline:SCALE`` (random smooth
+    design, a tripod, trot, pentapod gait, legs plus wheels or differential drive; on a design that cannot walk, a
+    controller that stands still and says why in ``reason``), ``zero``, ``spline`` or ``spline:SCALE`` (random smooth
     commands, knots of std SCALE × max speed; default 0.6), the path of a
     policy checkpoint (``.pt``: mean action), or ``planned:NOISE:PATH`` (the checkpoint's policy planned through
     its model for ``steps`` steps on ``terrain``, plus correlated noise of std NOISE; used for training data)."""
     if spec == "tripod":
-        return TripodController(design, control_dt)
+        plan = plan_gait(design)
+        if not plan.walks:
+            return CannotWalkController(design, f"design {design.to_string()} cannot walk: {plan.reason}")
+        return TripodController(design, control_dt, plan=plan)
     if spec == "zero":
         return ZeroController(design.num_joints)
     if spec == "spline":

@@ -33,6 +33,25 @@ class CannotWalkError(ValueError):
     """The design has no hand-made gait: the message says why (from its gait plan)."""
 
 
+class CannotWalkController:
+    """The baseline on a design that cannot walk: it holds every joint still and says why in ``reason``, so that
+    tools which must control any design (the studio) keep running; the evaluation protocol refuses such designs
+    instead (``modbot.evaluate``)."""
+
+    name = "tripod"
+    family = "none"
+
+    def __init__(self, design: Design, reason: str):
+        self.design, self.reason = design, reason
+        self._zeros = np.zeros(design.num_joints)
+
+    def reset(self, seed: int | None = None) -> None:
+        pass
+
+    def act(self, state: np.ndarray, heightmap: np.ndarray | None = None) -> np.ndarray:
+        return self._zeros.copy()
+
+
 class TripodConfig(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
