@@ -166,3 +166,26 @@ def test_compare_refuses_a_design_the_baseline_cannot_walk_before_any_episode():
     with pytest.raises(ValueError, match="design lnlnln: the tripod baseline cannot walk it"):
         compare("zero", "tripod", [Design.from_string("lwllwl")], [Design.from_string("lnlnln")], ["flat"],
                 ["curbs"], [2.0], episodes=1, steps=2, workers=1, progress=False)
+
+
+def test_bench_gaits_walks_as_the_evaluation_protocol_does(tmp_path):
+    from modbot.bench.gaits import benchmark_gaits, walk_design
+    from modbot.evaluate import evaluate
+
+    row = evaluate("tripod", [Design.from_string("lwllwl")], ["flat"], [10.0], episodes=2, steps=12, workers=1,
+                   progress=False)[0]
+    assert walk_design("lwllwl", 2, 12)["distances"] == row["distances"]
+    figures = benchmark_gaits(episodes=1, steps=12, designs=["lwllwl", "lnlnln"], workers=1, progress=False)
+    by_design = {e["design"]: e for e in figures["per_design"]}
+    assert by_design["lnlnln"]["accepted"] is False and "mean_m" not in by_design["lnlnln"]
+    assert by_design["lwllwl"]["family"] == "legs+wheels" and by_design["lwllwl"]["distances_m"][0] > 0.1
+    assert figures["evaluated"] == 1 and figures["missed"] == ["lwllwl"]  # 12 steps fall short of 4.5 m
+
+
+def test_studio_design_tab_readout():
+    from app.gui import stability_readout
+
+    walks = stability_readout(Design.from_string("lnllnl"))
+    assert "✓" in walks and "standing margin" in walks and "trot" in walks
+    refused = stability_readout(Design.from_string("lnlnln"))
+    assert "✗" in refused and "cannot walk" in refused

@@ -20,7 +20,7 @@ from tqdm import tqdm
 from modbot.cores import usable_cores
 from modbot.design.design import Design
 from modbot.design.stability import check_design
-from modbot.sim.parallel import EpisodeJob, _init_worker, run_job
+from modbot.control.parallel import _init_worker
 
 TARGET_ANY = 3.0  # m, every design the stability check accepts
 TARGET_SIX_LIMBS = 4.5  # m, every design with all six ports filled
@@ -43,35 +43,43 @@ def _spread_sample(designs: list[Design], families: list[str], per_family: int) 
     return out
 
 
+def walk_design(letters: str, episodes: int, steps: int) -> dict:
+    """The evaluation protocol's episodes of the baseline on one design on flat ground (seeds 0..episodes-1, as
+    ``modbot eval --seed 0`` runs them), in one simulator that is closed afterwards: a worker that kept one
+    simulator per design, as the training pool does, would hold hundreds of worlds (gigabytes) by the end."""
+    from modbot.control.registry import make_controller
+    from modbot.sim.config import SimConfig
+    from modbot.sim.rollout import run_episode
+    from modbot.sim.simulator import Simulator
+    from modbot.terrain import make_terrain
+
+    design = Design.from_string(letters)
+    config = SimConfig()
+    with Simulator(design, make_terrain("flat", 10.0, 0), config) as sim:
+        controller = make_controller("tripod", design, config.control_dt)
+        runs = [run_episode(sim, controller, steps, seed) for seed in range(episodes)]
+    distances = [round(r.distance, 4) for r in runs]
+    return {"distances": distances, "mean": float(np.mean(distances)), "flipped": int(sum(r.flipped for r in runs))}
+
+
 def _walk(designs: list[Design], episodes: int, steps: int, workers: int | None,
           progress: bool) -> tuple[dict[str, dict], dict[str, str]]:
-    """The evaluation protocol's rows per design (as ``modbot eval`` makes them), and the designs whose episodes
-    raised (e.g. a URDF the simulator cannot load): one failing design must not void the others' figures."""
-    jobs = [EpisodeJob(design=d.to_string(), terrain="flat", height_cm=10.0, controller="tripod", seed=k,
-                       steps=steps, terrain_seed=0) for d in designs for k in range(episodes)]
+    """Each design's episodes, in worker processes, one task per design; the designs whose episodes raised (e.g.
+    a URDF the simulator cannot load) are reported apart: one failing design must not void the others' figures."""
     workers = workers or usable_cores()
-    results: dict[int, object] = {}
-    bar = tqdm(total=len(jobs), desc="bench gaits", disable=not progress, unit="ep", dynamic_ncols=True)
+    walked, failed = {}, {}
+    bar = tqdm(total=len(designs), desc="bench gaits", disable=not progress, unit="design", dynamic_ncols=True)
     with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=_init_worker,
                              initargs=(os.getpid(),)) as pool:
-        futures = {pool.submit(run_job, job): i for i, job in enumerate(jobs)}
+        futures = {pool.submit(walk_design, d.to_string(), episodes, steps): d.to_string() for d in designs}
         for future in as_completed(futures):
+            letters = futures[future]
             try:
-                results[futures[future]] = future.result()
+                walked[letters] = future.result()
             except Exception as err:  # noqa: BLE001 -- recorded per design, reported in the JSON
-                results[futures[future]] = f"{type(err).__name__}: {str(err).splitlines()[0][:200]}"
+                failed[letters] = f"{type(err).__name__}: {str(err).splitlines()[0][:200]}"
             bar.update()
     bar.close()
-    walked, failed = {}, {}
-    for i, d in enumerate(designs):
-        runs = [results[i * episodes + k] for k in range(episodes)]
-        errors = [r for r in runs if isinstance(r, str)]
-        if errors:
-            failed[d.to_string()] = errors[0]
-            continue
-        distances = [round(r.distance, 4) for r in runs]
-        walked[d.to_string()] = {"distances": distances, "mean": float(np.mean(distances)),
-                                 "flipped": int(sum(r.flipped for r in runs))}
     return walked, failed
 
 
