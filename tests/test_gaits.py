@@ -189,3 +189,10 @@ def test_studio_design_tab_readout():
     assert "✓" in walks and "standing margin" in walks and "trot" in walks
     refused = stability_readout(Design.from_string("lnlnln"))
     assert "✗" in refused and "cannot walk" in refused
+
+
+def test_the_plan_checks_the_stroke_the_controller_walks():
+    from modbot.control.tripod import TripodConfig
+    from modbot.design import gait_plan
+
+    assert (TripodConfig().speed, TripodConfig().period) == (gait_plan.SPEED, gait_plan.PERIOD)

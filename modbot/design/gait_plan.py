@@ -34,8 +34,10 @@ from modbot.design.design import Design
 from modbot.design.support import centre_of_mass, foot_home, support_margin, wheel_contact
 
 MIN_MARGIN = 0.03  # m: static support margin a standing robot and a statically stable gait must keep
-DYNAMIC_TOLERANCE = 0.06  # m: how far a dynamically balanced gait's support may leave the centre of mass
-SPEED = 0.30  # m/s: the tripod's ground speed (``TripodConfig.speed``)
+# m: how far a dynamically balanced gait's support may leave the centre of mass; measured: single episodes of every
+# design with no limit reached 3.6 m or more inside 6 cm, and fell short (2.7-3.1 m) or flipped from 6.1 cm out.
+DYNAMIC_TOLERANCE = 0.06
+SPEED = 0.30  # m/s: the tripod's ground speed (``TripodConfig.speed``; a test keeps the two equal)
 PERIOD = 1.0  # s: the tripod's cycle (``TripodConfig.period``)
 STROKE = SPEED * PERIOD / 2  # m: how far a stance foot travels back relative to the body
 HIP_OFFSETS = tuple(math.radians(a) for a in (-30, 0, 30))  # leaves ±30° of the hip's ±60° for the stroke
