@@ -34,8 +34,9 @@ from modbot.design.design import Design
 from modbot.design.support import centre_of_mass, foot_home, support_margin, wheel_contact
 
 MIN_MARGIN = 0.03  # m: static support margin a standing robot and a statically stable gait must keep
-# m: how far a dynamically balanced gait's support may leave the centre of mass; measured: single episodes of every
-# design with no limit reached 3.6 m or more inside 6 cm, and fell short (2.7-3.1 m) or flipped from 6.1 cm out.
+# m: how far a dynamically balanced gait's support may leave the centre of mass. Chosen from single episodes of 95
+# random designs with no limit: all inside 6 cm reached 3.6 m, the nearest ones past it fell short (2.7-3.1 m) or
+# flipped, though some further out walked; over all designs 15 inside it miss 3 m (docs/results.md).
 DYNAMIC_TOLERANCE = 0.06
 SPEED = 0.30  # m/s: the tripod's ground speed (``TripodConfig.speed``; a test keeps the two equal)
 PERIOD = 1.0  # s: the tripod's cycle (``TripodConfig.period``)
