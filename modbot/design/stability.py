@@ -50,8 +50,8 @@ class StabilityReport:
         if not self.accepted:
             return f"cannot walk: {self.reason}"
         worst = min(self.phase_margins, default=self.standing_margin)
-        return (f"stable: standing margin {self.standing_margin * 100:.1f} cm; gait {self.family} "
-                f"({self.balance}, worst swing-phase margin {worst * 100:+.1f} cm)")
+        return (f"walks: standing margin {self.standing_margin * 100:.1f} cm; gait {self.family} "
+                f"({self.balance}ally balanced, worst swing-phase margin {worst * 100:+.1f} cm)")
 
 
 def check_design(design: Design) -> StabilityReport:
