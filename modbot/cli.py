@@ -13,6 +13,12 @@ from modbot.files import check_output_path
 def _cmd_designs(args: argparse.Namespace) -> int:
     from modbot.design.library import available, groups, resolve
 
+    if args.check:
+        from modbot.design.stability import check_design, format_report
+
+        designs = resolve(args.check)
+        print("\n".join(format_report(check_design(d)) for d in designs))
+        return 0
     for name in available():
         design = resolve(name)[0]
         print(f"{name:<12} {design.to_string()}  {design.description}")
@@ -120,10 +126,18 @@ def _cmd_model_report(args: argparse.Namespace) -> int:
 
 def _cmd_bench(args: argparse.Namespace) -> int:
     from modbot.bench import run_benchmark
+    from modbot.design.library import resolve_all
 
     options = {"run_dir": args.run_dir} if args.what == "learn" and args.run_dir else {}
     if args.out:
         check_output_path(args.out, "--out")
+    if args.what == "gaits":
+        for name in ("episodes", "steps", "sample"):
+            value = getattr(args, name)
+            if value is not None and value < 1:
+                raise ValueError(f"--{name}: expected a positive integer, got {value}")
+        options = {"episodes": args.episodes or 2, "steps": args.steps or 200, "sample": args.sample,
+                   "designs": [d.to_string() for d in resolve_all(args.design)] if args.design else None}
     return run_benchmark(args.what, args.out, **options)
 
 
@@ -183,7 +197,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"modbot {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
-    p = sub.add_parser("designs", help="list shipped designs and groups")
+    p = sub.add_parser("designs", help="list shipped designs and groups, or check one's stability")
+    p.add_argument("--check", metavar="DESIGN",
+                   help="print the static stability check of a design (name, group, JSON path or port string): "
+                        "support margin, contacts, gait family and verdict")
     p.set_defaults(func=_cmd_designs)
     p = sub.add_parser("terrains", help="list terrain specs")
     p.set_defaults(func=_cmd_terrains)
@@ -194,7 +211,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_urdf)
 
     p = sub.add_parser("eval", help="the paper's protocol: perturbed starts, N steps, distance forward")
-    p.add_argument("--controller", default="tripod", help="tripod, zero, or a policy checkpoint path (.pt)")
+    p.add_argument("--controller", default="tripod",
+                   help="tripod (the hand-made gait for the design: tripod, trot, pentapod, legs+wheels or "
+                        "differential drive), zero, or a policy checkpoint path (.pt)")
     p.add_argument("--design", action="append", required=True,
                    help="design name, group (train/test), JSON path or port string; repeatable")
     p.add_argument("--terrain", action="append", required=True, help="terrain name or spec path; repeatable")
@@ -240,9 +259,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_model_report)
 
     p = sub.add_parser("bench", help="benchmarks that print and save JSON figures")
-    p.add_argument("what", choices=["sim", "learn"], help="which benchmark")
+    p.add_argument("what", choices=["sim", "learn", "gaits"], help="which benchmark")
     p.add_argument("--out", default=None, help="JSON output (default: bench/results/WHAT.json)")
     p.add_argument("--run-dir", help="learn: read MBRL phase times from this training run's metrics.csv")
+    p.add_argument("--episodes", type=int, default=None, help="gaits: episodes per design (default 2)")
+    p.add_argument("--steps", type=int, default=None, help="gaits: control steps per episode (default 200)")
+    p.add_argument("--sample", type=int, default=None,
+                   help="gaits: evaluate this many accepted designs per gait family instead of all")
+    p.add_argument("--design", action="append", default=None,
+                   help="gaits: only these designs (names, groups or port strings; repeatable; default: all 728)")
     p.set_defaults(func=_cmd_bench)
     return parser
 

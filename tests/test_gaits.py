@@ -1,0 +1,198 @@
+"""The static stability check, the gait family each design gets, and the baseline walking on designs of every
+family."""
+
+from __future__ import annotations
+
+import math
+import re
+
+import numpy as np
+import pybullet as pb
+import pytest
+
+from modbot.cli import main
+from modbot.control.registry import make_controller
+from modbot.control.tripod import CannotWalkError, TripodController
+from modbot.design.catalog import CATALOG
+from modbot.design.design import Design
+from modbot.design.gait_plan import DYNAMIC_TOLERANCE, MIN_MARGIN, plan_gait
+from modbot.design.stability import check_design, format_report
+from modbot.design.support import centre_of_mass, support_margin
+from modbot.sim.rollout import run_episode
+from modbot.sim.simulator import Simulator
+from modbot.terrain import make_terrain
+
+
+def test_support_margin_inside_outside_and_degenerate():
+    square = [(-1, -1), (1, -1), (1, 1), (-1, 1)]
+    assert support_margin(square, np.array([0.0, 0.0])) == pytest.approx(1.0)
+    assert support_margin(square, np.array([0.5, 0.0])) == pytest.approx(0.5)
+    assert support_margin(square, np.array([3.0, 0.0])) == pytest.approx(-2.0)
+    assert support_margin(square, np.array([2.0, 2.0])) == pytest.approx(-math.sqrt(2))
+    # Two feet, or feet on one line, span no area: never positive, minus the distance to the segment.
+    assert support_margin([(0, 0), (2, 0)], np.array([1.0, 0.0])) == pytest.approx(0.0)
+    assert support_margin([(0, 0), (1, 0), (2, 0)], np.array([1.0, 0.5])) == pytest.approx(-0.5)
+    assert support_margin([(0, 0)], np.array([0.0, 3.0])) == pytest.approx(-3.0)
+
+
+@pytest.mark.parametrize("letters", ["llllll", "lwllwl", "lnllnl", "wnwnwn"])
+def test_centre_of_mass_matches_the_simulated_robot(letters):
+    """The catalog's lumped masses put the centre of mass where PyBullet's links do, standing at home."""
+    design = Design.from_string(letters)
+    with Simulator(design, make_terrain("flat", 0.0)) as sim:
+        c, r = sim.client, sim.robot
+        for j, q in zip(sim.joints, sim.standing):
+            pb.resetJointState(r, j, float(q), physicsClientId=c)
+        pb.resetBasePositionAndOrientation(r, (0, 0, 1), (0, 0, 0, 1), physicsClientId=c)
+        total, moment = 0.0, np.zeros(3)
+        links = [-1, *range(pb.getNumJoints(r, physicsClientId=c))]
+        for link in links:
+            mass = pb.getDynamicsInfo(r, link, physicsClientId=c)[0]
+            pos = (pb.getBasePositionAndOrientation(r, physicsClientId=c)[0] if link == -1
+                   else pb.getLinkState(r, link, physicsClientId=c)[0])
+            total += mass
+            moment += mass * np.array(pos)
+    # PyBullet places the base's centre of mass (com_x ahead of the plate centre) at the base position.
+    plate_centre = np.array([-CATALOG.body.com_x, 0.0])
+    simulated = moment[:2] / total - plate_centre
+    assert np.allclose(simulated, centre_of_mass(design), atol=0.005)
+
+
+@pytest.mark.parametrize("letters, family", [
+    ("llllll", "tripod"), ("lwllwl", "legs+wheels"), ("wllllw", "legs+wheels"), ("lnllnl", "trot"),
+    ("llllln", "pentapod"), ("wwwwww", "drive"), ("wnwnwn", "drive"), ("lwnwln", "legs+wheels"),
+])
+def test_each_design_gets_its_family(letters, family):
+    report = check_design(Design.from_string(letters))
+    assert report.accepted and report.family == family
+    assert report.standing_margin >= MIN_MARGIN
+    assert min(report.phase_margins, default=report.standing_margin) >= -DYNAMIC_TOLERANCE
+
+
+def test_shipped_mixed_designs_keep_the_tripod_port_groups():
+    """The four-leg/two-wheel designs of the shipped results walk as before: legs on odd ports against even."""
+    for letters in ("wllllw", "lwllwl", "llwwll", "wlllwl", "lwlwll", "llwllw"):
+        plan = plan_gait(Design.from_string(letters))
+        assert plan.family == "legs+wheels" and plan.balance == "static" and not plan.hip_offsets
+        assert all(p % 2 == 1 for p in plan.groups[0]) and all(p % 2 == 0 for p in plan.groups[1])
+
+
+@pytest.mark.parametrize("letters, fragment", [
+    ("llnnnn", "cannot stand: 2 ground contact(s)"),
+    ("wnnnnw", "cannot stand: 2 ground contact(s)"),
+    ("wwwnnn", "cannot stand: the centre of mass is outside"),
+    ("lnlnln", "no split of its 3 legs"),
+    ("nlllln", "no split of its 4 legs"),
+])
+def test_designs_that_cannot_walk_say_why(letters, fragment):
+    design = Design.from_string(letters)
+    report = check_design(design)
+    assert not report.accepted and report.family == "none"
+    assert fragment in report.reason
+    with pytest.raises(CannotWalkError, match=f"design {letters} cannot walk: .*{re.escape(fragment)}"):
+        TripodController(design)
+    # Through the registry (the studio, training): a controller that stands still and says why.
+    controller = make_controller("tripod", design)
+    assert controller.family == "none" and fragment in controller.reason
+    assert not np.any(controller.act(np.zeros(12 + 6 * 6), None))
+
+
+def test_designs_check_prints_margin_verdict_and_contacts(capsys):
+    assert main(["designs", "--check", "lnllnl"]) == 0
+    out = capsys.readouterr().out
+    assert "design lnllnl: ACCEPTED" in out and "gait family: trot" in out
+    assert "standing support margin: +" in out
+    assert out.count(" leg   at x ") == 4
+    assert main(["designs", "--check", "lnlnln"]) == 0
+    assert "REJECTED — cannot walk" in capsys.readouterr().out
+    assert main(["designs", "--check", "lxl"]) == 2
+
+
+def test_eval_of_a_design_that_cannot_walk_is_a_one_line_error(capsys, tmp_path):
+    out = tmp_path / "rows.json"
+    code = main(["eval", "--controller", "tripod", "--design", "lnlnln", "--terrain", "flat", "--episodes", "1",
+                 "--steps", "5", "--quiet", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == 2 and not out.exists()
+    assert err.count("\n") == 1 and "lnlnln" in err and "cannot walk" in err
+
+
+def test_format_report_lists_each_stance_phase():
+    text = format_report(check_design(Design.from_string("lwllwl")))
+    assert "legs 1+3 in stance" in text and "legs 4+6 in stance" in text
+    assert "port 2 wheel" in text and "port 5 wheel" in text
+
+
+SHORT_STEPS = 96  # 8 s: the protocol's 200-step targets scaled to the episode's length
+# One design or more per family: six legs, four legs (each arrangement of the two empty ports that the check
+# accepts), five legs, legs plus wheels (all six ports filled, and with empty ports), wheels only (with empties).
+WALKERS = ["llllll", "lnllnl", "llllln", "lwllwl", "llwwll", "lwllnl", "llnwnl", "wlnwnl", "wnwnlw", "wwwwww",
+           "wnwnwn", "wwnwwn"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("letters", WALKERS)
+def test_baseline_walks_every_family_on_flat_ground(letters):
+    design = Design.from_string(letters)
+    report = check_design(design)
+    assert report.accepted, report.reason
+    six_limbs = all(p is not None for p in design.ports)
+    target = (4.5 if six_limbs else 3.0) * SHORT_STEPS / 200
+    with Simulator(design, make_terrain("flat", 10.0)) as sim:
+        controller = make_controller("tripod", design, sim.config.control_dt)
+        assert isinstance(controller, TripodController) and controller.family == report.family
+        run = run_episode(sim, controller, SHORT_STEPS, seed=0)
+    assert not run.flipped
+    assert run.distance >= target, f"{letters} ({report.family}) walked {run.distance:.2f} m < {target:.2f} m"
+
+
+def test_four_leg_arrangements_are_accepted_or_refused_by_the_check():
+    """Of the four-legged designs without wheels, those the two-group gait cannot keep supported are refused
+    (they cannot walk with it), the others accepted; the corner quadruped trots."""
+    verdicts = {}
+    for empties in ((1, 2), (1, 3), (1, 4), (1, 5), (1, 6), (2, 3), (2, 4), (2, 5), (2, 6), (3, 4), (3, 5), (3, 6),
+                    (4, 5), (4, 6), (5, 6)):
+        letters = "".join("n" if p in empties else "l" for p in range(1, 7))
+        report = check_design(Design.from_string(letters))
+        verdicts[letters] = report.family
+        assert report.family in ("trot", "none")
+        assert report.accepted == (min(report.phase_margins) >= -DYNAMIC_TOLERANCE)
+    assert verdicts["lnllnl"] == "trot" and verdicts["nlllln"] == "none"
+
+
+def test_compare_refuses_a_design_the_baseline_cannot_walk_before_any_episode():
+    from modbot.compare import compare
+
+    with pytest.raises(ValueError, match="design lnlnln: the tripod baseline cannot walk it"):
+        compare("zero", "tripod", [Design.from_string("lwllwl")], [Design.from_string("lnlnln")], ["flat"],
+                ["curbs"], [2.0], episodes=1, steps=2, workers=1, progress=False)
+
+
+def test_bench_gaits_walks_as_the_evaluation_protocol_does(tmp_path):
+    from modbot.bench.gaits import benchmark_gaits, walk_design
+    from modbot.evaluate import evaluate
+
+    row = evaluate("tripod", [Design.from_string("lwllwl")], ["flat"], [10.0], episodes=2, steps=12, workers=1,
+                   progress=False)[0]
+    assert walk_design("lwllwl", 2, 12)["distances"] == row["distances"]
+    figures = benchmark_gaits(episodes=1, steps=12, designs=["lwllwl", "lnlnln"], workers=1, progress=False)
+    by_design = {e["design"]: e for e in figures["per_design"]}
+    assert by_design["lnlnln"]["accepted"] is False and "mean_m" not in by_design["lnlnln"]
+    assert by_design["lwllwl"]["family"] == "legs+wheels" and by_design["lwllwl"]["distances_m"][0] > 0.1
+    assert figures["evaluated"] == 1 and figures["missed"] == ["lwllwl"]  # 12 steps fall short of 4.5 m
+
+
+def test_studio_design_tab_readout():
+    from app.gui import stability_readout
+
+    walks = stability_readout(Design.from_string("lnllnl"))
+    assert "✓" in walks and "standing margin" in walks and "trot" in walks
+    refused = stability_readout(Design.from_string("lnlnln"))
+    assert "✗" in refused and "cannot walk" in refused
+
+
+def test_the_plan_checks_the_stroke_the_controller_walks():
+    from modbot.control.tripod import TripodConfig
+    from modbot.design import gait_plan
+
+    assert (TripodConfig().speed, TripodConfig().period) == (gait_plan.SPEED, gait_plan.PERIOD)
