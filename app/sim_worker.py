@@ -99,7 +99,9 @@ class WorkerStats:
 
 
 def link_names_of(sim) -> list[str]:
-    import pybullet as pb
+    from modbot.bullet import pybullet
+
+    pb = pybullet()
 
     n = pb.getNumJoints(sim.robot, physicsClientId=sim.client)
     base = pb.getBodyInfo(sim.robot, physicsClientId=sim.client)[0].decode()

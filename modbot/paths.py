@@ -26,3 +26,15 @@ def terrains_dir() -> Path:
 
 def checkpoints_dir() -> Path:
     return home() / "checkpoints"
+
+
+def cache_dir(kind: str) -> Path:
+    """This user's folder for files modbot derives and may reuse (``kind``: e.g. ``urdf``), created private
+    (mode 0700): ``$MODBOT_CACHE``, else ``$XDG_CACHE_HOME/modbot``, else ``~/.cache/modbot``. A folder that exists
+    but belongs to someone else is refused: files in it could be planted."""
+    base = os.environ.get("MODBOT_CACHE") or Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "modbot"
+    path = Path(base) / kind
+    path.mkdir(parents=True, exist_ok=True, mode=0o700)
+    if hasattr(os, "getuid") and path.stat().st_uid != os.getuid():
+        raise PermissionError(f"cache folder {path}: owned by another user; set MODBOT_CACHE to a folder of yours")
+    return path

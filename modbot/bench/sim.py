@@ -12,8 +12,7 @@ from __future__ import annotations
 import multiprocessing as mp
 import time
 
-import pybullet as pb
-
+from modbot.bullet import pybullet
 from modbot.control.tripod import TripodController
 from modbot.design.design import Design
 from modbot.sim.simulator import Simulator
@@ -22,6 +21,7 @@ from modbot.train.environment import bench_machine
 
 CASES = [("llllll", "flat", 0.0), ("llllll", "stairs", 10.0), ("lwllwl", "flat", 0.0), ("lwllwl", "stairs", 10.0)]
 STEPS = 400
+pb = pybullet()
 EPISODE_STEPS = 200  # the evaluation protocol's episode, for the reset's share of an episode
 
 

@@ -16,10 +16,13 @@ error is small next to the body's and keeps the numbers easy to audit.
 from __future__ import annotations
 
 import math
+import os
+import tempfile
 from pathlib import Path
 
 import numpy as np
 import yourdfpy
+from lxml import etree
 
 from modbot.design.catalog import CATALOG, Catalog, Joint
 from modbot.design.design import Design
@@ -178,7 +181,9 @@ def wheel_parts(catalog: Catalog, port: int) -> tuple[list[yourdfpy.Link], list[
     return [steer_link, wheel_link], joints
 
 
-def build_urdf(design: Design, catalog: Catalog = CATALOG) -> yourdfpy.URDF:
+def build_urdf(design: Design, catalog: Catalog = CATALOG, scene_graph: bool = True) -> yourdfpy.URDF:
+    """The design as a yourdfpy model; ``scene_graph=False`` skips the kinematic scene (forward kinematics,
+    ``get_transform``), which costs ten times more than the rest and is not needed to write the XML."""
     links, joints = [body_link(catalog)], []
     for node in design.modules:
         make = leg_parts if node.type == "leg" else wheel_parts
@@ -186,7 +191,7 @@ def build_urdf(design: Design, catalog: Catalog = CATALOG) -> yourdfpy.URDF:
         links += module_links
         joints += module_joints
     robot = yourdfpy.Robot(name=f"modbot_{design.to_string()}", links=links, joints=joints, materials=MATERIALS)
-    return yourdfpy.URDF(robot=robot, load_meshes=False)
+    return yourdfpy.URDF(robot=robot, build_scene_graph=scene_graph, load_meshes=False)
 
 
 def actuated_joint_names(design: Design, catalog: Catalog = CATALOG) -> list[str]:
@@ -194,14 +199,42 @@ def actuated_joint_names(design: Design, catalog: Catalog = CATALOG) -> list[str
     return [f"port{n.port}_{n.type}_{j.name}" for n in design.modules for j in catalog.module(n.type).joints]
 
 
+# PyBullet's URDF importer reads a file with fgets into an 8192-byte buffer and appends a newline after each piece
+# (BulletUrdfImporter::loadURDF): a longer line is cut every 8191 bytes, and a cut inside a name breaks the
+# parse (``<limit e\nffort=...``: XML_ERROR_PARSING_ATTRIBUTE), one inside a number would change its value.
+# One element per line keeps every line far below it; the check makes a regression fail here, not in a worker.
+BULLET_MAX_LINE = 8191
+
+
 def urdf_string(design: Design, catalog: Catalog = CATALOG) -> str:
-    return build_urdf(design, catalog).write_xml_string().decode()
+    """The design's URDF as indented XML, one element per line (people read and diff these files; PyBullet
+    misreads long lines)."""
+    root = build_urdf(design, catalog, scene_graph=False).write_xml()
+    text = etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True).decode()
+    longest = max(len(line.encode()) for line in text.splitlines())
+    if longest >= BULLET_MAX_LINE:
+        raise ValueError(f"design {design.to_string()}: a URDF line of {longest} bytes; PyBullet reads lines of "
+                         f"at most {BULLET_MAX_LINE - 1}")
+    return text
+
+
+def write_text_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file in the same folder and a rename, so that no reader
+    (another process, PyBullet) ever sees a half-written file."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
 
 
 def write_urdf(design: Design, path: str | Path, catalog: Catalog = CATALOG) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(urdf_string(design, catalog))
+    write_text_atomic(path, urdf_string(design, catalog))
     return path
 
 

@@ -6,30 +6,50 @@ worker processes. States follow ``modbot.sim.layout``.
 
 from __future__ import annotations
 
+import hashlib
 import math
-import tempfile
+from functools import cache
 from pathlib import Path
 
 import numpy as np
-import pybullet as pb
 
-from modbot.design.catalog import CATALOG
+from modbot import paths
+from modbot.bullet import pybullet
+from modbot.design.catalog import CATALOG, available_torque
 from modbot.design.design import Design
-from modbot.design.urdf import actuated_joint_names, write_urdf
+from modbot.design.urdf import actuated_joint_names, urdf_string, write_text_atomic
 from modbot.sim.config import SimConfig
 from modbot.sim.layout import DesignLayout
 from modbot.terrain import Terrain, build_terrain, sample_heightmap
 
-_URDF_CACHE = Path(tempfile.gettempdir()) / "modbot-urdf"
+pb = pybullet()
+
+
+class SimulationBuildError(ValueError):
+    """A design or terrain that PyBullet cannot turn into a world; the message names it."""
+
+
+@cache
+def _urdf_text(ports: str) -> str:
+    return urdf_string(Design.from_string(ports))
 
 
 def urdf_path(design: Design) -> Path:
-    """The design's URDF on disk (PyBullet loads files only); written once per process and design."""
-    path = _URDF_CACHE / f"{design.to_string()}.urdf"
-    if not path.exists():
-        tmp = path.with_suffix(f".{id(path)}.tmp")
-        write_urdf(design, tmp)
-        tmp.replace(path)  # atomic, so parallel workers never read a half-written file
+    """The design's URDF on disk, for PyBullet, which loads files only.
+
+    The file lives in this user's private cache folder under a name holding the sha256 of the contents this code
+    generates, so another code version or catalog gets its own file. A file found there is used only if its bytes
+    are exactly the ones expected (checked at every load, which costs microseconds next to loading it): anything
+    else there -- a planted or stale file, a half-written one -- is replaced, never trusted."""
+    text = _urdf_text(design.to_string())
+    digest = hashlib.sha256(text.encode()).hexdigest()[:32]
+    path = paths.cache_dir("urdf") / f"{design.to_string()}-{digest}.urdf"
+    try:
+        if path.read_text(encoding="utf-8") == text:
+            return path
+    except (OSError, UnicodeDecodeError):
+        pass
+    write_text_atomic(path, text)
     return path
 
 
@@ -49,7 +69,8 @@ class Simulator:
         self.drive_joints = [j for j, n in zip(self.joints, self.joint_names) if n.endswith("_drive")]  # port order
         specs = [j for node in design.modules for j in CATALOG.module(node.type).joints]
         self.max_speed = np.array([j.max_speed for j in specs])
-        self.max_torque = np.array([j.torque_limit for j in specs])
+        self.max_torque = np.array([j.torque_limit for j in specs])  # stall (peak) torques
+        self._no_load_speed = np.array([j.actuator.max_speed for j in specs])
         self.lower = np.array([j.lower for j in specs])
         self.upper = np.array([j.upper for j in specs])
         self.standing = np.array([a for node in design.modules
@@ -70,8 +91,18 @@ class Simulator:
         pb.setGravity(0, 0, -9.81, physicsClientId=c)
         pb.setPhysicsEngineParameter(fixedTimeStep=self.config.physics_dt,
                                      numSolverIterations=self.config.solver_iterations, physicsClientId=c)
-        self.terrain_ids = build_terrain(c, self.terrain, friction=CATALOG.ground_friction)
-        self.robot = pb.loadURDF(str(urdf_path(self.design)), basePosition=(0, 0, 1), physicsClientId=c)
+        try:
+            self.terrain_ids = build_terrain(c, self.terrain, friction=CATALOG.ground_friction)
+        except pb.error as err:
+            self.close()
+            raise SimulationBuildError(f"terrain {self.terrain.key}: the simulator cannot build it ({err})") from None
+        path = urdf_path(self.design)
+        try:
+            self.robot = pb.loadURDF(str(path), basePosition=(0, 0, 1), physicsClientId=c)
+        except pb.error as err:
+            self.close()
+            raise SimulationBuildError(f"design {self.design.to_string()}: the simulator cannot load its URDF "
+                                       f"{path} ({err})") from None
 
     def _module_state_gather(self) -> np.ndarray:
         """Indices into [angles..., velocities...] that give the module states in layout order."""
@@ -147,12 +178,19 @@ class Simulator:
         c, r = self.client, self.robot
         targets = np.where(self._limited, q, 0.0)
         for _ in range(int(round(duration / self.config.physics_dt))):
-            current = np.array([s[0] for s in pb.getJointStates(r, self.joints, physicsClientId=c)])
-            velocity = np.where(self._limited, 5.0 * (targets - current), 0.0)
-            pb.setJointMotorControlArray(r, self.joints, pb.VELOCITY_CONTROL,
-                                         targetVelocities=list(np.clip(velocity, -self.max_speed, self.max_speed)),
-                                         forces=list(self.max_torque), physicsClientId=c)
+            readings = pb.getJointStates(r, self.joints, physicsClientId=c)
+            current = np.array([s[0] for s in readings])
+            speed = np.array([s[1] for s in readings])
+            velocity = np.clip(np.where(self._limited, 5.0 * (targets - current), 0.0), -self.max_speed,
+                               self.max_speed)
+            pb.setJointMotorControlArray(r, self.joints, pb.VELOCITY_CONTROL, targetVelocities=list(velocity),
+                                         forces=list(self.available_torque(speed, velocity)), physicsClientId=c)
             pb.stepSimulation(physicsClientId=c)
+
+    def available_torque(self, speed: np.ndarray, target: np.ndarray) -> np.ndarray:
+        """Each actuator's torque bound at the joint speeds ``speed`` when driving towards ``target`` (the
+        catalog's torque–speed line: peak at stall, zero at the no-load speed, peak when braking)."""
+        return available_torque(self.max_torque, self._no_load_speed, speed, target)
 
     def step(self, action: np.ndarray) -> np.ndarray:
         """Apply joint-velocity targets (fractions of max speed) for one control period; return the new state."""
@@ -169,13 +207,19 @@ class Simulator:
         dt = self.config.control_dt
         velocity = np.where(self._limited,
                             np.clip(velocity, (self.lower - angles) / dt, (self.upper - angles) / dt), velocity)
-        pb.setJointMotorControlArray(r, self.joints, pb.VELOCITY_CONTROL, targetVelocities=list(velocity),
-                                     forces=list(self.max_torque), physicsClientId=c)
+        targets = list(velocity)
         self._stepped = True
-        for _ in range(self.config.substeps):
+        # The torque bound follows the joint speed through the control period, as the motor's back-EMF does:
+        # each sub-step sets it from the speeds the last one left.
+        speed = np.array([s[1] for s in readings])
+        for k in range(self.config.substeps):
+            if k:
+                speed = np.array([s[1] for s in pb.getJointStates(r, self.joints, physicsClientId=c)])
+            pb.setJointMotorControlArray(r, self.joints, pb.VELOCITY_CONTROL, targetVelocities=targets,
+                                         forces=list(self.available_torque(speed, velocity)), physicsClientId=c)
             pb.stepSimulation(physicsClientId=c)
-        # Joint readings once per control step (reading every sub-step cost ~5 % of the step): the motors' torques
-        # at the end of the period, as legged_gym records them, and the new state's joint angles and velocities.
+        # The motors' torques at the end of the period, as legged_gym records them, and the new state's joint
+        # angles and velocities.
         readings = pb.getJointStates(r, self.joints, physicsClientId=c)
         self.torques = np.array([s[3] for s in readings])
         self._joints_now = readings

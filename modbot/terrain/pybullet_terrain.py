@@ -8,8 +8,8 @@ ground, where a heightfield of the same detail is 2-3 times slower (see compute-
 from __future__ import annotations
 
 import numpy as np
-import pybullet as p
 
+from modbot.bullet import pybullet
 from modbot.terrain.geometry import Terrain
 
 GROUND_RGBA = (0.55, 0.55, 0.5, 1.0)
@@ -22,6 +22,7 @@ GROUND_VISUAL_THICKNESS = 0.01  # m; the ground's visual is a slab over the terr
 
 def build_terrain(client: int, terrain: Terrain, friction: float = 0.8) -> list[int]:
     """Create the terrain in ``client``; returns the body ids (the plane first, then the bodies holding the boxes)."""
+    p = pybullet()
     x_min, x_max, y_min, y_max = terrain.extent
     plane_shape = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=client)
     # An explicit visual: without one PyBullet spends ~20 ms failing to make a default visual for a plane.
@@ -39,6 +40,7 @@ def build_terrain(client: int, terrain: Terrain, friction: float = 0.8) -> list[
 
 def _box_body(client: int, boxes: np.ndarray) -> int:
     """One static body whose compound collision and visual shapes are ``boxes``."""
+    p = pybullet()
     n = len(boxes)
     half = ((boxes[:, 1::2] - boxes[:, 0::2]) / 2).tolist()
     centre = ((boxes[:, 1::2] + boxes[:, 0::2]) / 2).tolist()

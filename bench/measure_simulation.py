@@ -1,0 +1,156 @@
+"""Simulator figures that the actuator model and the physics step change: run before and after such a change.
+
+    python bench/measure_simulation.py --out bench/results/simulation-NAME.json [--substeps N]
+
+It measures, with the hand-made baseline (``tripod``) and the shipped policy:
+
+- the hexapod's flat-ground speed: mean forward speed (distance / episode time) over perturbed episodes, and the
+  fastest single episode;
+- wheel slip on flat ground for the shipped wheeled designs. The slip of a wheel in contact with the ground is the
+  horizontal speed of its tyre's lowest point (0 when the wheel rolls without slipping); the slip ratio is the sum
+  of those speeds over the sum of the rim speeds |omega| * r, over every control step at which the wheel touches
+  the ground and turns (rim speed above 2 cm/s). 0 means pure rolling, 1 a wheel spinning on the spot or dragged;
+- foot penetration: how deep the feet's spheres sink into the ground on flat terrain and on 10 cm stairs (p95 and
+  max of the deepest contact per control step, mm);
+- contact stability on 10 cm stairs and curbs: the body's vertical jitter (std of the vertical acceleration, m/s^2,
+  from the control-rate z velocity) and the share of episodes that flip.
+
+Only public simulator calls that every version of ``modbot.sim.simulator`` offers are used, so one script measures
+both sides of a change.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import pybullet as pb
+
+from modbot.control.registry import make_controller
+from modbot.design.catalog import CATALOG
+from modbot.design.design import Design
+from modbot.sim.config import SimConfig
+from modbot.sim.simulator import Simulator
+from modbot.terrain import make_terrain
+
+POLICY = "checkpoints/modbot-paper.pt"
+WHEELED = ("wllllw", "lwllwl", "llwwll", "wlllwl", "lwlwll", "llwllw")
+
+
+def _episodes(design: str, terrain: str, height: float, controller: str, episodes: int, steps: int,
+              config: SimConfig, per_step):
+    """Run ``episodes`` perturbed episodes, calling ``per_step(sim, state)`` after each control step; returns the
+    per-episode (distance, flipped) and the wall time spent stepping."""
+    d = Design.from_string(design)
+    out, wall = [], 0.0
+    with Simulator(d, make_terrain(terrain, height), config) as sim:
+        ctl = make_controller(controller, d, config.control_dt, terrain=sim.terrain, steps=steps)
+        for k in range(episodes):
+            state = sim.reset(seed=k)
+            ctl.reset(k)
+            start, flipped = state[0], False
+            for _ in range(steps):
+                t0 = time.perf_counter()
+                state = sim.step(ctl.act(state, sim.heightmap(state)))
+                wall += time.perf_counter() - t0
+                per_step(sim, state)
+                if sim.flipped(state):
+                    flipped = True
+                    break
+            out.append((float(state[0] - start), flipped))
+    return out, wall
+
+
+def hexapod_speed(controller: str, episodes: int, steps: int, config: SimConfig) -> dict:
+    runs, _ = _episodes("llllll", "flat", 0.0, controller, episodes, steps, config, lambda sim, s: None)
+    duration = steps * config.control_dt
+    speeds = [dist / duration for dist, _ in runs]
+    return {"controller": controller, "episodes": episodes, "steps": steps,
+            "mean_speed_m_s": round(float(np.mean(speeds)), 4), "fastest_episode_m_s": round(max(speeds), 4),
+            "flipped": sum(f for _, f in runs)}
+
+
+def wheel_slip(controller: str, episodes: int, steps: int, config: SimConfig) -> dict:
+    slip_sum = rim_sum = 0.0
+    counted = 0
+    body_speeds = []
+
+    def record(sim, state):
+        nonlocal slip_sum, rim_sum, counted
+        tyres = sim.tyre_velocities()
+        omegas = [s[1] for s in pb.getJointStates(sim.robot, sim.drive_joints, physicsClientId=sim.client)]
+        for link, v, omega in zip(sim.drive_joints, tyres, omegas):
+            rim = abs(omega) * CATALOG.wheel.radius
+            touching = pb.getContactPoints(bodyA=sim.robot, linkIndexA=link, physicsClientId=sim.client)
+            if touching and rim > 0.02:
+                slip_sum += float(np.hypot(v[0], v[1]))
+                rim_sum += rim
+                counted += 1
+        body_speeds.append(float(np.hypot(state[6], state[7])))
+
+    per_design = {}
+    for design in WHEELED:
+        before = (slip_sum, rim_sum, counted)
+        _episodes(design, "flat", 0.0, controller, episodes, steps, config, record)
+        ds, dr, dc = slip_sum - before[0], rim_sum - before[1], counted - before[2]
+        per_design[design] = {"slip_ratio": round(ds / dr, 4) if dr else None,
+                              "mean_slip_m_s": round(ds / dc, 4) if dc else None,
+                              "mean_rim_speed_m_s": round(dr / dc, 4) if dc else None}
+    return {"controller": controller, "episodes_per_design": episodes, "steps": steps,
+            "slip_ratio": round(slip_sum / rim_sum, 4) if rim_sum else None,
+            "mean_slip_m_s": round(slip_sum / counted, 4) if counted else None,
+            "mean_rim_speed_m_s": round(rim_sum / counted, 4) if counted else None,
+            "mean_body_speed_m_s": round(float(np.mean(body_speeds)), 4), "designs": per_design}
+
+
+def contact_figures(terrain: str, height: float, episodes: int, steps: int, config: SimConfig) -> dict:
+    """Foot penetration and body jitter of the tripod on the hexapod (legs only: every contact is a foot's)."""
+    depths, accels, flips = [], [], 0
+    last_vz = [None]
+
+    def record(sim, state):
+        contacts = pb.getContactPoints(bodyA=sim.robot, physicsClientId=sim.client)
+        depths.append(max([-c[8] for c in contacts], default=0.0))
+        if last_vz[0] is not None:
+            accels.append((state[8] - last_vz[0]) / config.control_dt)
+        last_vz[0] = state[8]
+
+    runs, wall = _episodes("llllll", terrain, height, "tripod", episodes, steps, config, record)
+    flips = sum(f for _, f in runs)
+    d = np.array(depths) * 1000
+    return {"terrain": terrain, "height_cm": height, "episodes": episodes, "steps": steps,
+            "penetration_p95_mm": round(float(np.percentile(d, 95)), 3), "penetration_max_mm": round(float(d.max()), 3),
+            "vertical_accel_std_m_s2": round(float(np.std(accels)), 3), "flipped": flips,
+            "mean_distance_m": round(float(np.mean([r for r, _ in runs])), 3),
+            "env_steps_per_s": round(len(depths) / wall, 1)}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--out", required=True)
+    parser.add_argument("--substeps", type=int, default=None, help="physics sub-steps per control step")
+    parser.add_argument("--episodes", type=int, default=10)
+    parser.add_argument("--steps", type=int, default=200)
+    parser.add_argument("--skip-policy", action="store_true")
+    args = parser.parse_args()
+    config = SimConfig() if args.substeps is None else SimConfig(substeps=args.substeps)
+    controllers = ["tripod"] + ([] if args.skip_policy else [POLICY])
+    t0 = time.perf_counter()
+    result = {
+        "physics_dt": config.physics_dt, "substeps": config.substeps,
+        "hexapod_flat_speed": [hexapod_speed(c, args.episodes, args.steps, config) for c in controllers],
+        "wheel_slip_flat": [wheel_slip(c, max(2, args.episodes // 5), args.steps, config) for c in controllers],
+        "contact": [contact_figures(t, h, max(2, args.episodes // 2), args.steps, config)
+                    for t, h in (("flat", 0.0), ("stairs", 10.0), ("curbs", 10.0))],
+    }
+    result["wall_s"] = round(time.perf_counter() - t0, 1)
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(json.dumps(result, indent=2) + "\n")
+    print(json.dumps(result, indent=2))
+
+
+if __name__ == "__main__":
+    main()
