@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from typing import Literal
 
+import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 
@@ -20,7 +21,8 @@ class Frozen(BaseModel):
 class Actuator(Frozen):
     name: str = Field(description="HEBI model name, e.g. X8-9")
     mass: float = Field(gt=0, description="housing mass, kg")
-    peak_torque: float = Field(gt=0, description="peak torque, N·m")
+    peak_torque: float = Field(gt=0, description="peak (stall) torque, N·m")
+    continuous_torque: float = Field(gt=0, description="rated continuous torque (the number in the name), N·m")
     max_speed: float = Field(gt=0, description="no-load speed, rad/s")
     damping: float = Field(ge=0, description="viscous joint damping, N·m·s/rad")
     friction: float = Field(ge=0, description="Coulomb joint friction, N·m")
@@ -29,20 +31,38 @@ class Actuator(Frozen):
 
     @property
     def torque_limit(self) -> float:
-        """Continuous torque the simulator allows: peak is not sustainable, the earlier simulator capped at 0.8×."""
-        return TORQUE_FRACTION * self.peak_torque
+        """The most torque the actuator ever gives (at stall): the URDF's effort limit."""
+        return self.peak_torque
+
+    def available_torque(self, speed, target):
+        """Torque the actuator can give at joint ``speed`` (rad/s) while driving towards the velocity ``target``;
+        numpy arrays or floats. See :func:`available_torque`."""
+        return available_torque(self.peak_torque, self.max_speed, speed, target)
 
 
-TORQUE_FRACTION = 0.8
+def available_torque(peak, no_load_speed, speed, target):
+    """The torque–speed line of a HEBI X-series actuator (a DC motor behind a gearbox, at its voltage limit).
 
-X5_9 = Actuator(name="X5-9", mass=0.36, peak_torque=13.0, max_speed=1.47, damping=0.1, friction=0.1,
-                radius=0.035, length=0.025)
-X8_9 = Actuator(name="X8-9", mass=0.48, peak_torque=20.0, max_speed=3.14, damping=0.5, friction=0.5,
-                radius=0.035, length=0.04)
-X8_16 = Actuator(name="X8-16", mass=0.50, peak_torque=38.0, max_speed=1.57, damping=0.5, friction=0.5,
-                 radius=0.035, length=0.04)
-X8_3 = Actuator(name="X8-3", mass=0.46, peak_torque=7.0, max_speed=8.80, damping=0.5, friction=0.5,
-                radius=0.035, length=0.04)
+    Driving the joint the way it already turns, the torque falls linearly with speed from ``peak`` at stall to
+    zero at ``no_load_speed``: the motor's back-EMF eats the voltage, as HEBI documents (an X8-9 cannot give its
+    9 N·m at 30 RPM). Braking (the torque needed is against the motion: the velocity target is slower than the
+    speed, or the other way round) and from standstill, the current limit caps it at ``peak``. Element-wise on
+    numpy arrays; the velocity error's sign says which way the velocity loop pushes."""
+    speed = np.asarray(speed, dtype=float)
+    motoring = (np.asarray(target, dtype=float) - speed) * speed > 0
+    falloff = np.clip(1.0 - np.abs(speed) / no_load_speed, 0.0, 1.0)
+    return np.where(motoring, peak * falloff, peak * np.ones_like(speed))
+
+
+# Peak (stall) torque, continuous torque and no-load speed from robot-modules.md (HEBI X-series data).
+X5_9 = Actuator(name="X5-9", mass=0.36, peak_torque=13.0, continuous_torque=9.0, max_speed=1.47, damping=0.1,
+                friction=0.1, radius=0.035, length=0.025)
+X8_9 = Actuator(name="X8-9", mass=0.48, peak_torque=20.0, continuous_torque=9.0, max_speed=3.14, damping=0.5,
+                friction=0.5, radius=0.035, length=0.04)
+X8_16 = Actuator(name="X8-16", mass=0.50, peak_torque=38.0, continuous_torque=16.0, max_speed=1.57, damping=0.5,
+                 friction=0.5, radius=0.035, length=0.04)
+X8_3 = Actuator(name="X8-3", mass=0.46, peak_torque=7.0, continuous_torque=3.0, max_speed=8.80, damping=0.5,
+                friction=0.5, radius=0.035, length=0.04)
 
 
 class Joint(Frozen):
