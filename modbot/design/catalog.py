@@ -45,13 +45,43 @@ def available_torque(peak, no_load_speed, speed, target):
 
     Driving the joint the way it already turns, the torque falls linearly with speed from ``peak`` at stall to
     zero at ``no_load_speed``: the motor's back-EMF eats the voltage, as HEBI documents (an X8-9 cannot give its
-    9 N·m at 30 RPM). Braking (the torque needed is against the motion: the velocity target is slower than the
-    speed, or the other way round) and from standstill, the current limit caps it at ``peak``. Element-wise on
-    numpy arrays; the velocity error's sign says which way the velocity loop pushes."""
+    9 N·m at 30 RPM). Braking -- the velocity ``target`` is against the motion, or slower than the speed by more
+    than 5 % of the no-load speed, so the velocity loop pushes against the motion -- and at standstill, the current
+    limit caps it at ``peak``. At the target speed the loop pushes with the motion (against friction, damping and
+    load), so that counts as driving. Element-wise on numpy arrays or floats."""
     speed = np.asarray(speed, dtype=float)
-    motoring = (np.asarray(target, dtype=float) - speed) * speed > 0
+    towards = np.asarray(target, dtype=float) - speed
+    braking = towards * np.sign(speed) < -BRAKING_MARGIN * np.asarray(no_load_speed)
     falloff = np.clip(1.0 - np.abs(speed) / no_load_speed, 0.0, 1.0)
-    return np.where(motoring, peak * falloff, peak * np.ones_like(speed))
+    return np.where(braking, peak, peak * falloff)
+
+
+BRAKING_MARGIN = 0.05  # of the no-load speed: a velocity error below it is the loop holding speed, not braking
+MIN_FORCE_SHARE = 1e-4
+APPROACH = 0.5  # share of the velocity error a motor closes in one physics sub-step while driving
+
+
+def motor_command(peak, no_load_speed, speed, target):
+    """One physics sub-step's velocity-motor command ``(sub-step target, force bound)`` that keeps the joint on
+    or under its torque–speed line.
+
+    A velocity motor in PyBullet is a constraint that reaches its target within the sub-step if the force bound
+    lets it. Bounding the force by the line at the *current* speed alone chatters: from a slow start it gets a
+    large bound, jumps to the target in one sub-step, finds no torque left there, falls back under load (a leg
+    carrying the body loses its speed within one sub-step), and so on, every other sub-step at a torque the line
+    does not allow at the speed it ends at. So each sub-step aims part of the way (``APPROACH``) from the current
+    speed to the target, bounded by the line's torque at that sub-step target: if the joint gets there, its
+    torque was what the line allows at its new speed; if the load holds it back, it is slower and the bound is
+    below the line. An unloaded joint still closes half its velocity error per sub-step; a loaded one settles
+    where the line meets the load. Slowing down without reversing is braking: the current limit, the peak."""
+    speed = np.asarray(speed, dtype=float)
+    target = np.asarray(target, dtype=float)
+    step_target = speed + APPROACH * (target - speed)
+    slowing = (step_target * speed > 0) & (np.abs(step_target) < np.abs(speed) - BRAKING_MARGIN * APPROACH
+                                            * np.asarray(no_load_speed))
+    force = np.where(slowing, peak, available_torque(peak, no_load_speed, step_target, step_target))
+    # PyBullet stops updating a motor's reported torque at a zero force bound: keep a token one (1e-4 of peak).
+    return step_target, np.maximum(force, MIN_FORCE_SHARE * np.asarray(peak))
 
 
 # Peak (stall) torque, continuous torque and no-load speed from robot-modules.md (HEBI X-series data).

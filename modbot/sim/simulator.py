@@ -15,7 +15,7 @@ import numpy as np
 
 from modbot import paths
 from modbot.bullet import pybullet
-from modbot.design.catalog import CATALOG, available_torque
+from modbot.design.catalog import CATALOG, available_torque, motor_command
 from modbot.design.design import Design
 from modbot.design.urdf import actuated_joint_names, urdf_string, write_text_atomic
 from modbot.sim.config import SimConfig
@@ -183,14 +183,19 @@ class Simulator:
             speed = np.array([s[1] for s in readings])
             velocity = np.clip(np.where(self._limited, 5.0 * (targets - current), 0.0), -self.max_speed,
                                self.max_speed)
-            pb.setJointMotorControlArray(r, self.joints, pb.VELOCITY_CONTROL, targetVelocities=list(velocity),
-                                         forces=list(self.available_torque(speed, velocity)), physicsClientId=c)
+            self._command_motors(speed, velocity)
             pb.stepSimulation(physicsClientId=c)
 
     def available_torque(self, speed: np.ndarray, target: np.ndarray) -> np.ndarray:
         """Each actuator's torque bound at the joint speeds ``speed`` when driving towards ``target`` (the
         catalog's torque–speed line: peak at stall, zero at the no-load speed, peak when braking)."""
         return available_torque(self.max_torque, self._no_load_speed, speed, target)
+
+    def _command_motors(self, speed: np.ndarray, target: np.ndarray) -> None:
+        """Velocity motors for one physics sub-step, on the torque–speed line (``catalog.motor_command``)."""
+        step_target, force = motor_command(self.max_torque, self._no_load_speed, speed, target)
+        pb.setJointMotorControlArray(self.robot, self.joints, pb.VELOCITY_CONTROL, targetVelocities=list(step_target),
+                                     forces=list(force), physicsClientId=self.client)
 
     def step(self, action: np.ndarray) -> np.ndarray:
         """Apply joint-velocity targets (fractions of max speed) for one control period; return the new state."""
@@ -207,7 +212,6 @@ class Simulator:
         dt = self.config.control_dt
         velocity = np.where(self._limited,
                             np.clip(velocity, (self.lower - angles) / dt, (self.upper - angles) / dt), velocity)
-        targets = list(velocity)
         self._stepped = True
         # The torque bound follows the joint speed through the control period, as the motor's back-EMF does:
         # each sub-step sets it from the speeds the last one left.
@@ -215,8 +219,7 @@ class Simulator:
         for k in range(self.config.substeps):
             if k:
                 speed = np.array([s[1] for s in pb.getJointStates(r, self.joints, physicsClientId=c)])
-            pb.setJointMotorControlArray(r, self.joints, pb.VELOCITY_CONTROL, targetVelocities=targets,
-                                         forces=list(self.available_torque(speed, velocity)), physicsClientId=c)
+            self._command_motors(speed, velocity)
             pb.stepSimulation(physicsClientId=c)
         # The motors' torques at the end of the period, as legged_gym records them, and the new state's joint
         # angles and velocities.
