@@ -128,6 +128,30 @@ def contact_figures(terrain: str, height: float, episodes: int, steps: int, conf
             "env_steps_per_s": round(len(depths) / wall, 1)}
 
 
+def baseline_table(episodes: int, steps: int, config: SimConfig, workers: int) -> list[dict]:
+    """``modbot eval --controller tripod --design train --design test --terrain flat --terrain stairs --terrain
+    curbs --height-cm 2 --height-cm 10`` (same seeds), at this script's physics step."""
+    from modbot.design.library import resolve_all
+    from modbot.sim.parallel import EpisodeJob, run_jobs
+
+    designs = [d.to_string() for d in resolve_all(["train", "test"])]
+    cells = [(d, t, h) for h in (2.0, 10.0) for t in ("flat", "stairs", "curbs") for d in designs]
+    jobs = [EpisodeJob(design=d, terrain=t, height_cm=h, controller="tripod", seed=k, steps=steps, sim=config)
+            for d, t, h in cells for k in range(episodes)]
+    t0 = time.perf_counter()
+    runs = run_jobs(jobs, workers=workers, progress=False)
+    wall = time.perf_counter() - t0
+    rows = []
+    for i, (d, t, h) in enumerate(cells):
+        dist = [r.distance for r in runs[i * episodes:(i + 1) * episodes]]
+        rows.append({"design": d, "terrain": t, "height_cm": h, "mean": round(float(np.mean(dist)), 4),
+                     "std": round(float(np.std(dist)), 4),
+                     "flipped": sum(r.flipped for r in runs[i * episodes:(i + 1) * episodes])})
+    steps_run = sum(len(r.actions) for r in runs)
+    return {"rows": rows, "mean_distance_m": round(float(np.mean([r["mean"] for r in rows])), 4),
+            "wall_s": round(wall, 1), "control_steps_per_s": round(steps_run / wall, 1), "workers": workers}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", required=True)
@@ -135,6 +159,8 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=10)
     parser.add_argument("--steps", type=int, default=200)
     parser.add_argument("--skip-policy", action="store_true")
+    parser.add_argument("--table", action="store_true", help="also the tripod's baseline table at this step")
+    parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args()
     config = SimConfig() if args.substeps is None else SimConfig(substeps=args.substeps)
     controllers = ["tripod"] + ([] if args.skip_policy else [POLICY])
@@ -146,6 +172,8 @@ def main() -> None:
         "contact": [contact_figures(t, h, max(2, args.episodes // 2), args.steps, config)
                     for t, h in (("flat", 0.0), ("stairs", 10.0), ("curbs", 10.0))],
     }
+    if args.table:
+        result["baseline_table"] = baseline_table(args.episodes, args.steps, config, args.workers)
     result["wall_s"] = round(time.perf_counter() - t0, 1)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(result, indent=2) + "\n")
