@@ -43,13 +43,17 @@ def urdf_path(design: Design) -> Path:
     else there -- a planted or stale file, a half-written one -- is replaced, never trusted."""
     text = _urdf_text(design.to_string())
     digest = hashlib.sha256(text.encode()).hexdigest()[:32]
-    path = paths.cache_dir("urdf") / f"{design.to_string()}-{digest}.urdf"
     try:
-        if path.read_text(encoding="utf-8") == text:
-            return path
-    except (OSError, UnicodeDecodeError):
-        pass
-    write_text_atomic(path, text)
+        path = paths.cache_dir("urdf") / f"{design.to_string()}-{digest}.urdf"
+        try:
+            if path.read_text(encoding="utf-8") == text:
+                return path
+        except (OSError, UnicodeDecodeError):
+            pass
+        write_text_atomic(path, text)
+    except OSError as err:
+        raise SimulationBuildError(f"design {design.to_string()}: cannot store its URDF for the simulator ({err})"
+                                   ) from None
     return path
 
 
