@@ -102,6 +102,10 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     from modbot.bench import run_benchmark
 
     options = {"run_dir": args.run_dir} if args.what == "learn" and args.run_dir else {}
+    if args.what == "collect":
+        options["quick"] = args.quick
+    elif args.quick:
+        raise ValueError(f"bench {args.what}: --quick is an option of `modbot bench collect` only")
     return run_benchmark(args.what, args.out, **options)
 
 
@@ -176,9 +180,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_model_report)
 
     p = sub.add_parser("bench", help="benchmarks that print and save JSON figures")
-    p.add_argument("what", choices=["sim", "learn"], help="which benchmark")
+    p.add_argument("what", choices=["sim", "learn", "collect"],
+                   help="sim: simulator throughput; learn: learning phases; collect: the training data phase "
+                        "against a raw PyBullet loop")
     p.add_argument("--out", default=None, help="JSON output (default: bench/results/WHAT.json)")
     p.add_argument("--run-dir", help="learn: read MBRL phase times from this training run's metrics.csv")
+    p.add_argument("--quick", action="store_true", help="collect: one short round (under a minute)")
     p.set_defaults(func=_cmd_bench)
     return parser
 

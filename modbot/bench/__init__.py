@@ -9,13 +9,15 @@ from modbot import paths
 
 
 def run_benchmark(what: str, out: str | None = None, **options) -> int:
-    """``options`` go to the benchmark (``learn``: ``run_dir``)."""
-    if what == "sim":
+    """``options`` go to the benchmark (``learn``: ``run_dir``; ``collect``: ``quick``)."""
+    if what == "collect":
+        from modbot.bench.collect import benchmark_collect as bench
+    elif what == "sim":
         from modbot.bench.sim import benchmark_sim as bench
     elif what == "learn":
         from modbot.bench.learn import benchmark_learn as bench
     else:
-        raise ValueError(f"benchmark {what!r}: unknown; available: sim, learn")
+        raise ValueError(f"benchmark {what!r}: unknown; available: sim, learn, collect")
     figures = bench(**options)
     path = Path(out) if out else paths.home() / "bench" / "results" / f"{what}.json"
     path.parent.mkdir(parents=True, exist_ok=True)

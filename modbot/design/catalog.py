@@ -75,13 +75,13 @@ def motor_command(peak, no_load_speed, speed, target):
     below the line. An unloaded joint still closes half its velocity error per sub-step; a loaded one settles
     where the line meets the load. Slowing down without reversing is braking: the current limit, the peak."""
     speed = np.asarray(speed, dtype=float)
-    target = np.asarray(target, dtype=float)
-    step_target = speed + APPROACH * (target - speed)
-    slowing = (step_target * speed > 0) & (np.abs(step_target) < np.abs(speed) - BRAKING_MARGIN * APPROACH
-                                            * np.asarray(no_load_speed))
-    force = np.where(slowing, peak, available_torque(peak, no_load_speed, step_target, step_target))
+    step_target = speed + APPROACH * (np.asarray(target, dtype=float) - speed)
+    # Written out rather than through available_torque: it runs for every joint at every physics sub-step.
+    step_speed = np.abs(step_target)
+    slowing = (step_target * speed > 0) & (step_speed < np.abs(speed) - BRAKING_MARGIN * APPROACH * no_load_speed)
     # PyBullet stops updating a motor's reported torque at a zero force bound: keep a token one (1e-4 of peak).
-    return step_target, np.maximum(force, MIN_FORCE_SHARE * np.asarray(peak))
+    force = peak * np.clip(1.0 - step_speed / no_load_speed, MIN_FORCE_SHARE, 1.0)
+    return step_target, np.where(slowing, peak, force)
 
 
 # Peak (stall) torque, continuous torque and no-load speed from robot-modules.md (HEBI X-series data).

@@ -83,7 +83,9 @@ class Simulator:
         self._module_gather = self._module_state_gather()
         self._joints_now = None  # joint readings taken at the end of the last step, while still current
         self._set_contact_properties()
-        self._stepped = False  # whether the world has been stepped since it was built
+        # The world as built, before any step: every reset goes back to it (see ``reset``).
+        self._fresh_world = pb.saveState(physicsClientId=self.client)
+        self._stepped = False  # whether the world has been stepped since it was built or restored
         self.torques = np.zeros(len(self.joints))
         self.steps = 0
 
@@ -136,13 +138,14 @@ class Simulator:
     def reset(self, seed: int | None = None, perturb: bool = True) -> np.ndarray:
         """Place the robot near the start with (seeded) perturbations, let it settle, and return the state.
 
-        A world that has been stepped is built anew first: Bullet keeps contact pairs and their order from earlier
-        steps, and teleporting the robot back does not clear them, so an episode in a reused world would depend on
-        the episodes before it (which worker process ran which jobs). Rebuilding costs ~30 ms."""
+        A world that has been stepped is first restored to the state saved when it was built: Bullet keeps contact
+        pairs and their order from earlier steps, and teleporting the robot back does not clear them, so an episode
+        in a reused world would depend on the episodes before it (which worker process ran which jobs).
+        ``restoreState`` puts back the saved contact state too, so an episode comes out bit for bit as in a new
+        world (tested), at a fraction of the cost of rebuilding it (resetSimulation and loading the URDF and the
+        terrain again, ~30 ms)."""
         if self._stepped:
-            pb.resetSimulation(physicsClientId=self.client)
-            self._build_world()
-            self._set_contact_properties()
+            pb.restoreState(self._fresh_world, physicsClientId=self.client)
         self._stepped = True
         rng = np.random.default_rng(seed)
         cfg = self.config
@@ -198,8 +201,9 @@ class Simulator:
     def _command_motors(self, speed: np.ndarray, target: np.ndarray) -> None:
         """Velocity motors for one physics sub-step, on the torque–speed line (``catalog.motor_command``)."""
         step_target, force = motor_command(self.max_torque, self._no_load_speed, speed, target)
-        pb.setJointMotorControlArray(self.robot, self.joints, pb.VELOCITY_CONTROL, targetVelocities=list(step_target),
-                                     forces=list(force), physicsClientId=self.client)
+        pb.setJointMotorControlArray(self.robot, self.joints, pb.VELOCITY_CONTROL,
+                                     targetVelocities=step_target.tolist(), forces=force.tolist(),
+                                     physicsClientId=self.client)
 
     def step(self, action: np.ndarray) -> np.ndarray:
         """Apply joint-velocity targets (fractions of max speed) for one control period; return the new state."""

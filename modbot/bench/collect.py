@@ -1,0 +1,155 @@
+"""Collection at bench speed: the training data phase's path against a raw PyBullet loop, in the same run.
+
+The collection path is what a training iteration runs for its on-policy data: ``EpisodeJob``s through a
+``WorkerPool`` (spawned worker processes, one simulator per design and terrain kept in each, the controller
+rebuilt when the checkpoint file changes, the trajectory with its heightmaps sent back), with the paper preset's
+mix of controllers: the policy's own episodes and its plan through the model with correlated noise
+(``planned:0.3:...``), 100 control steps each, on the training designs and terrains. The checkpoint is a fresh copy
+each round, as after a training iteration, so every worker loads it again.
+
+The raw loop is the physics alone in as many worker processes: the same robot in the same world, reset to the
+same start pose by ``restoreState``, replaying the same actions with one ``setJointMotorControlArray`` per control
+step (peak torque, no torque-speed line) and the sub-steps' ``stepSimulation`` calls. Nothing else: no state, no
+heightmap, no controller, no result sent back beyond a count.
+
+``ratio`` = collection control steps/s ÷ raw loop control steps/s, from alternating rounds of both, so that a
+change in the machine's load hits both alike. The same ratio with the tripod controller separates the cost of
+the learned controllers' inference from the machinery's.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import shutil
+import tempfile
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+from modbot.design.design import Design
+from modbot.paths import checkpoints_dir
+from modbot.sim.config import SimConfig
+from modbot.sim.parallel import EpisodeJob, WorkerPool, _init_worker
+from modbot.train.environment import bench_machine
+
+DESIGNS = ("wllllw", "lwllwl", "llwwll")  # the paper preset's training designs
+TERRAINS = (("stairs", 10.0), ("curbs", 10.0))
+STEPS = 100  # the paper preset's data.policy_steps
+ACTION_NOISE = 0.3  # the paper preset's data.action_noise
+
+_RAW_WORLDS: dict = {}
+
+
+def _raw_world(design: str, terrain: str, height_cm: float, sim: SimConfig):
+    """A bare PyBullet world with the robot, built once per worker process: (client, robot, joints, saved state,
+    max speeds, peak torques)."""
+    key = (design, terrain, height_cm, sim.model_dump_json())
+    if key not in _RAW_WORLDS:
+        from modbot.bullet import pybullet
+        from modbot.design.catalog import CATALOG
+        from modbot.design.urdf import actuated_joint_names
+        from modbot.sim.simulator import urdf_path
+        from modbot.terrain import build_terrain, make_terrain
+
+        pb = pybullet()
+        d = Design.from_string(design)
+        c = pb.connect(pb.DIRECT)
+        pb.setGravity(0, 0, -9.81, physicsClientId=c)
+        pb.setPhysicsEngineParameter(fixedTimeStep=sim.physics_dt, numSolverIterations=sim.solver_iterations,
+                                     physicsClientId=c)
+        build_terrain(c, make_terrain(terrain, height_cm), friction=CATALOG.ground_friction)
+        robot = pb.loadURDF(str(urdf_path(d)), basePosition=(0, 0, 1), physicsClientId=c)
+        index = {pb.getJointInfo(robot, j, physicsClientId=c)[1].decode(): j
+                 for j in range(pb.getNumJoints(robot, physicsClientId=c))}
+        joints = [index[n] for n in actuated_joint_names(d)]
+        specs = [j for node in d.modules for j in CATALOG.module(node.type).joints]
+        _RAW_WORLDS[key] = (c, robot, joints, pb.saveState(physicsClientId=c),
+                            np.array([j.max_speed for j in specs]), [j.torque_limit for j in specs])
+    return _RAW_WORLDS[key]
+
+
+def raw_episode(design: str, terrain: str, height_cm: float, sim: SimConfig, start_pose: np.ndarray,
+                actions: np.ndarray) -> int:
+    """Replay ``actions`` from ``start_pose`` (x, y, z, roll, pitch, yaw) in the bare world; returns the steps."""
+    from modbot.bullet import pybullet
+
+    pb = pybullet()
+    c, robot, joints, saved, max_speed, forces = _raw_world(design, terrain, height_cm, sim)
+    pb.restoreState(saved, physicsClientId=c)
+    pb.resetBasePositionAndOrientation(robot, start_pose[:3].tolist(),
+                                       pb.getQuaternionFromEuler(start_pose[3:6].tolist()), physicsClientId=c)
+    for a in actions:
+        pb.setJointMotorControlArray(robot, joints, pb.VELOCITY_CONTROL, targetVelocities=(a * max_speed).tolist(),
+                                     forces=forces, physicsClientId=c)
+        for _ in range(sim.substeps):
+            pb.stepSimulation(physicsClientId=c)
+    return len(actions)
+
+
+def _jobs(checkpoint: str, episodes: int, steps: int, controllers: list[str], seed0: int,
+          cells: int | None = None) -> list[EpisodeJob]:
+    """``episodes`` of each controller on each design × terrain (the first ``cells`` of them, if given)."""
+    jobs, seed = [], seed0
+    for design, (terrain, height) in [(d, t) for d in DESIGNS for t in TERRAINS][:cells]:
+        for controller in controllers:
+            for _ in range(episodes):
+                jobs.append(EpisodeJob(design=design, terrain=terrain, height_cm=height,
+                                       controller=controller.format(ckpt=checkpoint), seed=seed, steps=steps))
+                seed += 1
+    return jobs
+
+
+def _round(pool: WorkerPool, raw: ProcessPoolExecutor, jobs: list[EpisodeJob]) -> tuple[float, float, int]:
+    """One collection batch and the raw loop on the same episodes: (collection s, raw s, control steps)."""
+    t0 = time.perf_counter()
+    runs = pool.run(jobs, progress=False)
+    collect_s = time.perf_counter() - t0
+    steps = sum(r.steps for r in runs)
+    t0 = time.perf_counter()
+    futures = [raw.submit(raw_episode, j.design, j.terrain, j.height_cm, j.sim, r.states[0][:6], r.actions)
+               for j, r in zip(jobs, runs)]
+    raw_steps = sum(f.result() for f in futures)
+    raw_s = time.perf_counter() - t0
+    assert raw_steps == steps
+    return collect_s, raw_s, steps
+
+
+def benchmark_collect(quick: bool = False, workers: int | None = None) -> dict:
+    machine = bench_machine()
+    workers = workers or int(machine["cores"])
+    # quick: one round on two of the six design × terrain cells (one per worker), one episode per controller
+    rounds, episodes, cells = (1, 1, 2) if quick else (3, 2, None)
+    mixes = {"training": ["{ckpt}", f"planned:{ACTION_NOISE}:{{ckpt}}"], "tripod": ["tripod"]}
+    load_before = os.getloadavg()
+    results = {}
+    with tempfile.TemporaryDirectory(prefix="modbot-bench-collect-") as tmp, WorkerPool(workers) as pool, \
+            ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=_init_worker,
+                                initargs=(os.getpid(),)) as raw:
+        # warm both pools: worker start-up and the simulators' construction are paid once per training run
+        warm = _jobs("unused", 1, 2, ["tripod"], 10**6, cells)
+        _round(pool, raw, warm)
+        for name, controllers in mixes.items():
+            collect_s = raw_s = 0.0
+            steps = 0
+            for r in range(rounds):
+                checkpoint = Path(tmp) / f"policy-{name}-{r}.pt"  # a new file, as each iteration writes one
+                shutil.copyfile(checkpoints_dir() / "modbot-paper.pt", checkpoint)
+                c, w, n = _round(pool, raw, _jobs(str(checkpoint), episodes, STEPS, controllers, 1000 * r,
+                                                    cells))
+                collect_s, raw_s, steps = collect_s + c, raw_s + w, steps + n
+            results[name] = {"controllers": [c.format(ckpt="CHECKPOINT") for c in controllers],
+                             "control_steps": steps, "collect_steps_per_s": round(steps / collect_s, 1),
+                             "raw_pybullet_steps_per_s": round(steps / raw_s, 1),
+                             "ratio": round(raw_s / collect_s, 3)}
+            print(f"{name:<9} collection {steps / collect_s:7.1f} steps/s  raw PyBullet {steps / raw_s:7.1f} "
+                  f"steps/s  ratio {raw_s / collect_s:.3f}  ({steps} control steps, {workers} processes)")
+    return {"benchmark": "collect", "machine": machine, "quick": quick, "workers": workers,
+            "designs": list(DESIGNS), "terrains": [f"{t} {h:g} cm" for t, h in TERRAINS], "episode_steps": STEPS,
+            "rounds": rounds, "cells": len(DESIGNS) * len(TERRAINS) if cells is None else cells,
+            "episodes_per_cell_and_controller": episodes,
+            "load_average_before": [round(x, 2) for x in load_before],
+            "load_average_after": [round(x, 2) for x in os.getloadavg()],
+            "ratio": results["training"]["ratio"], **results, "goal": {"ratio_at_least": 0.85}}
