@@ -73,15 +73,20 @@ def motor_command(peak, no_load_speed, speed, target):
     speed to the target, bounded by the line's torque at that sub-step target: if the joint gets there, its
     torque was what the line allows at its new speed; if the load holds it back, it is slower and the bound is
     below the line. An unloaded joint still closes half its velocity error per sub-step; a loaded one settles
-    where the line meets the load. Slowing down without reversing is braking: the current limit, the peak."""
+    where the line meets the load. Slowing down without reversing is braking: the current limit, the peak, aimed
+    at the target itself."""
     speed = np.asarray(speed, dtype=float)
-    step_target = speed + APPROACH * (np.asarray(target, dtype=float) - speed)
+    target = np.asarray(target, dtype=float)
+    step_target = speed + APPROACH * (target - speed)
     # Written out rather than through available_torque: it runs for every joint at every physics sub-step.
     step_speed = np.abs(step_target)
     slowing = (step_target * speed > 0) & (step_speed < np.abs(speed) - BRAKING_MARGIN * APPROACH * no_load_speed)
     # PyBullet stops updating a motor's reported torque at a zero force bound: keep a token one (1e-4 of peak).
     force = peak * np.clip(1.0 - step_speed / no_load_speed, MIN_FORCE_SHARE, 1.0)
-    return step_target, np.where(slowing, peak, force)
+    # Braking aims straight at the target (or at standstill, if the target is the other way), so that a joint
+    # dragged faster than its command is held to it with the full current, not let off half way.
+    brake_to = np.where(target * speed > 0, target, 0.0)
+    return np.where(slowing, brake_to, step_target), np.where(slowing, peak, force)
 
 
 # Peak (stall) torque, continuous torque and no-load speed from robot-modules.md (HEBI X-series data).
