@@ -138,6 +138,10 @@ def _cmd_bench(args: argparse.Namespace) -> int:
                 raise ValueError(f"--{name}: expected a positive integer, got {value}")
         options = {"episodes": args.episodes or 2, "steps": args.steps or 200, "sample": args.sample,
                    "designs": [d.to_string() for d in resolve_all(args.design)] if args.design else None}
+    if args.what == "collect":
+        options["quick"] = args.quick
+    elif args.quick:
+        raise ValueError(f"bench {args.what}: --quick is an option of `modbot bench collect` only")
     return run_benchmark(args.what, args.out, **options)
 
 
@@ -259,7 +263,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_model_report)
 
     p = sub.add_parser("bench", help="benchmarks that print and save JSON figures")
-    p.add_argument("what", choices=["sim", "learn", "gaits"], help="which benchmark")
+    p.add_argument("what", choices=["sim", "learn", "gaits", "collect"],
+                   help="sim: simulator throughput; learn: learning phases; gaits: the baseline on every design; "
+                        "collect: the training data phase against a raw PyBullet loop")
     p.add_argument("--out", default=None, help="JSON output (default: bench/results/WHAT.json)")
     p.add_argument("--run-dir", help="learn: read MBRL phase times from this training run's metrics.csv")
     p.add_argument("--episodes", type=int, default=None, help="gaits: episodes per design (default 2)")
@@ -268,6 +274,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="gaits: evaluate this many accepted designs per gait family instead of all")
     p.add_argument("--design", action="append", default=None,
                    help="gaits: only these designs (names, groups or port strings; repeatable; default: all 728)")
+    p.add_argument("--quick", action="store_true", help="collect: one short round (under a minute)")
     p.set_defaults(func=_cmd_bench)
     return parser
 

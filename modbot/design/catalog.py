@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from typing import Literal
 
+import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 
@@ -21,7 +22,8 @@ class Frozen(BaseModel):
 class Actuator(Frozen):
     name: str = Field(description="HEBI model name, e.g. X8-9")
     mass: float = Field(gt=0, description="housing mass, kg")
-    peak_torque: float = Field(gt=0, description="peak torque, N·m")
+    peak_torque: float = Field(gt=0, description="peak (stall) torque, N·m")
+    continuous_torque: float = Field(gt=0, description="rated continuous torque (the number in the name), N·m")
     max_speed: float = Field(gt=0, description="no-load speed, rad/s")
     damping: float = Field(ge=0, description="viscous joint damping, N·m·s/rad")
     friction: float = Field(ge=0, description="Coulomb joint friction, N·m")
@@ -30,20 +32,73 @@ class Actuator(Frozen):
 
     @property
     def torque_limit(self) -> float:
-        """Continuous torque the simulator allows: peak is not sustainable, the earlier simulator capped at 0.8×."""
-        return TORQUE_FRACTION * self.peak_torque
+        """The most torque the actuator ever gives (at stall): the URDF's effort limit."""
+        return self.peak_torque
+
+    def available_torque(self, speed, target):
+        """Torque the actuator can give at joint ``speed`` (rad/s) while driving towards the velocity ``target``;
+        numpy arrays or floats. See :func:`available_torque`."""
+        return available_torque(self.peak_torque, self.max_speed, speed, target)
 
 
-TORQUE_FRACTION = 0.8
+def available_torque(peak, no_load_speed, speed, target):
+    """The torque–speed line of a HEBI X-series actuator (a DC motor behind a gearbox, at its voltage limit).
 
-X5_9 = Actuator(name="X5-9", mass=0.36, peak_torque=13.0, max_speed=1.47, damping=0.1, friction=0.1,
-                radius=0.035, length=0.025)
-X8_9 = Actuator(name="X8-9", mass=0.48, peak_torque=20.0, max_speed=3.14, damping=0.5, friction=0.5,
-                radius=0.035, length=0.04)
-X8_16 = Actuator(name="X8-16", mass=0.50, peak_torque=38.0, max_speed=1.57, damping=0.5, friction=0.5,
-                 radius=0.035, length=0.04)
-X8_3 = Actuator(name="X8-3", mass=0.46, peak_torque=7.0, max_speed=8.80, damping=0.5, friction=0.5,
-                radius=0.035, length=0.04)
+    Driving the joint the way it already turns, the torque falls linearly with speed from ``peak`` at stall to
+    zero at ``no_load_speed``: the motor's back-EMF eats the voltage, as HEBI documents (an X8-9 cannot give its
+    9 N·m at 30 RPM). Braking -- the velocity ``target`` is against the motion, or slower than the speed by more
+    than 5 % of the no-load speed, so the velocity loop pushes against the motion -- and at standstill, the current
+    limit caps it at ``peak``. At the target speed the loop pushes with the motion (against friction, damping and
+    load), so that counts as driving. Element-wise on numpy arrays or floats."""
+    speed = np.asarray(speed, dtype=float)
+    towards = np.asarray(target, dtype=float) - speed
+    braking = towards * np.sign(speed) < -BRAKING_MARGIN * np.asarray(no_load_speed)
+    falloff = np.clip(1.0 - np.abs(speed) / no_load_speed, 0.0, 1.0)
+    return np.where(braking, peak, peak * falloff)
+
+
+BRAKING_MARGIN = 0.05  # of the no-load speed: a velocity error below it is the loop holding speed, not braking
+MIN_FORCE_SHARE = 1e-4
+APPROACH = 0.5  # share of the velocity error a motor closes in one physics sub-step while driving
+
+
+def motor_command(peak, no_load_speed, speed, target):
+    """One physics sub-step's velocity-motor command ``(sub-step target, force bound)`` that keeps the joint on
+    or under its torque–speed line.
+
+    A velocity motor in PyBullet is a constraint that reaches its target within the sub-step if the force bound
+    lets it. Bounding the force by the line at the *current* speed alone chatters: from a slow start it gets a
+    large bound, jumps to the target in one sub-step, finds no torque left there, falls back under load (a leg
+    carrying the body loses its speed within one sub-step), and so on, every other sub-step at a torque the line
+    does not allow at the speed it ends at. So each sub-step aims part of the way (``APPROACH``) from the current
+    speed to the target, bounded by the line's torque at that sub-step target: if the joint gets there, its
+    torque was what the line allows at its new speed; if the load holds it back, it is slower and the bound is
+    below the line. An unloaded joint still closes half its velocity error per sub-step; a loaded one settles
+    where the line meets the load. Slowing down without reversing is braking: the current limit, the peak, aimed
+    at the target itself."""
+    speed = np.asarray(speed, dtype=float)
+    target = np.asarray(target, dtype=float)
+    step_target = speed + APPROACH * (target - speed)
+    # Written out rather than through available_torque: it runs for every joint at every physics sub-step.
+    step_speed = np.abs(step_target)
+    slowing = (step_target * speed > 0) & (step_speed < np.abs(speed) - BRAKING_MARGIN * APPROACH * no_load_speed)
+    # PyBullet stops updating a motor's reported torque at a zero force bound: keep a token one (1e-4 of peak).
+    force = peak * np.clip(1.0 - step_speed / no_load_speed, MIN_FORCE_SHARE, 1.0)
+    # Braking aims straight at the target (or at standstill, if the target is the other way), so that a joint
+    # dragged faster than its command is held to it with the full current, not let off half way.
+    brake_to = np.where(target * speed > 0, target, 0.0)
+    return np.where(slowing, brake_to, step_target), np.where(slowing, peak, force)
+
+
+# Peak (stall) torque, continuous torque and no-load speed from robot-modules.md (HEBI X-series data).
+X5_9 = Actuator(name="X5-9", mass=0.36, peak_torque=13.0, continuous_torque=9.0, max_speed=1.47, damping=0.1,
+                friction=0.1, radius=0.035, length=0.025)
+X8_9 = Actuator(name="X8-9", mass=0.48, peak_torque=20.0, continuous_torque=9.0, max_speed=3.14, damping=0.5,
+                friction=0.5, radius=0.035, length=0.04)
+X8_16 = Actuator(name="X8-16", mass=0.50, peak_torque=38.0, continuous_torque=16.0, max_speed=1.57, damping=0.5,
+                 friction=0.5, radius=0.035, length=0.04)
+X8_3 = Actuator(name="X8-3", mass=0.46, peak_torque=7.0, continuous_torque=3.0, max_speed=8.80, damping=0.5,
+                friction=0.5, radius=0.035, length=0.04)
 
 
 class Joint(Frozen):
