@@ -51,7 +51,7 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     for terrain in args.terrain:
         load_terrain_spec(terrain)  # fail before any episode runs
     rows = evaluate(args.controller, designs, args.terrain, args.height_cm, episodes=args.episodes,
-                    steps=args.steps, seed=args.seed, workers=args.workers, progress=not args.quiet)
+                    steps=args.steps, seed=args.seed, workers=args.workers, progress=not args.quiet, ray=args.ray)
     print(format_table(rows))
     if args.out:
         write_json(rows, args.out)
@@ -70,7 +70,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     result = compare(args.controller, args.baseline, resolve_all(args.seen_design), resolve_all(args.unseen_design),
                      args.seen_terrain, args.unseen_terrain, args.height_cm, episodes=args.episodes,
                      steps=args.steps, seed=args.seed, workers=args.workers, progress=not args.quiet,
-                     baseline_from=args.baseline_from)
+                     baseline_from=args.baseline_from, ray=args.ray)
     print(format_markdown(result))
     if args.out:
         write_json(result, args.out)
@@ -80,6 +80,12 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 def _cmd_train(args: argparse.Namespace) -> int:
     from modbot.train.cli import run
+
+    return run(args)
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from modbot.sweep.cli import run
 
     return run(args)
 
@@ -105,12 +111,20 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return run_benchmark(args.what, args.out, **options)
 
 
+def add_ray_argument(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
+                   help="run the episodes in Ray actors: alone, on a local Ray started with this machine's cores; "
+                   "with an address (auto, HOST:6379, ray://HOST:10001), on that cluster (default: a process pool)")
+
+
 def _protocol_arguments(p: argparse.ArgumentParser, out_help: str) -> None:
     """The evaluation protocol's options, shared by ``eval`` and ``compare``."""
     p.add_argument("--episodes", type=int, default=10, help="perturbed starts per cell")
     p.add_argument("--steps", type=int, default=200, help="control steps per episode (12 per second)")
     p.add_argument("--seed", type=int, default=0, help="seed of the perturbations and terrain jitter")
-    p.add_argument("--workers", type=int, default=None, help="worker processes (default: one per core)")
+    p.add_argument("--workers", type=int, default=None, help="worker processes (default: one per core); with --ray, "
+                   "actors (default: one per CPU of the cluster)")
+    add_ray_argument(p)
     p.add_argument("--out", help=out_help)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -162,6 +176,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_arguments(p)
     p.set_defaults(func=_cmd_train)
+
+    p = sub.add_parser("sweep", help="train arms × seeds on Ray, evaluate each with Table 1, report paired "
+                       "differences with 95 % intervals")
+    from modbot.sweep.cli import add_arguments as add_sweep_arguments
+
+    add_sweep_arguments(p)
+    p.set_defaults(func=_cmd_sweep)
 
     p = sub.add_parser("model-report", help="one- and multi-step prediction error of a checkpoint's model")
     p.add_argument("checkpoint", help="policy file (.pt) with a model")

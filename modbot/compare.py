@@ -17,24 +17,42 @@ import numpy as np
 
 from modbot.design.design import Design
 from modbot.evaluate import evaluate
+from modbot.sim.ray_pool import RayPool
 
 
 def compare(controller: str, baseline: str, seen_designs: Sequence[Design], unseen_designs: Sequence[Design],
             seen_terrains: Sequence[str], unseen_terrains: Sequence[str], heights_cm: Sequence[float],
             episodes: int = 10, steps: int = 200, seed: int = 0, workers: int | None = None,
-            progress: bool = True, baseline_from: str | Path | None = None) -> dict:
-    """-> ``{"cells": [evaluate rows of both controllers], "table": [one row per group × height]}``."""
+            progress: bool = True, baseline_from: str | Path | None = None, ray: str | None = None, pool=None) -> dict:
+    """-> ``{"cells": [evaluate rows of both controllers], "table": [one row per group × height]}``. With ``ray``
+    (a cluster address, or ``"local"``) the episodes run in Ray actors, kept for both controllers; ``pool`` is a
+    ``WorkerPool`` / ``RayPool`` of the caller's to run them in instead."""
     seen_names = {d.to_string() for d in seen_designs}
     designs = list(seen_designs) + [d for d in unseen_designs if d.to_string() not in seen_names]
     terrains = list(seen_terrains) + [t for t in unseen_terrains if t not in seen_terrains]
-    def run(name: str) -> list[dict]:
-        return evaluate(name, designs, terrains, list(heights_cm), episodes=episodes, steps=steps, seed=seed,
-                        workers=workers, progress=progress)
-
     # an unusable baseline file fails before the controller's episodes are spent
     earlier = (None if baseline_from is None else
                earlier_baseline_cells(baseline_from, baseline, designs, terrains, heights_cm, episodes, steps, seed))
-    cells = run(controller) + (earlier if earlier is not None else run(baseline))
+    own_pool = RayPool(ray, workers) if pool is None and ray is not None else None
+    pool = pool or own_pool
+    try:
+        def run(name: str) -> list[dict]:
+            return evaluate(name, designs, terrains, list(heights_cm), episodes=episodes, steps=steps, seed=seed,
+                            workers=workers, progress=progress, pool=pool)
+
+        cells = run(controller) + (earlier if earlier is not None else run(baseline))
+    finally:
+        if own_pool is not None:
+            own_pool.close()
+    return {"controller": controller, "baseline": baseline, "episodes": episodes, "steps": steps, "seed": seed,
+            "cells": cells, "table": table_rows(cells, controller, baseline, seen_designs, unseen_designs,
+                                                seen_terrains, unseen_terrains, heights_cm)}
+
+
+def table_rows(cells: list[dict], controller: str, baseline: str, seen_designs: Sequence[Design],
+               unseen_designs: Sequence[Design], seen_terrains: Sequence[str], unseen_terrains: Sequence[str],
+               heights_cm: Sequence[float]) -> list[dict]:
+    """The cells averaged per design group × terrain group × height (Table 1's rows)."""
     groups = [("seen", seen_designs, "seen", seen_terrains), ("unseen", unseen_designs, "seen", seen_terrains),
               ("seen", seen_designs, "unseen", unseen_terrains),
               ("unseen", unseen_designs, "unseen", unseen_terrains)]
@@ -57,8 +75,7 @@ def compare(controller: str, baseline: str, seen_designs: Sequence[Design], unse
                 row[f"{key}_end_abs_yaw"] = None if None in yaws else float(np.mean(yaws))
             row["ratio"] = row["controller"] / row["baseline"] if row["baseline"] > 0 else float("nan")
             table.append(row)
-    return {"controller": controller, "baseline": baseline, "episodes": episodes, "steps": steps, "seed": seed,
-            "cells": cells, "table": table}
+    return table
 
 
 def earlier_baseline_cells(path: str | Path, baseline: str, designs: Sequence[Design], terrains: Sequence[str],

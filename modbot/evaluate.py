@@ -9,18 +9,30 @@ import numpy as np
 
 from modbot.design.design import Design
 from modbot.sim.parallel import EpisodeJob, run_jobs
+from modbot.sim.ray_pool import RayPool
 
 
 def evaluate(controller: str, designs: list[Design], terrains: list[str], heights_cm: list[float],
              episodes: int = 10, steps: int = 200, seed: int = 0, workers: int | None = None,
-             progress: bool = True) -> list[dict]:
+             progress: bool = True, ray: str | None = None, pool=None) -> list[dict]:
     """One row per design × terrain × height: the distance of each episode, their mean and std (m), and the mean
-    heading error at the end (rad; how far the robot has turned away from +x, where a policy loses distance)."""
+    heading error at the end (rad; how far the robot has turned away from +x, where a policy loses distance).
+
+    The episodes run in a process pool of ``workers``, or with ``ray`` (a cluster address, or ``"local"``) in Ray
+    actors, or in ``pool`` (a ``WorkerPool`` / ``RayPool`` the caller keeps for several evaluations): the same
+    rows either way."""
     cells = [(d, t, h) for h in heights_cm for t in terrains for d in designs]
     jobs = [EpisodeJob(design=d.to_string(), terrain=t, height_cm=h, controller=controller,
                        seed=seed * 1000 + k, steps=steps, terrain_seed=seed)
             for d, t, h in cells for k in range(episodes)]
-    trajectories = run_jobs(jobs, workers=workers, progress=progress, desc=f"eval {Path(controller).name}")
+    desc = f"eval {Path(controller).name}"
+    if pool is not None:
+        trajectories = pool.run(jobs, progress, desc)
+    elif ray is not None:
+        with RayPool(ray, workers) as ray_pool:
+            trajectories = ray_pool.run(jobs, progress, desc)
+    else:
+        trajectories = run_jobs(jobs, workers=workers, progress=progress, desc=desc)
     rows = []
     for i, (d, t, h) in enumerate(cells):
         runs = trajectories[i * episodes:(i + 1) * episodes]

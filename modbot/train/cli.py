@@ -25,6 +25,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "a second seed of a preset differs in every random choice, e.g. --config paper --seed 3")
     parser.add_argument("--export", metavar="FILE.pt",
                         help="copy the run's best policy (policy-best.pt) here, e.g. checkpoints/NAME.pt")
+    parser.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
+                        help="simulate the data, eval and selection episodes in Ray actors: alone, on a local Ray "
+                        "with this machine's cores; with an address (auto, ray://HOST:10001), on that cluster "
+                        "(default: a process pool of `workers`)")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
 
 
@@ -67,11 +71,11 @@ def run(args: argparse.Namespace) -> int:
                              "config.yaml); start a new run for another seed")
         run_dir = Path(args.resume)
         config = resume_config(run_dir, parse_overrides(args.set))
-        trainer = Trainer(config, run_dir, resume=True, progress=not args.quiet)
+        trainer = Trainer(config, run_dir, resume=True, progress=not args.quiet, ray=args.ray)
     else:
         config = load_config(args.config, parse_overrides(with_seed(args.set, args.seed)))
         run_dir = Path(args.run_dir) if args.run_dir else paths.home() / "runs" / config.name
-        trainer = Trainer(config, run_dir, progress=not args.quiet)
+        trainer = Trainer(config, run_dir, progress=not args.quiet, ray=args.ray)
     final = trainer.run()
     print(f"final policy: {final}; best: {final.with_name(BEST_POLICY)}")
     if args.export:

@@ -173,6 +173,11 @@ def load_config(source: str | Path, overrides: dict | None = None) -> TrainConfi
     return validate_config(_merge(data, overrides or {}), str(path))
 
 
+def config_with_overrides(data: dict, overrides: dict, source: str) -> TrainConfig:
+    """A config's fields (a resolved config, e.g. a sweep's base) with nested ``overrides`` merged in, checked."""
+    return validate_config(_merge(data, overrides), source)
+
+
 def validate_config(data: dict, source: str) -> TrainConfig:
     """``data`` as a :class:`TrainConfig`; a bad field raises :class:`ConfigError` naming ``source`` and the field."""
     try:

@@ -45,6 +45,7 @@ from modbot.learn import (
 from modbot.learn.frames import YAW, face_forward, turn_to_heading
 from modbot.learn.policy import geometric_mean_std
 from modbot.sim.parallel import EpisodeJob, WorkerPool
+from modbot.sim.ray_pool import RayPool, make_pool
 from modbot.sim.rollout import Trajectory
 from modbot.terrain import TorchHeightGrid, make_terrain
 from modbot.train.checkpoint import atomic_save, load_policy_file, policy_file, safe_load
@@ -71,8 +72,12 @@ class Env:
 
 
 class Trainer:
-    def __init__(self, config: TrainConfig, run_dir: str | Path, resume: bool = False, progress: bool = True):
+    def __init__(self, config: TrainConfig, run_dir: str | Path, resume: bool = False, progress: bool = True,
+                 ray: str | None = None):
+        """``ray``: simulate in Ray actors on that cluster (an address, or ``"local"``) instead of a process pool of
+        ``config.workers``; the figures are the same, so it is not part of the config."""
         self.config = config
+        self.ray = ray
         self.run_dir = Path(run_dir)
         self.progress = progress
         torch.set_num_threads(config.torch_threads)
@@ -92,7 +97,7 @@ class Trainer:
         self.rng = np.random.default_rng(config.seed)
         self._envs: dict[tuple[str, float], Env] = {}
         self._grids: list[TorchHeightGrid] = []
-        self._pool: WorkerPool | None = None
+        self._pool: WorkerPool | RayPool | None = None
         self.log = RunLog(self.run_dir, config.iterations, progress)
         if resume:
             self._resume()
@@ -187,7 +192,7 @@ class Trainer:
 
     def _simulate(self, jobs: list[EpisodeJob], desc: str) -> list[tuple[EpisodeJob, Trajectory]]:
         if self._pool is None:
-            self._pool = WorkerPool(self.config.workers)
+            self._pool = make_pool(self.config.workers, self.ray)
         return list(zip(jobs, self._pool.run(jobs, progress=self.progress, desc=desc)))
 
     def add_data(self, runs: list[tuple[EpisodeJob, Trajectory]], tag: str) -> None:

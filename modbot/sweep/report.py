@@ -1,0 +1,172 @@
+"""A sweep's report: per arm the mean, sd and 95 % interval over seeds of the Table 1 mean and of every row; per
+arm against the first, the seed-paired difference with its interval and a verdict; and a plot of every seed.
+
+``report.json`` holds it all (the evidence a recipe change cites), ``report.md`` is the same for reading, and
+``report.png`` shows per arm each seed's Table 1 mean and held-out-design 10 cm rows as points beside the arm's
+mean and 95 % interval.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from modbot.sweep.spec import SweepSpec, load_spec, trial_dir
+from modbot.sweep.stats import LEVEL, paired, summarise
+from modbot.sweep.trial import TABLE, read_json, row_key, table1_mean, write_json_atomic
+
+MEAN = "Table 1 mean"
+REPORT_JSON, REPORT_MD, REPORT_PNG = "report.json", "report.md", "report.png"
+
+
+def collect(spec: SweepSpec, sweep_dir: Path) -> tuple[dict, list[str], list[str]]:
+    """-> ({arm: {seed: {figure: metres}}}, Table 1's row names in order, the extra rows' names) over the trials
+    that have a table."""
+    figures: dict[str, dict[int, dict[str, float]]] = {a.name: {} for a in spec.arms}
+    rows: list[str] = []
+    extra: list[str] = []
+    for arm, seed in spec.trials():
+        table = read_json(trial_dir(sweep_dir, arm, seed) / TABLE)
+        if table is None:
+            continue
+        values = {MEAN: table1_mean(table)}
+        for names, source in ((rows, table["table"]), (extra, table.get("extra", []))):
+            for row in source:
+                key = row_key(row)
+                values[key] = float(row["controller"])
+                if key not in names:
+                    names.append(key)
+        figures[arm][seed] = values
+    return figures, rows, extra
+
+
+def held_out_rows(rows: list[str], height_cm: float = 10.0) -> list[str]:
+    return [r for r in rows if r.startswith("unseen designs") and r.endswith(f", {height_cm:g} cm")]
+
+
+def build_report(sweep_dir: str | Path) -> dict:
+    """Read every finished trial of the sweep in ``sweep_dir`` and write report.json, report.md and report.png."""
+    sweep_dir = Path(sweep_dir)
+    spec = load_spec(sweep_dir)
+    figures, rows, extra = collect(spec, sweep_dir)
+    names = [MEAN] + rows + extra
+    reference = spec.arms[0].name
+    per_arm = {}
+    for arm in spec.arms:
+        seeds = sorted(figures[arm.name])
+        per_arm[arm.name] = {
+            "set": arm.set, "seeds": seeds,
+            "figures": {n: {**summarise([figures[arm.name][s][n] for s in seeds if n in figures[arm.name][s]]),
+                            "values": {str(s): figures[arm.name][s].get(n) for s in seeds}} for n in names}}
+    comparisons = {}
+    for arm in spec.arms[1:]:
+        comparisons[arm.name] = {
+            n: paired({s: v[n] for s, v in figures[arm.name].items() if n in v},
+                      {s: v[n] for s, v in figures[reference].items() if n in v}) for n in names}
+    missing = [f"{a}-s{s}" for a, s in spec.trials() if s not in figures[a]]
+    report = {"sweep": sweep_dir.name, "config": spec.config, "set": spec.set, "level": LEVEL,
+              "arms": [a.name for a in spec.arms], "reference": reference, "seeds": spec.seeds,
+              "eval": spec.eval.model_dump(mode="json"), "rows": names, "held_out_10cm": held_out_rows(rows),
+              "missing_trials": missing, "per_arm": per_arm, "against_reference": comparisons}
+    write_json_atomic(sweep_dir / REPORT_JSON, report)
+    _write_text(sweep_dir / REPORT_MD, markdown(report))
+    plot(report, sweep_dir / REPORT_PNG)
+    return report
+
+
+def _write_text(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def _m(value: float | None) -> str:
+    return "–" if value is None else f"{value:.2f}"
+
+
+def _ci(ci: list[float] | None) -> str:
+    return "–" if ci is None else f"[{ci[0]:.2f}, {ci[1]:.2f}]"
+
+
+def markdown(report: dict) -> str:
+    level = f"{report['level']:.0%}".replace("%", " %")
+    p = report["eval"]
+    lines = [f"# Sweep `{report['sweep']}`", "",
+             f"Base config `{report['config']}`" + (f" with {', '.join(f'`{s}`' for s in report['set'])}"
+                                                    if report["set"] else "")
+             + f"; seeds {', '.join(map(str, report['seeds']))}; evaluation: {p['episodes']} episodes × "
+             f"{p['steps']} steps per cell (eval seed {p['seed']}). Distances in metres; intervals are {level} "
+             "t intervals over seeds.", ""]
+    if report["missing_trials"]:
+        lines += [f"Not finished (left out): {', '.join(report['missing_trials'])}.", ""]
+    lines += ["## Verdicts against " + f"`{report['reference']}`", ""]
+    if not report["against_reference"]:
+        lines.append("One arm only: nothing to compare.")
+    for arm, figures in report["against_reference"].items():
+        for name in [MEAN, *report["held_out_10cm"]]:
+            d = figures[name]
+            lines.append(f"- **{arm}** − {report['reference']}, {name}: {_m(d['mean'])} m, {level} interval "
+                         f"{_ci(d['ci'])} over {d['n']} paired seeds: **{d['verdict']}**")
+    lines += ["", "## Per arm (mean, sd, interval over seeds)", "",
+              "| figure | " + " | ".join(f"{a} (n={report['per_arm'][a]['figures'][MEAN]['n']})"
+                                       for a in report["arms"]) + " |",
+              "|---" * (len(report["arms"]) + 1) + "|"]
+    for name in report["rows"]:
+        cells = []
+        for arm in report["arms"]:
+            s = report["per_arm"][arm]["figures"][name]
+            cells.append(f"{_m(s['mean'])} ± {_m(s['sd'])} {_ci(s['ci'])}")
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    if report["against_reference"]:
+        lines += ["", f"## Seed-paired differences against `{report['reference']}`", "",
+                  "| figure | " + " | ".join(report["against_reference"]) + " |",
+                  "|---" * (len(report["against_reference"]) + 1) + "|"]
+        for name in report["rows"]:
+            cells = [f"{_m(f[name]['mean'])} {_ci(f[name]['ci'])} {f[name]['verdict']}"
+                     for f in report["against_reference"].values()]
+            lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    lines += ["", "## Every seed", "", "| arm | seed | " + " | ".join(report["rows"]) + " |",
+              "|---" * (len(report["rows"]) + 2) + "|"]
+    for arm in report["arms"]:
+        figures = report["per_arm"][arm]["figures"]
+        for seed in report["per_arm"][arm]["seeds"]:
+            lines.append(f"| {arm} | {seed} | " + " | ".join(_m(figures[n]["values"][str(seed)])
+                                                           for n in report["rows"]) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def plot(report: dict, path: Path) -> None:
+    """One panel per figure (Table 1 mean, then the held-out 10 cm rows): per arm every seed as a point, and the
+    arm's mean with its interval as a bar."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    panels = [MEAN, *report["held_out_10cm"]]
+    arms = report["arms"]
+    fig, axes = plt.subplots(1, len(panels), figsize=(3.2 + 1.1 * len(arms) * len(panels), 3.8), squeeze=False)
+    for ax, name in zip(axes[0], panels):
+        for i, arm in enumerate(arms):
+            s = report["per_arm"][arm]["figures"][name]
+            values = [v for v in s["values"].values() if v is not None]
+            offsets = [(k - (len(values) - 1) / 2) * 0.06 for k in range(len(values))]
+            ax.scatter([i - 0.15 + o for o in offsets], values, s=18, color="tab:gray", zorder=3,
+                       label="one seed" if i == 0 else None)
+            if s["mean"] is not None:
+                lo, hi = s["ci"] if s["ci"] is not None else (s["mean"], s["mean"])
+                ax.errorbar([i + 0.15], [s["mean"]], yerr=[[s["mean"] - lo], [hi - s["mean"]]], fmt="o",
+                            color="tab:blue", capsize=4, zorder=4,
+                            label=f"mean, {report['level']:.0%} interval" if i == 0 else None)
+        ax.set_xticks(range(len(arms)), arms, rotation=20)
+        ax.set_xlim(-0.6, len(arms) - 0.4)
+        ax.set_title(name if name == MEAN else name.replace(", ", "\n", 1), fontsize=9)
+        ax.set_ylabel("distance (m)")
+        ax.grid(axis="y", alpha=0.3)
+    axes[0][0].legend(fontsize=7, loc="best")
+    fig.suptitle(f"sweep {report['sweep']}", fontsize=10)
+    fig.tight_layout()
+    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp.png")
+    fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    os.replace(tmp, path)

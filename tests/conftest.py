@@ -1,0 +1,18 @@
+"""Fixtures shared by several test files."""
+
+import pytest
+
+
+@pytest.fixture(scope="session")
+def ray_cluster():
+    """One local Ray cluster of two CPUs for the whole test session (starting one costs seconds), whose workers
+    import this checkout's modbot. Yields its address."""
+    import ray
+
+    from modbot.sim.ray_cluster import worker_env
+
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, runtime_env=worker_env())
+    try:
+        yield ray.get_runtime_context().gcs_address
+    finally:
+        ray.shutdown()
