@@ -197,7 +197,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_model_report)
 
     p = sub.add_parser("bench", help="benchmarks that print and save JSON figures")
-    p.add_argument("what", choices=["sim", "learn"], help="which benchmark")
+    p.add_argument("what", choices=["sim", "learn", "sweep"], help="which benchmark (sweep: Ray's overhead on four "
+                   "small trainings, and the faster trial layout)")
     p.add_argument("--out", default=None, help="JSON output (default: bench/results/WHAT.json)")
     p.add_argument("--run-dir", help="learn: read MBRL phase times from this training run's metrics.csv")
     p.set_defaults(func=_cmd_bench)
