@@ -17,7 +17,7 @@ import numpy as np
 
 from modbot.design.design import Design
 from modbot.evaluate import evaluate
-from modbot.sim.ray_pool import RayPool
+from modbot.control.ray_pool import RayPool
 
 
 def compare(controller: str, baseline: str, seen_designs: Sequence[Design], unseen_designs: Sequence[Design],

@@ -9,7 +9,7 @@ def ray_cluster():
     import this checkout's modbot. Yields its address."""
     import ray
 
-    from modbot.sim.ray_cluster import worker_env
+    from modbot.control.ray_cluster import worker_env
 
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, runtime_env=worker_env())
     try:

@@ -11,8 +11,8 @@ import pytest
 from modbot.compare import compare
 from modbot.design.design import Design
 from modbot.evaluate import evaluate
-from modbot.sim.parallel import EpisodeJob, WorkerPool
-from modbot.sim.ray_pool import RayPool
+from modbot.control.parallel import EpisodeJob, WorkerPool
+from modbot.control.ray_pool import RayPool
 from modbot.train.config import load_config
 from modbot.train.trainer import Trainer
 

@@ -87,7 +87,7 @@ def benchmark_sweep() -> dict:
 
 
 def _run_child(root: str, workers_per_trial: int) -> None:
-    from modbot.sim.ray_cluster import connect
+    from modbot.control.ray_cluster import connect
     from modbot.sweep.runner import run_sweep
     from modbot.sweep.spec import build_spec, parse_arm
 

@@ -16,7 +16,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from modbot.sim.ray_cluster import cluster_cpus, connect
+from modbot.control.ray_cluster import cluster_cpus, connect
 from modbot.sweep.spec import SweepError, SweepSpec, trial_dir
 from modbot.sweep.trial import (
     BASELINE,

@@ -11,8 +11,8 @@ from __future__ import annotations
 
 from tqdm import tqdm
 
-from modbot.sim.parallel import EpisodeJob, run_job
-from modbot.sim.ray_cluster import cluster_cpus, connect
+from modbot.control.parallel import EpisodeJob, run_job
+from modbot.control.ray_cluster import cluster_cpus, connect
 from modbot.sim.rollout import Trajectory
 
 
@@ -67,6 +67,6 @@ def make_pool(workers: int | None = None, ray: str | None = None):
     """The process pool, or with ``ray`` (an address, or ``"local"``) a ``RayPool`` on that cluster."""
     if ray is not None:
         return RayPool(ray, workers)
-    from modbot.sim.parallel import WorkerPool
+    from modbot.control.parallel import WorkerPool
 
     return WorkerPool(workers)
