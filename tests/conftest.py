@@ -7,10 +7,15 @@ import pytest
 def ray_cluster():
     """One local Ray cluster of two CPUs for the whole test session (starting one costs seconds), whose workers
     import this checkout's modbot. Yields its address."""
+    import os
+
     import ray
 
     from modbot.control.ray_cluster import worker_env
 
+    # as modbot's own local clusters: a CI machine shared with other jobs must not have Ray kill a trial for them
+    os.environ.setdefault("RAY_memory_monitor_refresh_ms", "0")
+    os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, runtime_env=worker_env())
     try:
         yield ray.get_runtime_context().gcs_address

@@ -43,6 +43,11 @@ def connect(address: str | None = None, num_cpus: int | None = None):
         return ray
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")  # no usage report to the network from a lab machine
     local = address in (None, "local")
+    if local:
+        # Ray's memory monitor kills its newest tasks once the whole machine is near full, whoever fills it: on a
+        # shared workstation that is a trial killed for another user's job. A trial's memory is small and bounded
+        # (its run's data); the kernel's own OOM killer still stands behind it.
+        os.environ.setdefault("RAY_memory_monitor_refresh_ms", "0")
     kwargs = {"num_cpus": num_cpus or usable_cores()} if local else {}
     ray.init(address="local" if local else address, include_dashboard=False, log_to_driver=False,
              runtime_env=worker_env(), **kwargs)

@@ -134,9 +134,7 @@ def _run_locked(spec: SweepSpec, sweep_dir: Path, address: str | None, workers_p
     baseline = None
     if evaluate:
         path = sweep_dir / BASELINE
-        saved = read_json(path) or {}
-        p = spec.eval
-        if (saved.get("episodes"), saved.get("steps"), saved.get("seed")) == (p.episodes, p.steps, p.seed):
+        if (read_json(path) or {}).get("protocol") == spec.eval.model_dump(mode="json"):
             baseline = [ray.put(str(path))]
         else:
             baseline = [ray.remote(**options)(evaluate_baseline).remote(spec_data, str(path), workers_per_trial)]

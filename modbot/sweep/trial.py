@@ -77,7 +77,7 @@ def evaluate_baseline(spec_data: dict, path: str, workers: int) -> str:
     cells = evaluate(BASELINE_CONTROLLER, designs, terrains, p.heights_cm, episodes=p.episodes, steps=p.steps,
                      seed=p.seed, workers=workers, progress=False)
     write_json_atomic(Path(path), {"baseline": BASELINE_CONTROLLER, "episodes": p.episodes, "steps": p.steps,
-                                   "seed": p.seed, "cells": cells})
+                                   "seed": p.seed, "protocol": p.model_dump(mode="json"), "cells": cells})
     return path
 
 
