@@ -94,7 +94,7 @@ def markdown(report: dict) -> str:
     lines = [f"# Sweep `{report['sweep']}`", "",
              f"Base config `{report['config']}`" + (f" with {', '.join(f'`{s}`' for s in report['set'])}"
                                                     if report["set"] else "")
-             + f"; seeds {', '.join(map(str, report['seeds']))}; evaluation: {p['episodes']} episodes × "
+             + f"; seeds {', '.join(map(str, report['seeds']))}; evaluation: {p['episodes']} episode(s) × "
              f"{p['steps']} steps per cell (eval seed {p['seed']}). Distances in metres; intervals are {level} "
              "t intervals over seeds.", ""]
     if report["missing_trials"]:
