@@ -61,7 +61,7 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     if args.out:
         check_output_path(args.out, "--out")
     rows = evaluate(args.controller, designs, args.terrain, args.height_cm, episodes=args.episodes,
-                    steps=args.steps, seed=args.seed, workers=args.workers, progress=not args.quiet)
+                    steps=args.steps, seed=args.seed, workers=args.workers, progress=not args.quiet, ray=args.ray)
     print(format_table(rows))
     if args.out:
         write_json(rows, args.out)
@@ -86,7 +86,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     result = compare(args.controller, args.baseline, seen, unseen,
                      args.seen_terrain, args.unseen_terrain, args.height_cm, episodes=args.episodes,
                      steps=args.steps, seed=args.seed, workers=args.workers, progress=not args.quiet,
-                     baseline_from=args.baseline_from)
+                     baseline_from=args.baseline_from, ray=args.ray)
     print(format_markdown(result))
     if args.out:
         write_json(result, args.out)
@@ -96,6 +96,12 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 def _cmd_train(args: argparse.Namespace) -> int:
     from modbot.train.cli import run
+
+    return run(args)
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from modbot.sweep.cli import run
 
     return run(args)
 
@@ -178,12 +184,20 @@ def non_negative_float(text: str) -> float:
     return value
 
 
+def add_ray_argument(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
+                   help="run the episodes in Ray actors: alone, on a local Ray started with this machine's cores; "
+                   "with an address (auto, HOST:6379, ray://HOST:10001), on that cluster (default: a process pool)")
+
+
 def _protocol_arguments(p: argparse.ArgumentParser, out_help: str) -> None:
     """The evaluation protocol's options, shared by ``eval`` and ``compare``."""
     p.add_argument("--episodes", type=positive_int, default=10, help="perturbed starts per cell")
     p.add_argument("--steps", type=positive_int, default=200, help="control steps per episode (12 per second)")
     p.add_argument("--seed", type=int, default=0, help="seed of the perturbations and terrain jitter")
-    p.add_argument("--workers", type=positive_int, default=None, help="worker processes (default: one per core)")
+    p.add_argument("--workers", type=positive_int, default=None, help="worker processes (default: one per core); "
+                   "with --ray, actors (default: one per CPU of the cluster)")
+    add_ray_argument(p)
     p.add_argument("--out", help=out_help)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -249,6 +263,13 @@ def build_parser() -> argparse.ArgumentParser:
     add_arguments(p)
     p.set_defaults(func=_cmd_train)
 
+    p = sub.add_parser("sweep", help="train arms × seeds on Ray, evaluate each with Table 1, report paired "
+                       "differences with 95 % intervals")
+    from modbot.sweep.cli import add_arguments as add_sweep_arguments
+
+    add_sweep_arguments(p)
+    p.set_defaults(func=_cmd_sweep)
+
     p = sub.add_parser("model-report", help="one- and multi-step prediction error of a checkpoint's model")
     p.add_argument("checkpoint", help="policy file (.pt) with a model")
     p.add_argument("--design", action="append", required=True, help="designs or groups; repeatable")
@@ -263,9 +284,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_model_report)
 
     p = sub.add_parser("bench", help="benchmarks that print and save JSON figures")
-    p.add_argument("what", choices=["sim", "learn", "gaits", "collect"],
+    p.add_argument("what", choices=["sim", "learn", "gaits", "collect", "sweep"],
                    help="sim: simulator throughput; learn: learning phases; gaits: the baseline on every design; "
-                        "collect: the training data phase against a raw PyBullet loop")
+                        "collect: the training data phase against a raw PyBullet loop; sweep: Ray's overhead on "
+                        "four small trainings, and the faster trial layout")
     p.add_argument("--out", default=None, help="JSON output (default: bench/results/WHAT.json)")
     p.add_argument("--run-dir", help="learn: read MBRL phase times from this training run's metrics.csv")
     p.add_argument("--episodes", type=int, default=None, help="gaits: episodes per design (default 2)")

@@ -18,7 +18,7 @@ LAYERS: list[tuple[str, ...]] = [
     ("modbot.learn",),
     ("modbot.control",),
     ("modbot.train",),
-    ("modbot.evaluate", "modbot.compare", "modbot.bench"),
+    ("modbot.evaluate", "modbot.compare", "modbot.bench", "modbot.sweep"),
     ("modbot.cli", "app"),
 ]
 """Bottom to top. A module belongs to the layer of its longest matching prefix."""

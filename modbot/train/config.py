@@ -205,6 +205,11 @@ def _bool_for_number(data: dict, model: type[BaseModel], prefix: str = "") -> st
     return None
 
 
+def config_with_overrides(data: dict, overrides: dict, source: str) -> TrainConfig:
+    """A config's fields (a resolved config, e.g. a sweep's base) with nested ``overrides`` merged in, checked."""
+    return validate_config(_merge(data, overrides), source)
+
+
 def validate_config(data: dict, source: str) -> TrainConfig:
     """``data`` as a :class:`TrainConfig`; a bad field raises :class:`ConfigError` naming ``source`` and the field."""
     flagged = _bool_for_number(data, TrainConfig)
