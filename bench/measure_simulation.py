@@ -132,7 +132,7 @@ def baseline_table(episodes: int, steps: int, config: SimConfig, workers: int) -
     """``modbot eval --controller tripod --design train --design test --terrain flat --terrain stairs --terrain
     curbs --height-cm 2 --height-cm 10`` (same seeds), at this script's physics step."""
     from modbot.design.library import resolve_all
-    from modbot.sim.parallel import EpisodeJob, run_jobs
+    from modbot.control.parallel import EpisodeJob, run_jobs
 
     designs = [d.to_string() for d in resolve_all(["train", "test"])]
     cells = [(d, t, h) for h in (2.0, 10.0) for t in ("flat", "stairs", "curbs") for d in designs]

@@ -5,7 +5,7 @@ import pytest
 
 from modbot.bench.collect import _jobs, raw_episode
 from modbot.cli import main
-from modbot.sim.parallel import run_jobs
+from modbot.control.parallel import run_jobs
 
 
 def test_the_raw_loop_replays_the_collected_episode():

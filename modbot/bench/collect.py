@@ -32,7 +32,7 @@ import numpy as np
 from modbot.design.design import Design
 from modbot.paths import checkpoints_dir
 from modbot.sim.config import SimConfig
-from modbot.sim.parallel import EpisodeJob, WorkerPool, _init_worker
+from modbot.control.parallel import EpisodeJob, WorkerPool, _init_worker
 from modbot.train.environment import bench_machine
 
 DESIGNS = ("wllllw", "lwllwl", "llwwll")  # the paper preset's training designs
@@ -52,7 +52,8 @@ def _raw_world(design: str, terrain: str, height_cm: float, sim: SimConfig):
         from modbot.design.catalog import CATALOG
         from modbot.design.urdf import actuated_joint_names
         from modbot.sim.simulator import urdf_path
-        from modbot.terrain import build_terrain, make_terrain
+        from modbot.sim.pybullet_terrain import build_terrain
+        from modbot.terrain import make_terrain
 
         pb = pybullet()
         d = Design.from_string(design)
