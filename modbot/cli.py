@@ -98,6 +98,21 @@ def _cmd_model_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_export(args: argparse.Namespace) -> int:
+    from modbot.design.library import resolve
+    from modbot.export import export_policy, output_format
+
+    output_format(args.output, args.format)  # a bad suffix fails before the checkpoint is read
+    designs = resolve(args.design)
+    if len(designs) != 1:
+        raise ValueError(f"--design {args.design!r} names {len(designs)} designs; an export is for one design")
+    summary = export_policy(args.checkpoint, designs[0], args.output, args.format)
+    inputs = ", ".join(f"{k} {tuple(v)}" for k, v in summary["inputs"].items())
+    print(f"wrote {summary['output']} ({summary['format']}, {summary['bytes'] / 1024:.0f} KiB) for design "
+          f"{summary['design']}: inputs {inputs}; outputs {', '.join(summary['outputs'])}")
+    return 0
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
     from modbot.bench import run_benchmark
 
@@ -174,6 +189,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=12345, help="seed of the held-out episodes")
     p.add_argument("--out", help="write the report as JSON here")
     p.set_defaults(func=_cmd_model_report)
+
+    p = sub.add_parser("export", help="a policy as an ONNX (or TorchScript) graph for one design, with its layout "
+                       "in the file; run it with modbot.runtime (numpy + onnxruntime only)")
+    p.add_argument("checkpoint", help="policy file (.pt)")
+    p.add_argument("--design", required=True, help="design name, JSON path or port string (one design)")
+    p.add_argument("-o", "--output", required=True, help="output file: .onnx (ONNX) or .ts (TorchScript)")
+    p.add_argument("--format", choices=["onnx", "torchscript"], default=None,
+                   help="output format (default: from the suffix of --output)")
+    p.set_defaults(func=_cmd_export)
 
     p = sub.add_parser("bench", help="benchmarks that print and save JSON figures")
     p.add_argument("what", choices=["sim", "learn"], help="which benchmark")
