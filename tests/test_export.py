@@ -191,3 +191,16 @@ def test_export_cli_refuses_bad_input_and_writes_nothing(tmp_path, capsys):
     assert sorted(p.name for p in tmp_path.iterdir()) == []
     assert main(["export", str(SHIPPED), *cases[2][0]]) == 0  # --format wins over the suffix
     torch.jit.load(str(tmp_path / "p.onnx"))
+
+
+def test_export_benchmark_figures(tmp_path):
+    from modbot.bench.export import benchmark_export
+
+    r = benchmark_export(calls=5, repeats=2)
+    assert [d["design"] for d in r["designs"]] == ["llllll", "lwllwl"] and r["machine"]["threads"] == 1
+    for d in r["designs"]:
+        assert d["runtime_ms_per_step"] > 0 and d["torch_fast_ms_per_step"] > 0 and len(d["runtime_ms_rounds"]) == 2
+        assert d["runtime_to_torch_fast"] == pytest.approx(d["runtime_ms_per_step"] / d["torch_fast_ms_per_step"],
+                                                           rel=1e-2)
+        assert d["dtype"] == "float64"
+    assert r["goal"]["met_wall"] == (r["designs"][0]["runtime_ms_per_step"] <= 0.2)

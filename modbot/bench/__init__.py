@@ -14,8 +14,10 @@ def run_benchmark(what: str, out: str | None = None, **options) -> int:
         from modbot.bench.sim import benchmark_sim as bench
     elif what == "learn":
         from modbot.bench.learn import benchmark_learn as bench
+    elif what == "export":
+        from modbot.bench.export import benchmark_export as bench
     else:
-        raise ValueError(f"benchmark {what!r}: unknown; available: sim, learn")
+        raise ValueError(f"benchmark {what!r}: unknown; available: sim, learn, export")
     figures = bench(**options)
     path = Path(out) if out else paths.home() / "bench" / "results" / f"{what}.json"
     path.parent.mkdir(parents=True, exist_ok=True)
