@@ -32,6 +32,7 @@ from collections.abc import Callable
 import numpy as np
 
 from modbot.design.design import Design
+from modbot.sim.blindfold import flat_heightmap
 from modbot.sim.layout import CONTROL_DT, heading
 
 TRIPOD = "tripod"
@@ -426,13 +427,11 @@ class SimWorker(threading.Thread):
 
     # --- stepping ------------------------------------------------------------------------------------------------
     def _feed_heightmap(self, w: _World) -> np.ndarray:
-        """What the controller sees: the real heightmap, or under the blindfold a flat one at the ground height
-        directly under the body (so 'flat ground' as far as the policy can tell)."""
-        s = w.state
+        """What the controller sees: the real heightmap, or under the blindfold level ground at the height under
+        the body (``modbot.sim.blindfold``, as ``modbot eval --blind``)."""
         if self.blind:
-            ground = float(w.sim.terrain.height_at(s[0], s[1]))
-            return np.full((21, 21), ground - s[2])
-        return w.sim.heightmap(s)
+            return flat_heightmap(w.sim.terrain, w.state)
+        return w.sim.heightmap(w.state)
 
     def _step_world(self, w: _World, slot: str) -> bool:
         try:

@@ -51,7 +51,8 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     for terrain in args.terrain:
         load_terrain_spec(terrain)  # fail before any episode runs
     rows = evaluate(args.controller, designs, args.terrain, args.height_cm, episodes=args.episodes,
-                    steps=args.steps, seed=args.seed, workers=args.workers, progress=not args.quiet)
+                    steps=args.steps, seed=args.seed, workers=args.workers, progress=not args.quiet,
+                    blind=args.blind)
     print(format_table(rows))
     if args.out:
         write_json(rows, args.out)
@@ -92,6 +93,28 @@ def _cmd_model_report(args: argparse.Namespace) -> int:
     rows = model_report(args.checkpoint, resolve_all(args.design), args.terrain, args.height_cm,
                         episodes=args.episodes, steps=args.steps, horizon=args.horizon, seed=args.seed)
     print(format_report(rows))
+    if args.out:
+        write_json(rows, args.out)
+        print(f"wrote {args.out}")
+    return 0
+
+
+def _cmd_curb_trial(args: argparse.Namespace) -> int:
+    from modbot.curb_trial import curb_trial, format_trial
+    from modbot.design.library import resolve
+    from modbot.evaluate import write_json
+
+    designs = resolve(args.design)
+    if len(designs) != 1:
+        raise ValueError(f"--design {args.design!r} names {len(designs)} designs; the trial runs one")
+    if args.starts < 1 or args.steps < 1:
+        raise ValueError(f"--starts {args.starts} / --steps {args.steps}: both must be at least 1")
+    if args.baseline_lift is not None and not 0 <= args.baseline_lift <= 0.5:
+        raise ValueError(f"--baseline-lift {args.baseline_lift}: must be in [0, 0.5] m")
+    rows = curb_trial(args.controller, args.height_cm or [19.0], starts=args.starts, steps=args.steps,
+                      design=designs[0].to_string(), baseline_lift_m=args.baseline_lift, seed=args.seed,
+                      workers=args.workers, progress=not args.quiet)
+    print(format_trial(rows))
     if args.out:
         write_json(rows, args.out)
         print(f"wrote {args.out}")
@@ -152,6 +175,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--terrain", action="append", required=True, help="terrain name or spec path; repeatable")
     p.add_argument("--height-cm", action="append", type=float, default=None,
                    help="feature height, cm; repeatable (default 10)")
+    p.add_argument("--blind", action="store_true",
+                   help="blindfold: the controller sees level ground at the height under its body instead of the "
+                        "terrain (the paper's ablation; the studio's Blindfold)")
     _protocol_arguments(p, "write the rows as JSON here")
     p.set_defaults(func=_cmd_eval)
 
@@ -189,6 +215,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=12345, help="seed of the held-out episodes")
     p.add_argument("--out", help="write the report as JSON here")
     p.set_defaults(func=_cmd_model_report)
+
+    p = sub.add_parser("curb-trial", help="the paper's curb trial: policy, raised-step tripod and blindfolded "
+                       "policy, N starts 1 m before a curb, 20 s each; successes = body past the curb")
+    p.add_argument("--controller", default=str(Path("checkpoints") / "modbot-paper.pt"),
+                   help="policy checkpoint (.pt; default checkpoints/modbot-paper.pt)")
+    p.add_argument("--height-cm", action="append", type=float, default=None,
+                   help="curb height, cm; repeatable (default 19, the paper's)")
+    p.add_argument("--starts", type=int, default=5, help="perturbed starts per arm and height (default 5)")
+    p.add_argument("--steps", type=int, default=240, help="control steps per start (default 240 = 20 s)")
+    p.add_argument("--design", default="llllll", help="design (default the hexapod, llllll)")
+    p.add_argument("--baseline-lift", type=float, default=None, metavar="M",
+                   help="the tripod baseline's swing lift, m (default: the curb height + 3 cm)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the perturbed starts")
+    p.add_argument("--workers", type=int, default=None, help="worker processes (default: one per core)")
+    p.add_argument("--out", help="write the rows as JSON here")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_curb_trial)
 
     p = sub.add_parser("export", help="a policy as an ONNX (or TorchScript) graph for one design, with its layout "
                        "in the file; run it with modbot.runtime (numpy + onnxruntime only)")

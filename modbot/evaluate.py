@@ -13,20 +13,23 @@ from modbot.sim.parallel import EpisodeJob, run_jobs
 
 def evaluate(controller: str, designs: list[Design], terrains: list[str], heights_cm: list[float],
              episodes: int = 10, steps: int = 200, seed: int = 0, workers: int | None = None,
-             progress: bool = True) -> list[dict]:
+             progress: bool = True, blind: bool = False) -> list[dict]:
     """One row per design × terrain × height: the distance of each episode, their mean and std (m), and the mean
-    heading error at the end (rad; how far the robot has turned away from +x, where a policy loses distance)."""
+    heading error at the end (rad; how far the robot has turned away from +x, where a policy loses distance).
+
+    ``blind``: the controller sees level ground instead of the terrain (``modbot.sim.blindfold``)."""
     cells = [(d, t, h) for h in heights_cm for t in terrains for d in designs]
     jobs = [EpisodeJob(design=d.to_string(), terrain=t, height_cm=h, controller=controller,
-                       seed=seed * 1000 + k, steps=steps, terrain_seed=seed)
+                       seed=seed * 1000 + k, steps=steps, terrain_seed=seed, blind=blind)
             for d, t, h in cells for k in range(episodes)]
-    trajectories = run_jobs(jobs, workers=workers, progress=progress, desc=f"eval {Path(controller).name}")
+    desc = f"eval {Path(controller).name}" + (" blind" if blind else "")
+    trajectories = run_jobs(jobs, workers=workers, progress=progress, desc=desc)
     rows = []
     for i, (d, t, h) in enumerate(cells):
         runs = trajectories[i * episodes:(i + 1) * episodes]
         distances = [round(r.distance, 4) for r in runs]
         rows.append({"design": d.to_string(), "terrain": t, "height_cm": h, "controller": controller,
-                     "episodes": episodes, "steps": steps, "distances": distances,
+                     "blind": blind, "episodes": episodes, "steps": steps, "distances": distances,
                      "mean": float(np.mean(distances)), "std": float(np.std(distances)),
                      "flipped": int(sum(r.flipped for r in runs)),
                      "end_abs_yaw": round(float(np.mean([r.heading_error for r in runs])), 4)})
@@ -39,6 +42,7 @@ def format_table(rows: list[dict]) -> str:
     lines = [header, "-" * len(header)]
     for r in rows:
         name = Path(r["controller"]).name
+        name += " (blind)" if r.get("blind") else ""
         lines.append(f"{r['design']:<10} {Path(r['terrain']).stem:<12} {r['height_cm']:>5g}cm {name:<22} "
                      f"{r['mean']:>8.2f} ± {r['std']:<5.2f} {r['flipped']:>8d} {r['end_abs_yaw']:>10.2f}")
     return "\n".join(lines)

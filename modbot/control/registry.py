@@ -4,23 +4,29 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from pydantic import ValidationError
+
 from modbot.control.base import Controller
 from modbot.control.spline import SplineController, ZeroController
-from modbot.control.tripod import TripodController
+from modbot.control.tripod import TripodConfig, TripodController
 from modbot.design.design import Design
 from modbot.sim.layout import CONTROL_DT
 
-BUILTIN = ("tripod", "zero", "spline")
+BUILTIN = ("tripod", "tripod:FIELD=VALUE,...", "zero", "spline")
 
 
 def make_controller(spec: str, design: Design, control_dt: float = CONTROL_DT, terrain=None,
                     steps: int = 200) -> Controller:
-    """``spec``: ``tripod`` (the hand-made baseline), ``zero``, ``spline`` or ``spline:SCALE`` (random smooth
+    """``spec``: ``tripod`` (the hand-made baseline; ``tripod:lift=0.22,period=1.2`` overrides fields of
+    :class:`TripodConfig`, e.g. the paper's curb-trial baseline "with the step size high enough to step on to the
+    curb"), ``zero``, ``spline`` or ``spline:SCALE`` (random smooth
     commands, knots of std SCALE × max speed; default 0.6), the path of a
     policy checkpoint (``.pt``: mean action), or ``planned:NOISE:PATH`` (the checkpoint's policy planned through
     its model for ``steps`` steps on ``terrain``, plus correlated noise of std NOISE; used for training data)."""
     if spec == "tripod":
         return TripodController(design, control_dt)
+    if spec.startswith("tripod:"):
+        return TripodController(design, control_dt, tripod_config(spec))
     if spec == "zero":
         return ZeroController(design.num_joints)
     if spec == "spline":
@@ -42,6 +48,22 @@ def make_controller(spec: str, design: Design, control_dt: float = CONTROL_DT, t
 
         return load_policy_controller(path, design, control_dt)
     raise ValueError(f"controller {spec!r}: expected one of {', '.join(BUILTIN)} or a checkpoint path ending in .pt")
+
+
+def tripod_config(spec: str) -> TripodConfig:
+    """``tripod:FIELD=VALUE,...`` -> the tripod's config with those fields changed."""
+    fields = {}
+    for item in spec.split(":", 1)[1].split(","):
+        key, sep, value = item.partition("=")
+        if not sep or key.strip() not in TripodConfig.model_fields:
+            raise ValueError(f"controller {spec!r}: expected tripod:FIELD=VALUE,... with FIELD one of "
+                             f"{', '.join(TripodConfig.model_fields)}; got {item!r}")
+        fields[key.strip()] = value.strip()
+    try:
+        return TripodConfig.model_validate(fields)
+    except ValidationError as err:
+        problems = "; ".join(f"{'.'.join(map(str, e['loc']))}: {e['msg']}" for e in err.errors())
+        raise ValueError(f"controller {spec!r}: {problems}") from None
 
 
 def _positive(spec: str, text: str) -> float:

@@ -35,6 +35,7 @@ class EpisodeJob:
     steps: int = 200
     terrain_seed: int = 0
     perturb: bool = True
+    blind: bool = False  # the controller sees level ground (modbot.sim.blindfold), not the terrain
     sim: SimConfig = field(default_factory=SimConfig)
 
 
@@ -76,7 +77,7 @@ def run_job(job: EpisodeJob) -> Trajectory:
             _CONTROLLERS.clear()
         controller = _CONTROLLERS[ctl_key] = make_controller(job.controller, design, job.sim.control_dt,
                                                              terrain=sim.terrain, steps=job.steps)
-    return run_episode(sim, controller, job.steps, job.seed, perturb=job.perturb)
+    return run_episode(sim, controller, job.steps, job.seed, perturb=job.perturb, blind=job.blind)
 
 
 class WorkerPool:

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from modbot.control.base import Controller
+from modbot.sim.blindfold import flat_heightmap
 from modbot.sim.layout import heading
 from modbot.sim.simulator import Simulator
 
@@ -42,14 +43,16 @@ class Trajectory:
 
 
 def run_episode(sim: Simulator, controller: Controller, steps: int, seed: int, perturb: bool = True,
-                stop_on_flip: bool = True) -> Trajectory:
+                stop_on_flip: bool = True, blind: bool = False) -> Trajectory:
+    """``blind``: the controller is handed :func:`modbot.sim.blindfold.flat_heightmap` instead of the terrain's
+    (the trajectory still records the real heightmaps)."""
     state = sim.reset(seed=seed, perturb=perturb)
     controller.reset(seed)
     heightmap = sim.heightmap(state)
     states, actions, torques, heightmaps = [state], [], [], [heightmap]
     flipped = False
     for _ in range(steps):
-        action = controller.act(state, heightmap)
+        action = controller.act(state, flat_heightmap(sim.terrain, state) if blind else heightmap)
         state = sim.step(action)
         heightmap = sim.heightmap(state)
         states.append(state)

@@ -106,7 +106,7 @@ def make_terrain(spec_or_name: TerrainSpec | str | Path, height_cm: float, seed:
         return Terrain(spec, height_cm, seed, np.zeros((0, 6)))
     rng = np.random.default_rng(seed)
     height = height_cm / 100.0
-    layout = {"stairs": _stairs, "curbs": _curbs, "staggered": _staggered}[spec.type]
+    layout = {"stairs": _stairs, "curbs": _curbs, "staggered": _staggered, "curb": _curb}[spec.type]
     return Terrain(spec, height_cm, seed, layout(spec, height, rng))
 
 
@@ -135,6 +135,13 @@ def _curbs(spec: TerrainSpec, height: float, rng: np.random.Generator) -> np.nda
     n, half = len(fronts), spec.width / 2
     tops = _feature_heights(spec, height, n, rng)
     return np.column_stack([fronts, fronts + spec.length, np.full(n, -half), np.full(n, half), np.zeros(n), tops])
+
+
+def _curb(spec: TerrainSpec, height: float, rng: np.random.Generator) -> np.ndarray:
+    """One riser at start_x; its top (a pavement) runs to the terrain's end."""
+    half = spec.width / 2
+    top = _feature_heights(spec, height, 1, rng)[0]
+    return np.array([[spec.start_x, spec.x_max, -half, half, 0.0, top]])
 
 
 def _staggered(spec: TerrainSpec, height: float, rng: np.random.Generator) -> np.ndarray:

@@ -15,7 +15,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 
 from modbot import paths
 
-TerrainType = Literal["flat", "stairs", "curbs", "staggered"]
+TerrainType = Literal["flat", "stairs", "curbs", "staggered", "curb"]
 
 # Which optional geometry fields each type needs; every other optional field must be absent.
 TYPE_FIELDS: dict[str, tuple[str, ...]] = {
@@ -23,6 +23,7 @@ TYPE_FIELDS: dict[str, tuple[str, ...]] = {
     "stairs": ("tread", "steps"),
     "curbs": ("length", "period"),
     "staggered": ("tread", "steps", "stagger"),
+    "curb": (),
 }
 OPTIONAL_FIELDS = ("tread", "steps", "length", "period", "stagger")
 
@@ -37,7 +38,8 @@ class TerrainSpec(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     name: str = Field(min_length=1, description="Terrain name (defaults to the file name without .json).")
-    type: TerrainType = Field(description="Layout family: flat, stairs, curbs or staggered.")
+    type: TerrainType = Field(description="Layout family: flat, stairs, curbs, staggered or "
+                                                 "curb (one step up at start_x to the end, a roadside curb).")
     description: str = Field("", description="Why these dimensions suit the robot.")
     x_min: float = Field(-2.0, description="Back edge of the terrain along world x, m (the robot starts at x=0).")
     length_x: float = Field(16.0, gt=0, description="Total extent of the terrain along x from x_min, m.")
