@@ -12,7 +12,7 @@ from modbot.control.tripod import TripodConfig, TripodController
 from modbot.design.design import Design
 from modbot.sim.layout import CONTROL_DT
 
-BUILTIN = ("tripod", "tripod:FIELD=VALUE,...", "zero", "spline")
+BUILTIN = ("tripod", "zero", "spline")
 
 
 def make_controller(spec: str, design: Design, control_dt: float = CONTROL_DT, terrain=None,
@@ -47,7 +47,8 @@ def make_controller(spec: str, design: Design, control_dt: float = CONTROL_DT, t
         from modbot.train.checkpoint import load_policy_controller  # torch is only needed for learned policies
 
         return load_policy_controller(path, design, control_dt)
-    raise ValueError(f"controller {spec!r}: expected one of {', '.join(BUILTIN)} or a checkpoint path ending in .pt")
+    raise ValueError(f"controller {spec!r}: expected one of {', '.join(BUILTIN)}, "
+                     "tripod:FIELD=VALUE,... or a checkpoint path ending in .pt")
 
 
 def tripod_config(spec: str) -> TripodConfig:
