@@ -16,7 +16,7 @@ import numpy as np
 
 from modbot.design.catalog import CATALOG
 from modbot.sim.layout import CONTROL_DT
-from modbot.sim.parallel import EpisodeJob, run_jobs
+from modbot.control.parallel import EpisodeJob, run_jobs
 from modbot.terrain import load_terrain_spec, make_terrain
 
 TERRAIN = "curb"

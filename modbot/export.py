@@ -39,7 +39,7 @@ from modbot.learn import ModularPolicy, Observation
 from modbot.learn.graph import LIMB_TYPES, compile_batch, compile_design
 from modbot.sim.layout import ACTION_FIELDS, BODY_OBS, BODY_OBS_INDEX, BODY_STATE, CONTROL_DT, STATE_FIELDS
 from modbot.terrain import HEIGHTMAP_EXTENT, HEIGHTMAP_POINTS
-from modbot.train.checkpoint import check_design, load_policy_file
+from modbot.learn.policy_file import check_design, load_policy_file
 
 EXPORT_FORMAT = "modbot-export/1"
 FORMATS = {".onnx": "onnx", ".ts": "torchscript"}

@@ -24,7 +24,8 @@ from modbot.sim.layout import BODY_OBS_INDEX
 from modbot.sim.rollout import run_episode
 from modbot.sim.simulator import Simulator
 from modbot.terrain import make_terrain
-from modbot.train.checkpoint import load_policy_controller, load_policy_file
+from modbot.control.learned import load_policy_controller
+from modbot.learn.policy_file import load_policy_file
 
 torch.set_num_threads(1)
 SHIPPED = paths.checkpoints_dir() / "modbot-paper.pt"

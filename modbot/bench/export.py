@@ -41,7 +41,7 @@ def bench_design(checkpoint: Path, design: str, folder: Path, calls: int, repeat
     from modbot.export import export_policy
     from modbot.learn import ModularPolicy, PolicyController
     from modbot.runtime import OnnxPolicy
-    from modbot.train.checkpoint import load_policy_file
+    from modbot.learn.policy_file import load_policy_file
 
     onnx_path = Path(export_policy(checkpoint, Design.from_string(design), folder / f"{design}.onnx")["output"])
     runtime = OnnxPolicy(str(onnx_path), threads=1)

@@ -6,8 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from modbot.control.base import Controller
 from modbot.sim.blindfold import flat_heightmap
+from modbot.sim.controller import Controller
 from modbot.sim.layout import heading
 from modbot.sim.simulator import Simulator
 
