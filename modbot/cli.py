@@ -99,6 +99,46 @@ def _cmd_model_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _torque_common(args: argparse.Namespace):
+    from modbot.design.library import resolve_all
+    from modbot.terrain import make_terrain
+
+    if args.episodes < 1 or args.steps < 1:
+        raise ValueError(f"--episodes {args.episodes} / --steps {args.steps}: both must be at least 1")
+    terrains, heights = args.terrain or ["stairs", "curbs"], args.height_cm or [2.0, 10.0]
+    for t in terrains:
+        for h in heights:
+            make_terrain(t, h)  # unknown terrains and impossible heights fail before any episode runs
+    return resolve_all(args.design), terrains, heights
+
+
+def _cmd_train_torque(args: argparse.Namespace) -> int:
+    from modbot.train.torque import train_torque
+
+    if args.epochs < 1:
+        raise ValueError(f"--epochs {args.epochs}: must be at least 1")
+    designs, terrains, heights = _torque_common(args)
+    trained = train_torque(args.checkpoint, args.output, designs, terrains, heights, args.episodes, args.steps,
+                           args.epochs, seed=args.seed, workers=args.workers, progress=not args.quiet)
+    print(f"wrote {args.output}: the policy file with a torque estimator ({trained})")
+    return 0
+
+
+def _cmd_torque_report(args: argparse.Namespace) -> int:
+    from modbot.evaluate import write_json
+    from modbot.train.torque import format_report, load_estimator, torque_report
+
+    load_estimator(args.checkpoint)  # no estimator: fail before any episode runs
+    designs, terrains, heights = _torque_common(args)
+    report = torque_report(args.checkpoint, designs, terrains, heights, args.episodes, args.steps, args.seed,
+                           workers=args.workers, progress=not args.quiet)
+    print(format_report(report))
+    if args.out:
+        write_json(report, args.out)
+        print(f"wrote {args.out}")
+    return 0
+
+
 def _cmd_curb_trial(args: argparse.Namespace) -> int:
     from modbot.curb_trial import curb_trial, format_trial
     from modbot.design.library import resolve
@@ -215,6 +255,31 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=12345, help="seed of the held-out episodes")
     p.add_argument("--out", help="write the report as JSON here")
     p.set_defaults(func=_cmd_model_report)
+
+    for name in ("train-torque", "torque-report"):
+        train = name == "train-torque"
+        p = sub.add_parser(name, help="train the torque estimator (a GNN with the policy's structure) on the joint "
+                           "torques of the policy's own simulated episodes; stored in a copy of the policy file"
+                           if train else "the torque estimator's held-out error per module type against zero and "
+                           "the stance's gravity torques (JSON)")
+        p.add_argument("checkpoint", help="policy file (.pt)" + ("" if train else " with a torque estimator"))
+        p.add_argument("--design", action="append", required=True, help="designs or groups; repeatable")
+        p.add_argument("--terrain", action="append", default=None, help="terrains (default stairs, curbs)")
+        p.add_argument("--height-cm", action="append", type=float, default=None,
+                       help="feature heights, cm (default 2 and 10)")
+        p.add_argument("--episodes", type=int, default=4 if train else 2, help="episodes per design × terrain × height")
+        p.add_argument("--steps", type=int, default=120, help="control steps per episode")
+        p.add_argument("--seed", type=int, default=0 if train else 7,
+                       help="seed of the episodes" + ("" if train else " (held out: not the training seed)"))
+        p.add_argument("--workers", type=int, default=None, help="worker processes (default: one per core)")
+        p.add_argument("--quiet", action="store_true", help="no progress output")
+        if train:
+            p.add_argument("-o", "--output", required=True, help="the policy file with the estimator (.pt)")
+            p.add_argument("--epochs", type=int, default=30, help="passes over the episodes")
+            p.set_defaults(func=_cmd_train_torque)
+        else:
+            p.add_argument("--out", help="write the report as JSON here")
+            p.set_defaults(func=_cmd_torque_report)
 
     p = sub.add_parser("curb-trial", help="the paper's curb trial: policy, raised-step tripod and blindfolded "
                        "policy, N starts 1 m before a curb, 20 s each; successes = body past the curb")

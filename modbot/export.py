@@ -40,6 +40,7 @@ from modbot.learn.graph import LIMB_TYPES, compile_batch, compile_design
 from modbot.sim.layout import ACTION_FIELDS, BODY_OBS, BODY_OBS_INDEX, BODY_STATE, CONTROL_DT, STATE_FIELDS
 from modbot.terrain import HEIGHTMAP_EXTENT, HEIGHTMAP_POINTS
 from modbot.learn.policy_file import check_design, load_policy_file
+from modbot.learn.torque import TorqueEstimator
 
 EXPORT_FORMAT = "modbot-export/1"
 FORMATS = {".onnx": "onnx", ".ts": "torchscript"}
@@ -75,7 +76,7 @@ class GatherConv2d(nn.Module):
         return y.transpose(1, 2).reshape(b, *self.out_shape)
 
 
-def exportable(policy: ModularPolicy) -> ModularPolicy:
+def exportable(policy: nn.Module) -> nn.Module:
     """A float64 copy of ``policy``, its heightmap encoder's later convolutions as :class:`GatherConv2d`.
 
     Why float64: the shipped policy's heightmap features pass a batch norm whose running variances are ~1e-7, so
@@ -83,7 +84,7 @@ def exportable(policy: ModularPolicy) -> ModularPolicy:
     implementations of the same policy (modbot's own fast and plain paths included) disagree by up to ~2e-4 in
     the action. With the encoder alone in float64, the float32 rest still drifts by ~1e-5 over an episode through
     the recurrent state; in float64 throughout, the exported graph is the policy's function to ~1e-7."""
-    policy = copy.deepcopy(policy).eval()
+    policy = copy.deepcopy(policy).eval()  # the policy, or the torque estimator (the same network)
     enc = policy.net.heightmap_encoder
     if enc is not None:
         side, layers = enc.side, []
@@ -110,11 +111,14 @@ def _observation_columns(design: Design) -> dict[str, Tensor]:
 class DesignPolicy(nn.Module):
     """``ModularPolicy`` in evaluation mode over one design's graph at batch 1, on plain arrays (traceable).
 
-    ``policy.distribution`` itself runs inside: the export traces the policy's own code, not a copy of it."""
+    ``policy.distribution`` itself runs inside: the export traces the policy's own code, not a copy of it. With a
+    ``torque`` estimator (``modbot train-torque``), the graph also gives each joint's feed-forward torque for the
+    action it returns, the estimator's recurrent state as more inputs and outputs (``torque_hidden_*``)."""
 
-    def __init__(self, policy: ModularPolicy, design: Design):
+    def __init__(self, policy: ModularPolicy, design: Design, torque: TorqueEstimator | None = None):
         super().__init__()
         self.policy = policy.eval()
+        self.torque = torque.eval() if torque is not None else None
         self.design = design
         self.graph = compile_batch([design], 1)
         self.limbs = [t for t in LIMB_TYPES if self.graph.rows[t] > 0]
@@ -124,15 +128,22 @@ class DesignPolicy(nn.Module):
 
     @property
     def hidden_shapes(self) -> dict[str, tuple[int, int]]:
-        """The recurrent inputs: ``{type: (rows, size)}`` for the body and each module type present."""
-        h = self.policy.hidden_size
-        return {"body": (1, h), **{t: (self.graph.rows[t], h) for t in self.limbs}}
+        """The recurrent inputs: ``{name: (rows, size)}`` for the body and each module type present."""
+        rows = {"body": 1, **{t: self.graph.rows[t] for t in self.limbs}}
+        out = {f"hidden_{t}": (n, self.policy.hidden_size) for t, n in rows.items()}
+        if self.torque is not None:
+            out |= {f"torque_hidden_{t}": (n, self.torque.net.hidden_size) for t, n in rows.items()}
+        return out
 
     def example_inputs(self) -> tuple[Tensor, ...]:
         dtype = next(self.policy.parameters()).dtype
         obs = torch.zeros(1, len(BODY_OBS) + sum(self.graph.rows[t] * self.widths[t] for t in self.limbs), dtype=dtype)
         return (obs, torch.zeros(HEIGHTMAP_SHAPE, dtype=dtype),
                 *(torch.zeros(s, dtype=dtype) for s in self.hidden_shapes.values()))
+
+    def _hidden(self, values: tuple[Tensor, ...], size: int, like: Tensor) -> dict[str, Tensor]:
+        h = dict(zip(["body", *self.limbs], values))
+        return h | {t: like.new_zeros((0, size)) for t in LIMB_TYPES if t not in self.limbs}
 
     def forward(self, observation: Tensor, heightmap: Tensor, *hidden: Tensor) -> tuple[Tensor, ...]:
         nodes = {"body": observation[:, :len(BODY_OBS)]}
@@ -142,12 +153,16 @@ class DesignPolicy(nn.Module):
                 nodes[t] = observation.index_select(1, cols).reshape(-1, self.widths[t])
             else:
                 nodes[t] = observation.new_zeros((0, self.widths[t]))
-        h_in = dict(zip(["body", *self.limbs], hidden))
-        h_in.update({t: observation.new_zeros((0, self.policy.hidden_size)) for t in LIMB_TYPES
-                     if t not in self.limbs})
+        n = 1 + len(self.limbs)
+        h_in = self._hidden(hidden[:n], self.policy.hidden_size, observation)
         mean, _, h_out = self.policy.distribution(Observation(self.graph, nodes, heightmap), h_in)
-        action = self.graph.unpack_action(mean)[0]
-        return (action, h_out["body"], *(h_out[t] for t in self.limbs))
+        outputs = [self.graph.unpack_action(mean)[0], h_out["body"], *(h_out[t] for t in self.limbs)]
+        if self.torque is not None:
+            th_in = self._hidden(hidden[n:], self.torque.net.hidden_size, observation)
+            fraction, th_out = self.torque(self.graph, nodes, heightmap, mean, th_in)
+            outputs.insert(1, self.graph.unpack_action(self.torque.newton_metres(fraction))[0])
+            outputs += [th_out["body"], *(th_out[t] for t in self.limbs)]
+        return tuple(outputs)
 
 
 def export_metadata(module: DesignPolicy, source: dict) -> dict[str, str]:
@@ -167,7 +182,7 @@ def export_metadata(module: DesignPolicy, source: dict) -> dict[str, str]:
         sl = g.layout.state_slices[node.index]
         state_index += list(range(sl.start, sl.stop))
     state_fields = [f"body.{f}" for f in BODY_STATE] + obs_fields[len(BODY_OBS):]
-    hidden = {f"hidden_{t}": list(s) for t, s in module.hidden_shapes.items()}
+    hidden = {name: list(s) for name, s in module.hidden_shapes.items()}
     dtype = str(next(module.policy.parameters()).dtype).removeprefix("torch.")
     meta = {
         "modbot.format": EXPORT_FORMAT,
@@ -185,6 +200,10 @@ def export_metadata(module: DesignPolicy, source: dict) -> dict[str, str]:
         "modbot.action_layout": {
             "output": "action", "shape": [1, len(action_fields)], "fields": action_fields, "range": [-1.0, 1.0],
             "scale_rad_s": scale, "velocity_target": "action * scale_rad_s (rad/s per joint)"},
+        **({"modbot.torque_layout": {
+            "output": "torque", "shape": [1, len(action_fields)], "fields": action_fields, "unit": "N·m",
+            "meaning": "feed-forward torque each joint needs to track the velocity target of this step's action "
+                       "(the torque estimator of modbot train-torque)"}} if module.torque is not None else {}),
         "modbot.recurrent_state": {"inputs": hidden, "outputs": {f"{k}_out": v for k, v in hidden.items()},
                                    "dtype": dtype,
                                    "initial": "zeros", "reset": "set every hidden input to zeros"},
@@ -198,8 +217,9 @@ def export_metadata(module: DesignPolicy, source: dict) -> dict[str, str]:
 
 
 def _names(module: DesignPolicy) -> tuple[list[str], list[str]]:
-    hidden = [f"hidden_{t}" for t in module.hidden_shapes]
-    return ["observation", "heightmap", *hidden], ["action", *(f"{h}_out" for h in hidden)]
+    hidden = list(module.hidden_shapes)
+    torque = ["torque"] if module.torque is not None else []
+    return ["observation", "heightmap", *hidden], ["action", *torque, *(f"{h}_out" for h in hidden)]
 
 
 def _file_digest(path: Path) -> str:
@@ -239,10 +259,12 @@ def load_design_policy(checkpoint: str | Path, design: Design) -> tuple[DesignPo
     data = load_policy_file(path)
     check_design(data, design, path)
     policy = ModularPolicy.from_checkpoint(data["policy"])
+    torque = (TorqueEstimator.from_checkpoint(data["torque_estimator"]) if "torque_estimator" in data else None)
     source = {"checkpoint": path.name, "checkpoint_sha256": _file_digest(path),
               "trained_designs": list(data.get("designs", [])), "trained_terrains": list(data.get("terrains", [])),
               "control_dt": data.get("config", {}).get("sim", {}).get("control_dt", CONTROL_DT)}
-    return DesignPolicy(exportable(policy), design), source
+    source["torque_estimator"] = torque is not None
+    return DesignPolicy(exportable(policy), design, exportable(torque) if torque is not None else None), source
 
 
 def export_policy(checkpoint: str | Path, design: Design, output: str | Path, fmt: str | None = None) -> dict:

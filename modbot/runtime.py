@@ -11,6 +11,9 @@ beside ``policy.onnx``::
         targets = policy.step(state, heightmap)           # joint velocity targets, rad/s, design action order
         # or, without odometry: policy.step_observation(observation, heightmap)
 
+With a torque estimator in the file (``modbot train-torque``), each step also leaves the joints' feed-forward
+torques (N·m) for those targets in ``policy.last_torque``.
+
 ``state`` is modbot's state vector for the design (``policy.state_fields``; only the ``observation_fields`` are
 read, so x, y, z, yaw and the linear velocity may be zeros), ``observation`` those fields alone, ``heightmap``
 the 21 × 21 grid of terrain height minus body z (m) around the body, aligned with its heading. The policy was trained
@@ -64,7 +67,9 @@ class OnnxPolicy:
         self.latency = bool(latency) and control["latency_steps"] > 0
         hidden = self.metadata["modbot.recurrent_state"]["inputs"]
         self._hidden_shapes = {name: tuple(shape) for name, shape in hidden.items()}
-        self._outputs = ["action", *(f"{name}_out" for name in self._hidden_shapes)]
+        self.has_torque = "modbot.torque_layout" in self.metadata
+        self._outputs = ["action", *(["torque"] if self.has_torque else []),
+                         *(f"{name}_out" for name in self._hidden_shapes)]
         self._heightmap_shape = tuple(self.metadata["modbot.heightmap"]["shape"])
         self.reset()
 
@@ -73,6 +78,7 @@ class OnnxPolicy:
         self._feeds = {name: np.zeros(shape, dtype=self._dtypes[name]) for name, shape in self._hidden_shapes.items()}
         self._previous: tuple[np.ndarray, np.ndarray] | None = None
         self.last_action = np.zeros(len(self.action_fields))
+        self.last_torque = np.zeros(len(self.action_fields)) if self.has_torque else None
 
     def observation(self, state) -> np.ndarray:
         """The observed entries of a full state vector (``state_fields`` order)."""
@@ -102,7 +108,10 @@ class OnnxPolicy:
         feeds = self._feeds
         feeds["observation"], feeds["heightmap"] = seen
         out = self.session.run(self._outputs, feeds)
-        for name, value in zip(self._hidden_shapes, out[1:]):
+        first_hidden = 2 if self.has_torque else 1
+        for name, value in zip(self._hidden_shapes, out[first_hidden:]):
             feeds[name] = value
         self.last_action = out[0][0].astype(np.float64)
+        if self.has_torque:
+            self.last_torque = out[1][0].astype(np.float64)
         return self.last_action * self.scale
