@@ -100,9 +100,14 @@ def _cmd_model_report(args: argparse.Namespace) -> int:
 
 
 def _torque_common(args: argparse.Namespace):
+    import torch
+
     from modbot.design.library import resolve_all
     from modbot.terrain import make_terrain
 
+    if args.threads < 1:
+        raise ValueError(f"--threads {args.threads}: must be at least 1")
+    torch.set_num_threads(args.threads)
     if args.episodes < 1 or args.steps < 1:
         raise ValueError(f"--episodes {args.episodes} / --steps {args.steps}: both must be at least 1")
     terrains, heights = args.terrain or ["stairs", "curbs"], args.height_cm or [2.0, 10.0]
@@ -273,6 +278,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help="seed of the episodes" + ("" if train else " (held out: not the training seed)"))
         p.add_argument("--workers", type=int, default=None, help="worker processes (default: one per core)")
         p.add_argument("--quiet", action="store_true", help="no progress output")
+        p.add_argument("--threads", type=int, default=1, help="torch threads for the network (default 1)")
         if train:
             p.add_argument("-o", "--output", required=True, help="the policy file with the estimator (.pt)")
             p.add_argument("--epochs", type=int, default=30, help="passes over the episodes")
