@@ -61,7 +61,8 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     if args.out:
         check_output_path(args.out, "--out")
     rows = evaluate(args.controller, designs, args.terrain, args.height_cm, episodes=args.episodes,
-                    steps=args.steps, seed=args.seed, workers=args.workers, progress=not args.quiet, ray=args.ray)
+                    steps=args.steps, seed=args.seed, workers=args.workers, progress=not args.quiet, ray=args.ray,
+                    blind=args.blind)
     print(format_table(rows))
     if args.out:
         write_json(rows, args.out)
@@ -127,6 +128,88 @@ def _cmd_model_report(args: argparse.Namespace) -> int:
     if args.out:
         write_json(rows, args.out)
         print(f"wrote {args.out}")
+    return 0
+
+
+def _torque_common(args: argparse.Namespace):
+    import torch
+
+    from modbot.design.library import resolve_all
+    from modbot.terrain import make_terrain
+
+    if args.threads < 1:
+        raise ValueError(f"--threads {args.threads}: must be at least 1")
+    torch.set_num_threads(args.threads)
+    if args.episodes < 1 or args.steps < 1:
+        raise ValueError(f"--episodes {args.episodes} / --steps {args.steps}: both must be at least 1")
+    terrains, heights = args.terrain or ["stairs", "curbs"], args.height_cm or [2.0, 10.0]
+    for t in terrains:
+        for h in heights:
+            make_terrain(t, h)  # unknown terrains and impossible heights fail before any episode runs
+    return resolve_all(args.design), terrains, heights
+
+
+def _cmd_train_torque(args: argparse.Namespace) -> int:
+    from modbot.train.torque import train_torque
+
+    if args.epochs < 1:
+        raise ValueError(f"--epochs {args.epochs}: must be at least 1")
+    designs, terrains, heights = _torque_common(args)
+    trained = train_torque(args.checkpoint, args.output, designs, terrains, heights, args.episodes, args.steps,
+                           args.epochs, seed=args.seed, workers=args.workers, progress=not args.quiet)
+    print(f"wrote {args.output}: the policy file with a torque estimator ({trained})")
+    return 0
+
+
+def _cmd_torque_report(args: argparse.Namespace) -> int:
+    from modbot.evaluate import write_json
+    from modbot.train.torque import format_report, load_estimator, torque_report
+
+    load_estimator(args.checkpoint)  # no estimator: fail before any episode runs
+    designs, terrains, heights = _torque_common(args)
+    report = torque_report(args.checkpoint, designs, terrains, heights, args.episodes, args.steps, args.seed,
+                           workers=args.workers, progress=not args.quiet)
+    print(format_report(report))
+    if args.out:
+        write_json(report, args.out)
+        print(f"wrote {args.out}")
+    return 0
+
+
+def _cmd_curb_trial(args: argparse.Namespace) -> int:
+    from modbot.curb_trial import curb_trial, format_trial
+    from modbot.design.library import resolve
+    from modbot.evaluate import write_json
+
+    designs = resolve(args.design)
+    if len(designs) != 1:
+        raise ValueError(f"--design {args.design!r} names {len(designs)} designs; the trial runs one")
+    if args.starts < 1 or args.steps < 1:
+        raise ValueError(f"--starts {args.starts} / --steps {args.steps}: both must be at least 1")
+    if args.baseline_lift is not None and not 0 <= args.baseline_lift <= 0.5:
+        raise ValueError(f"--baseline-lift {args.baseline_lift}: must be in [0, 0.5] m")
+    rows = curb_trial(args.controller, args.height_cm or [19.0], starts=args.starts, steps=args.steps,
+                      design=designs[0].to_string(), baseline_lift_m=args.baseline_lift, seed=args.seed,
+                      workers=args.workers, progress=not args.quiet)
+    print(format_trial(rows))
+    if args.out:
+        write_json(rows, args.out)
+        print(f"wrote {args.out}")
+    return 0
+
+
+def _cmd_export(args: argparse.Namespace) -> int:
+    from modbot.design.library import resolve
+    from modbot.export import export_policy, output_format
+
+    output_format(args.output, args.format)  # a bad suffix fails before the checkpoint is read
+    designs = resolve(args.design)
+    if len(designs) != 1:
+        raise ValueError(f"--design {args.design!r} names {len(designs)} designs; an export is for one design")
+    summary = export_policy(args.checkpoint, designs[0], args.output, args.format)
+    inputs = ", ".join(f"{k} {tuple(v)}" for k, v in summary["inputs"].items())
+    print(f"wrote {summary['output']} ({summary['format']}, {summary['bytes'] / 1024:.0f} KiB) for design "
+          f"{summary['design']}: inputs {inputs}; outputs {', '.join(summary['outputs'])}")
     return 0
 
 
@@ -237,6 +320,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--terrain", action="append", required=True, help="terrain name or spec path; repeatable")
     p.add_argument("--height-cm", action="append", type=non_negative_float, default=None,
                    help="feature height, cm; repeatable (default 10)")
+    p.add_argument("--blind", action="store_true",
+                   help="blindfold: the controller sees level ground at the height under its body instead of the "
+                        "terrain (the paper's ablation; the studio's Blindfold)")
     _protocol_arguments(p, "write the rows as JSON here")
     p.set_defaults(func=_cmd_eval)
 
@@ -283,11 +369,63 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="write the report as JSON here")
     p.set_defaults(func=_cmd_model_report)
 
+    for name in ("train-torque", "torque-report"):
+        train = name == "train-torque"
+        p = sub.add_parser(name, help="train the torque estimator (a GNN with the policy's structure) on the joint "
+                           "torques of the policy's own simulated episodes; stored in a copy of the policy file"
+                           if train else "the torque estimator's held-out error per module type against zero and "
+                           "the stance's gravity torques (JSON)")
+        p.add_argument("checkpoint", help="policy file (.pt)" + ("" if train else " with a torque estimator"))
+        p.add_argument("--design", action="append", required=True, help="designs or groups; repeatable")
+        p.add_argument("--terrain", action="append", default=None, help="terrains (default stairs, curbs)")
+        p.add_argument("--height-cm", action="append", type=float, default=None,
+                       help="feature heights, cm (default 2 and 10)")
+        p.add_argument("--episodes", type=int, default=4 if train else 2, help="episodes per design × terrain × height")
+        p.add_argument("--steps", type=int, default=120, help="control steps per episode")
+        p.add_argument("--seed", type=int, default=0 if train else 7,
+                       help="seed of the episodes" + ("" if train else " (held out: not the training seed)"))
+        p.add_argument("--workers", type=int, default=None, help="worker processes (default: one per core)")
+        p.add_argument("--quiet", action="store_true", help="no progress output")
+        p.add_argument("--threads", type=int, default=1, help="torch threads for the network (default 1)")
+        if train:
+            p.add_argument("-o", "--output", required=True, help="the policy file with the estimator (.pt)")
+            p.add_argument("--epochs", type=int, default=30, help="passes over the episodes")
+            p.set_defaults(func=_cmd_train_torque)
+        else:
+            p.add_argument("--out", help="write the report as JSON here")
+            p.set_defaults(func=_cmd_torque_report)
+
+    p = sub.add_parser("curb-trial", help="the paper's curb trial: policy, raised-step tripod and blindfolded "
+                       "policy, N starts 1 m before a curb, 20 s each; successes = body past the curb")
+    p.add_argument("--controller", default=str(Path("checkpoints") / "modbot-paper.pt"),
+                   help="policy checkpoint (.pt; default checkpoints/modbot-paper.pt)")
+    p.add_argument("--height-cm", action="append", type=float, default=None,
+                   help="curb height, cm; repeatable (default 19, the paper's)")
+    p.add_argument("--starts", type=int, default=5, help="perturbed starts per arm and height (default 5)")
+    p.add_argument("--steps", type=int, default=240, help="control steps per start (default 240 = 20 s)")
+    p.add_argument("--design", default="llllll", help="design (default the hexapod, llllll)")
+    p.add_argument("--baseline-lift", type=float, default=None, metavar="M",
+                   help="the tripod baseline's swing lift, m (default: the curb height + 3 cm)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the perturbed starts")
+    p.add_argument("--workers", type=int, default=None, help="worker processes (default: one per core)")
+    p.add_argument("--out", help="write the rows as JSON here")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_curb_trial)
+
+    p = sub.add_parser("export", help="a policy as an ONNX (or TorchScript) graph for one design, with its layout "
+                       "in the file; run it with modbot.runtime (numpy + onnxruntime only)")
+    p.add_argument("checkpoint", help="policy file (.pt)")
+    p.add_argument("--design", required=True, help="design name, JSON path or port string (one design)")
+    p.add_argument("-o", "--output", required=True, help="output file: .onnx (ONNX) or .ts (TorchScript)")
+    p.add_argument("--format", choices=["onnx", "torchscript"], default=None,
+                   help="output format (default: from the suffix of --output)")
+    p.set_defaults(func=_cmd_export)
+
     p = sub.add_parser("bench", help="benchmarks that print and save JSON figures")
-    p.add_argument("what", choices=["sim", "learn", "gaits", "collect", "sweep"],
+    p.add_argument("what", choices=["sim", "learn", "gaits", "collect", "sweep", "export"],
                    help="sim: simulator throughput; learn: learning phases; gaits: the baseline on every design; "
                         "collect: the training data phase against a raw PyBullet loop; sweep: Ray's overhead on "
-                        "four small trainings, and the faster trial layout")
+                        "four small trainings, and the faster trial layout; export: the exported policy's cost per step")
     p.add_argument("--out", default=None, help="JSON output (default: bench/results/WHAT.json)")
     p.add_argument("--run-dir", help="learn: read MBRL phase times from this training run's metrics.csv")
     p.add_argument("--episodes", type=int, default=None, help="gaits: episodes per design (default 2)")

@@ -11,20 +11,20 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 LAYERS: list[tuple[str, ...]] = [
-    ("modbot", "modbot.paths", "modbot.cores", "modbot.retired"),  # package root and plain helpers
+    ("modbot", "modbot.paths", "modbot.cores", "modbot.retired", "modbot.runtime"),  # root, plain helpers
     ("modbot.design",),
     ("modbot.terrain",),
     ("modbot.sim",),
     ("modbot.learn",),
     ("modbot.control",),
     ("modbot.train",),
-    ("modbot.evaluate", "modbot.compare", "modbot.bench", "modbot.sweep"),
+    ("modbot.evaluate", "modbot.compare", "modbot.bench", "modbot.sweep", "modbot.curb_trial", "modbot.export"),
     ("modbot.cli", "app"),
 ]
 """Bottom to top. A module belongs to the layer of its longest matching prefix."""
 
 THIRD_PARTY_BANS = {"modbot.design": {"torch", "pybullet"}, "modbot.terrain": {"torch", "pybullet"},
-                    "modbot.sim": {"torch"}}
+                    "modbot.sim": {"torch"}, "modbot.runtime": {"torch", "pybullet"}}
 """Heavy libraries a layer must not need: the data layers load without a physics engine or torch."""
 
 

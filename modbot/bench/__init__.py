@@ -21,8 +21,10 @@ def run_benchmark(what: str, out: str | None = None, **options) -> int:
         from modbot.bench.gaits import benchmark_gaits as bench
     elif what == "sweep":
         from modbot.bench.sweep import benchmark_sweep as bench
+    elif what == "export":
+        from modbot.bench.export import benchmark_export as bench
     else:
-        raise ValueError(f"benchmark {what!r}: unknown; available: sim, learn, gaits, collect, sweep")
+        raise ValueError(f"benchmark {what!r}: unknown; available: sim, learn, gaits, collect, sweep, export")
     figures = bench(**options)
     path = Path(out) if out else paths.home() / "bench" / "results" / f"{what}.json"
     path.parent.mkdir(parents=True, exist_ok=True)
