@@ -23,6 +23,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, metavar="N",
                         help="run the recipe on seed N: sets seed, model.seed and policy_opt.seed together, so that "
                         "a second seed of a preset differs in every random choice, e.g. --config paper --seed 3")
+    parser.add_argument("--design", action="append", default=None, metavar="DESIGN",
+                        help="train on this design instead of the config's (name, group or port string; "
+                        "repeatable), e.g. --config finetune --design lwwlll")
+    parser.add_argument("--terrain", action="append", default=None, metavar="TERRAIN",
+                        help="train on this terrain instead of the config's (repeatable)")
     parser.add_argument("--export", metavar="FILE.pt",
                         help="copy the run's best policy (policy-best.pt) here, e.g. checkpoints/NAME.pt")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
@@ -57,11 +62,26 @@ def with_seed(items: list[str], seed: int | None) -> list[str]:
     return [f"{field}={seed}" for field in SEED_FIELDS] + items
 
 
+def check_choices(config) -> None:
+    """Designs and terrains that name nothing fail here, before the run directory is made."""
+    from modbot.design.library import resolve_all
+    from modbot.terrain import load_terrain_spec
+
+    resolve_all(config.designs)
+    for terrain in config.terrains:
+        load_terrain_spec(terrain)
+
+
 def run(args: argparse.Namespace) -> int:
     from modbot.train.config import load_config, resume_config
     from modbot.train.trainer import BEST_POLICY, Trainer
 
+    picked = {"designs": getattr(args, "design", None), "terrains": getattr(args, "terrain", None)}
+    picked = {k: v for k, v in picked.items() if v}
     if args.resume:
+        if picked:
+            raise ValueError(f"--{'design' if 'designs' in picked else 'terrain'} with --resume: a resumed run "
+                             "keeps what it trains on (its config.yaml); fine-tune from its policy instead")
         if args.seed is not None:
             raise ValueError(f"--seed {args.seed} with --resume: a resumed run keeps the seeds it started with (its "
                              "config.yaml); start a new run for another seed")
@@ -69,7 +89,9 @@ def run(args: argparse.Namespace) -> int:
         config = resume_config(run_dir, parse_overrides(args.set))
         trainer = Trainer(config, run_dir, resume=True, progress=not args.quiet)
     else:
-        config = load_config(args.config, parse_overrides(with_seed(args.set, args.seed)))
+        overrides = parse_overrides(with_seed(args.set, args.seed))
+        config = load_config(args.config, {**overrides, **picked})
+        check_choices(config)
         run_dir = Path(args.run_dir) if args.run_dir else paths.home() / "runs" / config.name
         trainer = Trainer(config, run_dir, progress=not args.quiet)
     final = trainer.run()

@@ -151,10 +151,35 @@ def _merge(base: dict, override: dict) -> dict:
     return out
 
 
+def resolve_init_checkpoint(value: str | None, base: Path, source: str) -> str | None:
+    """An ``init_checkpoint`` as an absolute path to an existing file, never relative to the working directory
+    by accident: a relative path is looked up under ``base`` (the modbot home for presets, a YAML file's own
+    folder, the working directory for a ``--set`` the user typed), then under the modbot home. A file that is
+    not there raises ConfigError, before a run writes anything."""
+    if not value:
+        return None
+    from modbot import paths
+
+    path = Path(value).expanduser()
+    tried = [path] if path.is_absolute() else [Path(base) / path, paths.home() / path]
+    for candidate in tried:
+        if candidate.is_file():
+            return str(candidate.resolve())
+    raise ConfigError(f"config {source}: field init_checkpoint: {value}: no such file (looked for "
+                      f"{', '.join(str(t) for t in dict.fromkeys(tried))})")
+
+
 def load_config(source: str | Path, overrides: dict | None = None) -> TrainConfig:
-    """A preset name (``smoke``, ``paper``, ``finetune``) or a YAML path, with optional nested overrides."""
+    """A preset name (``smoke``, ``paper``, ``finetune``) or a YAML path, with optional nested overrides.
+
+    A relative ``init_checkpoint`` is resolved (``resolve_init_checkpoint``): a preset's against the modbot home
+    (the repository, or ``MODBOT_HOME``), a YAML file's against the file's folder, an override's against the
+    working directory; it must exist."""
+    from modbot import paths
+
     path = Path(source)
-    if not path.suffix:
+    is_preset = not path.suffix
+    if is_preset:
         preset = PRESETS_DIR / f"{source}.yaml"
         if not preset.exists():
             names = ", ".join(sorted(p.stem for p in PRESETS_DIR.glob("*.yaml")))
@@ -170,7 +195,13 @@ def load_config(source: str | Path, overrides: dict | None = None) -> TrainConfi
         raise ConfigError(f"config {path}: malformed YAML{where}") from None
     if not isinstance(data, dict):
         raise ConfigError(f"config {path}: expected a mapping of fields, got {type(data).__name__}")
-    return validate_config(_merge(data, overrides or {}), str(path))
+    overrides = dict(overrides or {})
+    if overrides.get("init_checkpoint"):
+        overrides["init_checkpoint"] = resolve_init_checkpoint(overrides["init_checkpoint"], Path.cwd(), "--set")
+    elif isinstance(data.get("init_checkpoint"), str) and "init_checkpoint" not in overrides:
+        base = paths.home() if is_preset else path.resolve().parent
+        data = {**data, "init_checkpoint": resolve_init_checkpoint(data["init_checkpoint"], base, str(path))}
+    return validate_config(_merge(data, overrides), str(path))
 
 
 def validate_config(data: dict, source: str) -> TrainConfig:

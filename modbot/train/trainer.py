@@ -33,11 +33,13 @@ import yaml
 from modbot.design.design import Design
 from modbot.design.library import groups as design_groups, resolve_all
 from modbot.learn import (
+    DynamicsConfig,
     DynamicsEnsemble,
     ModelTrainer,
     ModularDynamics,
     ModularPolicy,
     NonFiniteLossError,
+    PolicyConfig,
     PolicyOptimizer,
     StartStates,
     TrajectoryData,
@@ -124,11 +126,20 @@ class Trainer:
     def _start_fresh(self) -> None:
         if (self.run_dir / RUN_STATE).exists():
             raise FileExistsError(f"{self.run_dir} already holds a run; use --resume {self.run_dir} to continue it")
+        data = None
+        if self.config.init_checkpoint:
+            # Read before anything is written: a missing or unreadable checkpoint leaves no half-made run.
+            data = load_policy_file(Path(self.config.init_checkpoint))
+            # The networks trained are the checkpoint's: the saved config must describe those, not the defaults
+            # (else a resumed run or a reader of config.yaml would build other networks).
+            update = {"policy": PolicyConfig.model_validate(data["policy"]["config"])}
+            if data.get("model") is not None:
+                update["dynamics"] = DynamicsConfig.model_validate(data["model"]["config"])
+            self.config = self.config.model_copy(update=update)
         self.run_dir.mkdir(parents=True, exist_ok=True)
         self.config.dump(self.run_dir / "config.yaml")
         write_environment(self.run_dir, self.config.seed)
-        if self.config.init_checkpoint:
-            data = load_policy_file(Path(self.config.init_checkpoint))
+        if data is not None:
             self.policy = ModularPolicy.from_checkpoint(data["policy"])
             if data.get("model") is not None:
                 self.models = [ModularDynamics.from_checkpoint(data["model"]) for _ in self.models]

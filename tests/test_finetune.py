@@ -1,0 +1,68 @@
+"""Fine-tuning from a checkpoint: the preset's checkpoint found from any directory, a missing one refused before
+anything is written, the saved config describing the networks trained, and a tiny run end to end."""
+
+import subprocess
+import sys
+
+import pytest
+import yaml
+
+from modbot import paths
+from modbot.learn import DynamicsConfig, PolicyConfig
+from modbot.train.checkpoint import load_policy_controller, load_policy_file
+from modbot.train.config import ConfigError, load_config
+
+SHIPPED = paths.PACKAGE_ROOT / "checkpoints" / "modbot-paper.pt"
+TINY = ["iterations=1", "model_steps_first=4", "policy_steps=2", "data.initial_episodes=1", "data.initial_steps=12",
+        "data.policy_episodes=1", "data.noisy_episodes=0", "data.policy_steps=12", "data.start_states_per_design=8",
+        "policy_opt.batch_size=4", "policy_opt.horizon=4", "eval_episodes=1", "eval_steps=12", "workers=1"]
+
+
+def test_the_finetune_preset_finds_its_checkpoint_from_any_directory(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # not the repository: the preset's relative path must not depend on it
+    config = load_config("finetune")
+    assert config.init_checkpoint == str(SHIPPED.resolve())
+
+
+def test_a_missing_init_checkpoint_is_refused_before_anything_is_written(tmp_path, monkeypatch, capsys):
+    from modbot.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "mine.yaml").write_text("designs: [lwllwl]\ninit_checkpoint: nowhere/policy.pt\n")
+    with pytest.raises(ConfigError, match="init_checkpoint: nowhere/policy.pt: no such file"):
+        load_config(tmp_path / "mine.yaml")
+    run_dir = tmp_path / "run"
+    assert main(["train", "--config", "mine.yaml", "--run-dir", str(run_dir)]) == 2
+    assert "no such file" in capsys.readouterr().err
+    assert main(["train", "--config", "smoke", "--set", "init_checkpoint=missing.pt", "--run-dir",
+                 str(run_dir)]) == 2
+    assert main(["train", "--config", "finetune", "--design", "lxllwl", "--run-dir", str(run_dir)]) == 2
+    assert not run_dir.exists()
+
+
+@pytest.mark.slow
+def test_finetune_a_design_from_the_shipped_checkpoint_end_to_end(tmp_path):
+    run_dir = tmp_path / "run"
+    cmd = [sys.executable, "-m", "modbot.cli", "train", "--config", "finetune", "--design", "wlwlll",
+           "--terrain", "curbs", "--run-dir", str(run_dir), "--quiet"]
+    for item in TINY:
+        cmd += ["--set", item]
+    result = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-2000:]
+    shipped = load_policy_file(SHIPPED)
+    saved = yaml.safe_load((run_dir / "config.yaml").read_text())
+    assert saved["init_checkpoint"] == str(SHIPPED.resolve()) and saved["designs"] == ["wlwlll"]
+    assert saved["terrains"] == ["curbs"]
+    # config.yaml describes the networks trained: the checkpoint's, not the trainer's defaults.
+    assert saved["policy"] == PolicyConfig.model_validate(shipped["policy"]["config"]).model_dump(mode="json")
+    assert saved["dynamics"] == DynamicsConfig.model_validate(shipped["model"]["config"]).model_dump(mode="json")
+    assert saved["policy"] != PolicyConfig().model_dump(mode="json")  # the shipped networks are not the defaults
+    final = load_policy_file(run_dir / "policy.pt")
+    assert final["policy"]["config"] == shipped["policy"]["config"]
+    changed = [k for k, v in final["policy"]["state_dict"].items()
+               if not (v == shipped["policy"]["state_dict"][k]).all()]
+    assert changed, "the policy was not trained at all"
+    from modbot.design.design import Design
+
+    controller = load_policy_controller(run_dir / "policy.pt", Design.from_string("wlwlll"))
+    assert controller is not None
