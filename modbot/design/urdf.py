@@ -195,7 +195,12 @@ def actuated_joint_names(design: Design, catalog: Catalog = CATALOG) -> list[str
 
 
 def urdf_string(design: Design, catalog: Catalog = CATALOG) -> str:
-    return build_urdf(design, catalog).write_xml_string().decode()
+    """The design's URDF as indented XML, one element per line (readable in an editor and in diffs)."""
+    from lxml import etree
+
+    # yourdfpy's write_xml_string drops keyword arguments (it passes them positionally), so indent here.
+    return etree.tostring(build_urdf(design, catalog).write_xml(), xml_declaration=True, encoding="utf-8",
+                          pretty_print=True).decode()
 
 
 def write_urdf(design: Design, path: str | Path, catalog: Catalog = CATALOG) -> Path:
