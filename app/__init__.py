@@ -7,6 +7,8 @@ Start it with ``modbot-serve`` (see ``app.server``). The modules, one concern ea
 2. ``app.state``      — pure design-editing state: a draft that may be invalid, the last valid design, mirror
                         mode, undo/redo; save-name checks and saving into ``designs/``.
 3. ``app.projection`` — camera maths: world point → pixel through a client's camera (tests, benchmark).
+   ``app.page``       — (3b) the tab's page script (renderer / frame-rate probe, link parameters, shortcut keys,
+                        clickable diagram ports) and the light / full render.
 4. ``app.scene``      — drawing into one client's scene: robot links streamed from PyBullet poses, the ghost,
                         the terrain mesh, port markers, the heightmap points.
 5. ``app.sim_worker`` — (5a) one tab's simulation thread: the only thread touching its PyBullet clients and

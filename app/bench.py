@@ -1,18 +1,25 @@
 """9. ``python -m app.bench``: figures of the studio's live loop with one connected browser tab.
 
-It starts a studio in this process (lite render), connects headless Chromium through Playwright (the browser
-renders the scene, as a user's would, through software WebGL), and measures:
+It starts a studio in this process as a user would (no ``--lite``: the tab picks its render from what the page
+reports), connects headless Chromium through Playwright (the browser renders the scene, as a laptop's without a
+GPU driver would, through software WebGL), and measures:
+
+- ``page_load_to_robot_on_screen_s``: from ``page.goto`` to the first robot drawn (goal <= 2 s), and
+  ``render_chosen``: the renderer the page reported and whether the light render was kept (goal: yes);
+- ``browser_render_fps_playing``: the page's frame rate while a run plays (goal >= 20 fps at 1x);
 
 - ``realtime``: simulated seconds per wall second at the 1× setting with the controller in the loop (should be
   1.0: the loop paces itself), and the pose-stream rate: pose sets the server sent per second (goal ≥ 30 Hz)
   (and the browser's own render rate, which software WebGL on a small CPU keeps low);
-- ``max_speed``: simulated seconds per wall second at the "max" setting (still streaming poses): the margin;
+- ``max_speed``: simulated seconds per wall second at the "max" setting (still streaming poses): the margin
+  (goal >= 3);
 - ``port_click``: from a mouse click on a port marker to the rebuilt robot on screen (the browser's DOM shows
   the new design, which viser delivers in the same atomic message batch as the robot's scene nodes, plus two
-  animation frames), split into the click reaching the server, and the server's part (click event → rebuilt
-  robot flushed to the websocket); the rest is the browser applying and rendering it.
+  animation frames; goal: median <= 0.5 s), split into the click reaching the server, and the server's part
+  (click event → rebuilt robot flushed to the websocket); the rest is the browser applying and rendering it.
 
-Results are printed and written to ``bench/results/app.json`` (``--out`` to change).
+Results are printed and written to ``bench/results/app.json`` (``--out`` to change), with the machine's load
+average before and after: on a shared machine the figures are those of a loaded one.
 """
 
 from __future__ import annotations
@@ -56,7 +63,10 @@ def _play(session, page, speed: float, seconds: float, probe_fps: bool = True) -
     sim0 = w.call(lambda w: w.t)
     wall0 = time.perf_counter()
     w.submit("play")
-    time.sleep(seconds)
+    # The browser's frame rate while the run plays (the FPS probe takes 2 s of the window).
+    time.sleep(min(1.0, seconds / 3))
+    fps_playing = page.evaluate(FPS_PROBE) if probe_fps else None
+    time.sleep(max(0.0, seconds - (time.perf_counter() - wall0)))
     w.submit("pause")
     sim1 = w.call(lambda w: w.t)
     wall1 = time.perf_counter()
@@ -76,6 +86,7 @@ def _play(session, page, speed: float, seconds: float, probe_fps: bool = True) -
         "pose_update_cost_ms_median": round(1000 * statistics.median(costs), 2) if costs else None,
         "distance_m": round(session.last_readouts.get("distance", float("nan")), 3),
         "links_streamed": len(session.robot_view.frames),
+        "browser_render_fps_playing": fps_playing,
         "browser_render_fps_after": fps,
     }
 
@@ -128,22 +139,37 @@ def run(out: Path, seconds: float = 6.0, clicks: int = 8, design: str = "llllll"
     from app.server import Studio, StudioConfig
     from modbot.train.environment import bench_machine
 
-    studio = Studio(StudioConfig(port=_free_port(), lite=True, design=design, terrain=terrain,
+    # No --lite: the studio picks the render from what the page reports, as for a user.
+    studio = Studio(StudioConfig(port=_free_port(), design=design, terrain=terrain,
                                  height_cm=height_cm, checkpoint=controller))
+    load_before = os.getloadavg()
     try:
         with sync_playwright() as p:
             browser = p.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
             page = browser.new_page(viewport=VIEWPORT)
+            t_load = time.perf_counter()
             page.goto(studio.url)
+            page.wait_for_function("t => document.body.innerText.includes(t)", arg=f"Robot on screen: {design}",
+                                   timeout=60000)
+            page.evaluate("new Promise(r => requestAnimationFrame(() => requestAnimationFrame(r)))")
+            first_robot_s = time.perf_counter() - t_load
             session = studio.wait_for_session(60)
-            page.wait_for_function("document.body.innerText.includes('Robot on screen')", timeout=30000)
-            time.sleep(1.0)
+            deadline = time.time() + 20
+            while time.time() < deadline and (session.browser is None or session.browser.fps is None):
+                time.sleep(0.1)  # the page's renderer / frame-rate report decides the render
+            time.sleep(0.5)
+            report = session.browser
             results = {
                 "benchmark": "app live loop, one connected browser tab (headless Chromium, software WebGL)",
                 "design": design, "terrain": f"{terrain} {height_cm:g} cm", "controller": session.controller_spec,
                 "machine": bench_machine(),
+                "load_average_1min_before": round(load_before[0], 2),
                 "fps_target": studio.config.fps,
                 "browser": f"headless Chromium {browser.version}, viewport {VIEWPORT['width']}x{VIEWPORT['height']}",
+                "page_load_to_robot_on_screen_s": round(first_robot_s, 3),
+                "render_chosen": {"lite": session.lite, "renderer": report.renderer if report else None,
+                                  "software": report.software if report else None,
+                                  "reported_fps": round(report.fps, 1) if report and report.fps else None},
                 "browser_render_fps_idle": page.evaluate(FPS_PROBE),
                 "port_click": _click_latency(session, page, clicks),
                 "realtime": _play(session, page, 1.0, seconds),
@@ -165,7 +191,15 @@ def run(out: Path, seconds: float = 6.0, clicks: int = 8, design: str = "llllll"
     rt, mx = results["realtime"], results["max_speed"]
     measured = [(results["controller"], rt, mx)] + [(p["controller"], p["realtime"], p["max_speed"])
                                                     for p in results.get("policies", []) if "realtime" in p]
-    results["goals"] = {}
+    clicks = results["port_click"]["click_to_screen"]
+    results["goals"] = {
+        "robot on screen <= 2 s after page load": results["page_load_to_robot_on_screen_s"] <= 2.0,
+        "port click -> rebuilt robot on screen <= 0.5 s (median)": bool(clicks) and clicks["median_ms"] <= 500,
+        "browser >= 20 fps while a run plays (1x)": (rt["browser_render_fps_playing"] or 0) >= 20,
+        "one client >= 3x real time at max": mx["sim_s_per_wall_s"] >= 3.0,
+        "software WebGL detected -> light render": bool(results["render_chosen"]["lite"]),
+    }
+    results["load_average_1min_after"] = round(os.getloadavg()[0], 2)
     for name, r, m in measured:
         tag = "tripod" if name == "tripod" else "policy"
         results["goals"].update({

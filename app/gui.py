@@ -16,6 +16,7 @@ import traceback
 import numpy as np
 
 from app import options
+from app.page import SHORTCUTS
 from modbot.design.catalog import CATALOG
 from modbot.design.design import DesignError
 
@@ -59,16 +60,28 @@ def graph_svg(ports, size: int = 190) -> str:
         if kind is not None:
             parts.append(f'<line x1="{c}" y1="{c}" x2="{x:.1f}" y2="{y:.1f}" stroke="#555" stroke-width="2"/>')
         dash = ' stroke-dasharray="3,3"' if kind is None else ""
-        parts.append(f'<circle cx="{x:.1f}" cy="{y:.1f}" r="17" fill="{colours[kind]}" stroke="#333"{dash}/>')
         label = {"leg": "L", "wheel": "W", None: "·"}[kind]
-        parts.append(f'<text x="{x:.1f}" y="{y + 4:.1f}" font-size="12" text-anchor="middle" fill="white" '
-                     f'font-family="sans-serif">{i + 1}{label}</text>')
+        # data-modbot-port: the page script (app.page) turns a click on the port into a port edit.
+        parts.append(f'<g data-modbot-port="{i + 1}" style="cursor:pointer"><title>port {i + 1}: '
+                     f'{kind or "empty"} (click to put the selected module here)</title>'
+                     f'<circle cx="{x:.1f}" cy="{y:.1f}" r="17" fill="{colours[kind]}" stroke="#333"{dash}/>'
+                     f'<text x="{x:.1f}" y="{y + 4:.1f}" font-size="12" text-anchor="middle" fill="white" '
+                     f'font-family="sans-serif">{i + 1}{label}</text></g>')
     parts.append(f'<rect x="{c - 22}" y="{c - 26}" width="44" height="52" rx="6" fill="#8c9096" stroke="#333"/>')
     parts.append(f'<text x="{c}" y="{c + 4}" font-size="11" text-anchor="middle" fill="white" '
                  f'font-family="sans-serif">body</text>')
     parts.append(f'<text x="{c}" y="12" font-size="10" text-anchor="middle" fill="#666" '
                  f'font-family="sans-serif">front</text></svg>')
     return "".join(parts)
+
+
+NO_USER_DESIGNS = "(none saved yet)"
+
+
+def _design_labels(entries) -> tuple[list[str], list[str]]:
+    shipped = [e.label for e in entries if e.shipped] or ["(none)"]
+    mine = [e.label for e in entries if not e.shipped] or [NO_USER_DESIGNS]
+    return shipped, mine
 
 
 def graph_listing(design) -> str:
@@ -84,6 +97,7 @@ class StudioGui:
         self.session = session
         self.gui = gui
         s = session
+        self._view_folder(s)
         tabs = gui.add_tab_group()
         with tabs.add_tab("Design"):
             self._design_tab(s)
@@ -92,6 +106,37 @@ class StudioGui:
         with tabs.add_tab("Train"):
             self._train_tab(s)
         self.tabs = tabs
+
+    # --- View and help (above the tabs) ---------------------------------------------------------------------
+    def _view_folder(self, s) -> None:
+        gui = self.gui
+        with gui.add_folder("View"):
+            self.lite = gui.add_checkbox("Light render", s.lite, hint="no shadows, no environment map: quick "
+                                         "under software WebGL; set by itself from what this browser reports")
+            self.lite.on_update(guarded(s, "Light render")(lambda e: s.set_lite(self.lite.value, by_user=True)))
+            self.reset_view_btn = gui.add_button("Reset view", hint="back to the default view of the robot")
+            self.reset_view_btn.on_click(guarded(s, "Reset view")(lambda e: s.reset_view()))
+            # The page script (app.page) types its reports here; the server writes a summary back.
+            self.browser_txt = gui.add_text("Browser", "", disabled=True,
+                                            hint="this page's WebGL renderer and frame rate, as it reported them")
+            self.browser_txt.on_update(lambda e: s.page_report(self.browser_txt.value))
+        with gui.add_folder("Help", expand_by_default=False):
+            keys = " · ".join(f"**{'Space' if k == 'space' else k}** {what}" for k, what in SHORTCUTS.items())
+            gui.add_markdown(
+                f"**Keys** (outside text boxes): {keys}.<br>"
+                "**Design**: pick Leg / Wheel / Empty, then click a port marker on the body or a port in the "
+                "diagram. **Run**: Play / Pause / Reset / Step; *Protocol run* runs the paper's 200-step "
+                "episode for the robot and the ghost and shows their distances. **Train**: fine-tune the "
+                "shipped policy on the design in a background job; its result joins the controller lists.<br>"
+                "**Links**: `?design=lwllwl&terrain=curbs&height=6` (also `seed=`) opens a design on a terrain.")
+
+    def show_browser(self, summary: str) -> None:
+        if self.browser_txt.value != summary:
+            self.browser_txt.value = summary
+
+    def show_lite(self, lite: bool) -> None:
+        if self.lite.value != lite:
+            self.lite.value = lite
 
     # --- Design -----------------------------------------------------------------------------------------------
     def _design_tab(self, s) -> None:
@@ -110,10 +155,18 @@ class StudioGui:
         self.onscreen_md = gui.add_markdown("")
         self.graph = gui.add_html("")
         with gui.add_folder("Load"):
-            names = options.design_names() or ["(none)"]
-            self.design_dd = gui.add_dropdown("Shipped design", names, initial_value=names[0])
+            shipped, mine = _design_labels(options.design_entries())
+            self.design_dd = gui.add_dropdown("Shipped design", shipped, initial_value=shipped[0])
+            self.design_info = gui.add_markdown("")
             self.load_btn = gui.add_button("Load design")
             self.load_btn.on_click(guarded(s, "Load design")(lambda e: s.load_design(self.design_dd.value)))
+            self.user_dd = gui.add_dropdown("Your designs", mine, initial_value=mine[0])
+            self.user_info = gui.add_markdown("")
+            self.user_load_btn = gui.add_button("Load your design", disabled=mine == [NO_USER_DESIGNS])
+            self.user_load_btn.on_click(guarded(s, "Load design")(lambda e: s.load_design(self.user_dd.value)))
+            for dd, md in ((self.design_dd, self.design_info), (self.user_dd, self.user_info)):
+                dd.on_update(lambda e, dd=dd, md=md: self._show_entry(dd, md))
+            self.set_design_entries(options.design_entries())
             self.ports_txt = gui.add_text("Port string", "", hint="six letters l/w/n for ports 1..6, e.g. lwllwl")
             self.apply_btn = gui.add_button("Apply port string")
             self.apply_btn.on_click(guarded(s, "Port string")(lambda e: s.apply_port_string(self.ports_txt.value)))
@@ -128,6 +181,28 @@ class StudioGui:
             # Raw HTML <pre>: the browser inserts it directly; a 20 kB textarea or markdown code block took
             # ~0.5 s of browser time per edit under software rendering.
             self.urdf_html = gui.add_html("")
+
+    def set_design_entries(self, entries) -> None:
+        """Fill the two load lists (shipped designs, the user's own) and their descriptions."""
+        self._entries = {e.label: e for e in entries}
+        shipped, mine = _design_labels(entries)
+        for dd, labels in ((self.design_dd, shipped), (self.user_dd, mine)):
+            if tuple(dd.options) != tuple(labels):
+                dd.options = labels
+        self.user_load_btn.disabled = mine == [NO_USER_DESIGNS]
+        self._show_entry(self.design_dd, self.design_info)
+        self._show_entry(self.user_dd, self.user_info)
+
+    def _show_entry(self, dropdown, markdown) -> None:
+        entry = getattr(self, "_entries", {}).get(dropdown.value)
+        text = f'<span style="font-size:12px">{entry.describe()}</span>' if entry is not None else ""
+        if markdown.content != text:
+            markdown.content = text
+
+    def design_name_for(self, label: str) -> str:
+        """The design name behind a load-list label (a plain name is accepted as it is)."""
+        entry = getattr(self, "_entries", {}).get(label)
+        return entry.name if entry is not None else str(label)
 
     def confirm_overwrite(self, name: str, on_yes) -> None:
         """A modal asking before a save replaces an existing design."""
@@ -187,6 +262,23 @@ class StudioGui:
         self.blind = gui.add_checkbox("Blindfold", False, hint="feed the controller a flat heightmap at the "
                                       "ground height under the body")
         self.blind.on_update(guarded(s, "Blindfold")(lambda e: s.set_blind(self.blind.value)))
+        with gui.add_folder("Protocol run"):
+            self.protocol_btn = gui.add_button("Protocol run (200 steps)", hint="the paper's episode for the robot "
+                                               "and the ghost: the start of `modbot eval --seed SEED` (SEED: the "
+                                               "terrain seed), 200 control steps or until the body flips")
+            self.protocol_btn.on_click(guarded(s, "Protocol run")(lambda e: s.protocol_run()))
+            self.protocol_md = gui.add_markdown("")
+            from viser import uplot
+
+            empty = np.zeros(1)
+            self.protocol_plot = gui.add_uplot(
+                (empty, empty * np.nan, empty * np.nan),
+                (uplot.Series(label="time (s)"),
+                 uplot.Series(label="robot (m)", stroke="#28aa5a", width=2),
+                 uplot.Series(label="ghost (m)", stroke="#9a59d1", width=2, dash=[6, 4])),
+                scales={"x": uplot.Scale(time=False, auto=True)},
+                axes=(uplot.Axis(label="time (s)"), uplot.Axis(label="forward (m)")),
+                title="Distance over time", aspect=1.8, visible=False)
         with gui.add_folder("Terrain"):
             names = options.terrain_names() or ["flat"]
             name, height, seed = s.terrain_args
@@ -210,6 +302,16 @@ class StudioGui:
             self.ghost_ctl = gui.add_dropdown("Ghost controller", list(opts), initial_value=options.TRIPOD)
             for h in (self.compare, self.ghost_ctl):
                 h.on_update(guarded(s, "Compare")(lambda e: s.set_compare(self.compare.value, self.ghost_ctl.value)))
+            self.ghost_blind = gui.add_checkbox("Blindfold ghost", False, hint="the ghost's own blindfold: run "
+                                                "the same controller sighted and blind side by side")
+            self.ghost_blind.on_update(guarded(s, "Blindfold ghost")(lambda e: s.set_ghost_blind(
+                self.ghost_blind.value)))
+
+    def show_terrain(self, name: str, height_cm: float, seed: int) -> None:
+        """Put the terrain widgets back to what runs (after a refused value)."""
+        for handle, value in ((self.terrain, name), (self.height, float(height_cm)), (self.seed, int(seed))):
+            if handle.value != value:
+                handle.value = value
 
     def set_controller_options(self, opts: dict[str, str], main_spec: str, ghost_spec: str) -> None:
         labels = list(opts)
@@ -223,34 +325,89 @@ class StudioGui:
     def show_readouts(self, r: dict) -> None:
         flipped = "**yes**" if r["flipped"] else "no"
         speed = "max" if math.isinf(r["speed_factor"]) else f"{r['speed_factor']:g}×"
-        text = (f"**t** {r['time']:.1f} s · **forward** {r['distance']:.2f} m · **speed** {r['speed']:.2f} m/s · "
-                f"**heading** {r['heading_deg']:+.0f}° · **flipped** {flipped}<br>"
-                f"{'playing' if r['playing'] else 'paused'} ({speed}) · "
-                f"controller `{r['controller']}`" + (" · **blindfolded**" if r["blind"] else ""))
+        name, height, seed = r["terrain"]
+        text = (f"**t** {r['time']:.1f} s · **forward** {r['distance']:.2f} m · **speed** {r['speed']:.2f} m/s<br>"
+                f"**heading** {r['heading_deg']:+.0f}° · **flipped** {flipped} · "
+                f"{'**playing**' if r['playing'] else 'paused'} ({speed})<br>"
+                f"**terrain** {name} {height:g} cm, seed {seed}<br>"
+                f"**controller** `{options.controller_label(r['controller'])}`"
+                + (" · **blindfolded**" if r["blind"] else ""))
         if "ghost_distance" in r:
-            text += (f"<br>ghost `{r['ghost_controller']}`: forward {r['ghost_distance']:.2f} m"
-                     + (" (flipped)" if r["ghost_flipped"] else ""))
+            text += (f"<br>**ghost** `{options.controller_label(r['ghost_controller'])}`, "
+                     + ("**blindfolded**" if r.get("ghost_blind") else "sighted")
+                     + f": forward {r['ghost_distance']:.2f} m" + (" (flipped)" if r["ghost_flipped"] else ""))
         if self.readouts.content != text:
             self.readouts.content = text
+
+    def show_protocol(self, p) -> None:
+        """The protocol run's live distance plot and, once it has ended, its summary (``app.sim_worker.Protocol``)."""
+        tracks = p.tracks
+        n = max((len(t.times) for t in tracks.values()), default=1)
+        longest = max(tracks.values(), key=lambda t: len(t.times))
+        x = np.asarray(longest.times, dtype=float)
+
+        def series(slot):
+            out = np.full(n, np.nan)
+            if slot in tracks:
+                out[:len(tracks[slot].distances)] = tracks[slot].distances
+            return out
+
+        self.protocol_plot.data = (x, series("main"), series("ghost"))
+        self.protocol_plot.visible = True
+        head = (f"**Protocol run** on {p.terrain} {p.height_cm:g} cm, seed {p.seed} (start seed {p.start_seed}), "
+                f"{p.design}")
+        if p.cancelled:
+            state = f"stopped: {p.cancelled}"
+        elif p.finished:
+            state = "done"
+        else:
+            state = f"step {max(t.steps for t in tracks.values())} of {p.steps}"
+        lines = [f"{head} — {state}"]
+        for slot, t in tracks.items():
+            who = "robot" if slot == "main" else "ghost"
+            ctl = options.controller_label(t.controller)
+            end = (f"**{t.distance:.2f} m**, heading error {math.degrees(t.heading_error):.0f}°, "
+                   f"flipped {'**yes**' if t.flipped else 'no'}" if t.done else f"{t.distance:.2f} m so far")
+            lines.append(f"{who} `{ctl}`{' (blindfolded)' if t.blind else ''}: {end}")
+        if p.finished and not p.cancelled:
+            main = tracks["main"]
+            lines.append(f"Same figures as `modbot eval --controller {options.controller_label(main.controller)} "
+                         f"--design {p.design} --terrain {p.terrain} --height-cm {p.height_cm:g} --seed {p.seed} "
+                         "--episodes 1`" + (" (without the blindfold)" if main.blind else ""))
+        self.protocol_md.content = "<br>".join(lines)
 
     # --- Train ------------------------------------------------------------------------------------------------
     def _train_tab(self, s) -> None:
         gui = self.gui
-        gui.add_markdown("Train or fine-tune a policy in a background process (the same headless backend as "
-                         "`modbot-serve --train`). One job at a time; it survives a browser reload.")
-        presets = options.train_presets()
-        self.train_preset = gui.add_dropdown("Preset", presets, initial_value="smoke" if "smoke" in presets
-                                             else presets[0], hint="modbot/train/presets: smoke is seconds-scale")
-        self.train_designs = gui.add_dropdown("Designs", list(TRAIN_DESIGNS), initial_value=TRAIN_DESIGNS[0])
-        self.train_terrains = gui.add_dropdown("Terrains", list(TRAIN_TERRAINS), initial_value=TRAIN_TERRAINS[0])
-        self.train_iters = gui.add_number("Iterations", 2, min=1, max=10000, step=1)
-        self.finetune = gui.add_checkbox("Fine-tune the selected checkpoint", True,
-                                         hint="start from the Run tab's controller if it is a checkpoint")
-        self.train_start = gui.add_button("Start training")
-        self.train_start.on_click(guarded(s, "Start training")(lambda e: s.start_training(
-            self.train_designs.value, self.train_terrains.value, int(self.train_iters.value), self.finetune.value,
-            self.train_preset.value)))
-        self.train_cancel = gui.add_button("Cancel training", color="red")
+        gui.add_markdown("Train in a background process (`modbot train`): one job at a time; it keeps running "
+                         "when the page is reloaded, and its policy joins the controller lists when it ends.")
+        with gui.add_folder("Fine-tune this design"):
+            self.finetune_md = gui.add_markdown("")
+            preset = options.finetune_preset()
+            self.finetune_iters = gui.add_number("Iterations", int(preset.get("iterations", 3)), min=1, max=1000,
+                                                 step=1, hint="MBRL iterations: model → policy → fresh data")
+            self.finetune_iters.on_update(lambda e: self.show_finetune(s.editor.design, s.terrain_args))
+            self.finetune_btn = gui.add_button("Fine-tune the shipped policy on this design", color="green")
+            self.finetune_btn.on_click(guarded(s, "Fine-tune")(lambda e: s.start_finetune(
+                int(self.finetune_iters.value))))
+            self.compare_btn = gui.add_button("Compare the result with the shipped policy", disabled=True,
+                                              hint="Run tab: the fine-tuned policy drives the robot, the shipped "
+                                              "one the ghost; then Protocol run")
+            self.compare_btn.on_click(guarded(s, "Compare")(lambda e: s.compare_with_shipped()))
+        with gui.add_folder("Other training", expand_by_default=False):
+            presets = options.train_presets()
+            self.train_preset = gui.add_dropdown("Preset", presets, initial_value="smoke" if "smoke" in presets
+                                                 else presets[0], hint="modbot/train/presets: smoke is seconds-scale")
+            self.train_designs = gui.add_dropdown("Designs", list(TRAIN_DESIGNS), initial_value=TRAIN_DESIGNS[0])
+            self.train_terrains = gui.add_dropdown("Terrains", list(TRAIN_TERRAINS), initial_value=TRAIN_TERRAINS[0])
+            self.train_iters = gui.add_number("Iterations", 2, min=1, max=10000, step=1)
+            self.finetune = gui.add_checkbox("Start from the Run tab's checkpoint", True,
+                                             hint="fine-tune the Run tab's controller if it is a checkpoint")
+            self.train_start = gui.add_button("Start training")
+            self.train_start.on_click(guarded(s, "Start training")(lambda e: s.start_training(
+                self.train_designs.value, self.train_terrains.value, int(self.train_iters.value),
+                self.finetune.value, self.train_preset.value)))
+        self.train_cancel = gui.add_button("Cancel training", color="red", disabled=True)
         self.train_cancel.on_click(guarded(s, "Cancel training")(lambda e: s.cancel_training()))
         self.train_progress = gui.add_progress_bar(0.0)
         self.train_md = gui.add_markdown("No training job yet.")
@@ -263,16 +420,34 @@ class StudioGui:
              uplot.Series(label="eval distance (m)", stroke="#3278e6", width=2),
              uplot.Series(label="imagined reward", stroke="#e0702a", width=2)),
             scales={"x": uplot.Scale(time=False, auto=True)},
-            axes=(uplot.Axis(label="iteration"), uplot.Axis()),
+            # Whole iterations only on the x axis (uPlot would otherwise tick 0.5, 1.5, ...).
+            axes=(uplot.Axis(label="iteration", incrs=(1, 2, 5, 10, 20, 50, 100, 200, 500, 1000)), uplot.Axis()),
             title="Training curve", aspect=1.6, visible=False)
         self._plot_key = None
+
+    def show_finetune(self, design, terrain_args) -> None:
+        """What the fine-tune button would run: the design and terrain from the editor, the preset's budget."""
+        preset = options.finetune_preset()
+        data = preset.get("data", {})
+        iters = int(self.finetune_iters.value)
+        text = (f"Starts from `{options.controller_label(str(preset.get('init_checkpoint', '')))}` and trains on "
+                f"**{design.name or design.to_string()}** (`{design.to_string()}`) on **{terrain_args[0]}** "
+                f"(its curriculum climbs from flat ground in 2 cm levels).<br>"
+                f"Budget: {iters} iteration{'s' if iters != 1 else ''}; each: "
+                f"{preset.get('model_steps_first', '?')} model steps (first), {preset.get('policy_steps', '?')} "
+                f"policy steps, {data.get('initial_episodes', '?')} random + {data.get('policy_episodes', '?')} "
+                f"policy + {data.get('noisy_episodes', '?')} noisy episodes per level (preset `finetune`).")
+        if self.finetune_md.content != text:
+            self.finetune_md.content = text
 
     def show_job(self, status) -> None:
         """Progress bar, status line and the reward / distance curve of the job (``app.jobs.JobStatus``)."""
         if status is None:
             self.train_md.content = "No training job yet."
             self.train_progress.value = 0.0
+            self.train_cancel.disabled = True
             return
+        self.compare_btn.disabled = status.state != "done"
         self.train_progress.value = float(np.clip(100 * status.fraction, 0, 100))
         self.train_progress.animated = status.state == "running"
         self.train_md.content = status.describe()

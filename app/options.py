@@ -10,6 +10,7 @@ by its path relative to the modbot home (``checkpoints/NAME.pt``, ``runs/app/JOB
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 from modbot import paths
@@ -23,9 +24,73 @@ DEFAULT_HEIGHT_CM = 10.0  # "moderate": half the slider's range, about half the 
 HEIGHT_RANGE_CM = (0.0, 20.0, 2.0)  # slider min, max, step
 
 
+def check_height_cm(value) -> float:
+    """A feature height the studio offers: on the slider's 2 cm grid within its range; ValueError otherwise."""
+    lo, hi, step = HEIGHT_RANGE_CM
+    try:
+        height = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"feature height {value!r}: not a number; allowed {lo:g}..{hi:g} cm in {step:g} cm "
+                         "steps") from None
+    on_grid = abs(height / step - round(height / step)) < 1e-6
+    if not (lo <= height <= hi and on_grid):
+        raise ValueError(f"feature height {height:g} cm: allowed {lo:g}..{hi:g} cm in {step:g} cm steps "
+                         f"({', '.join(f'{h:g}' for h in _height_grid())})")
+    return float(round(height / step) * step)
+
+
+def _height_grid() -> list[float]:
+    lo, hi, step = HEIGHT_RANGE_CM
+    return [lo + k * step for k in range(int(round((hi - lo) / step)) + 1)]
+
+
 def design_names() -> list[str]:
     """Shipped (and saved) designs in ``designs/``, by name."""
     return list(available())
+
+
+@dataclass(frozen=True)
+class DesignEntry:
+    """One design of the load lists: its name, port string, description, groups and where it comes from."""
+
+    name: str
+    ports: str
+    description: str
+    groups: tuple[str, ...]
+    shipped: bool
+
+    @property
+    def label(self) -> str:
+        """What a dropdown shows: the name, then the port string and groups where they add something."""
+        extra = [self.ports] if self.ports != self.name else []
+        extra += list(self.groups)
+        return f"{self.name} ({', '.join(extra)})" if extra else self.name
+
+    def describe(self) -> str:
+        group = f" · group {', '.join(self.groups)}" if self.groups else ""
+        origin = "shipped" if self.shipped else "your design"
+        return f"`{self.ports}` · {origin}{group}" + (f" — {self.description}" if self.description else "")
+
+
+def design_entries() -> list[DesignEntry]:
+    """Every design in ``designs/``, shipped ones first (train, test, val group order, then the rest by name).
+
+    Shipped: the designs that ``designs/groups.json`` names, and the default hexapod; any other file there was
+    saved by a user."""
+    named = available()
+    group_map = groups()
+    member = {n: tuple(g for g, names in group_map.items() if n in names) for n in named}
+    shipped_names = {n for names in group_map.values() for n in names} | {DEFAULT_DESIGN}
+    order = {n: i for i, n in enumerate(n for names in group_map.values() for n in names)}
+    out = []
+    for name, path in named.items():
+        try:
+            design = Design.load(path)
+        except (DesignError, OSError, ValueError):
+            continue  # a broken file is reported when someone loads it by name, not in the list
+        out.append(DesignEntry(name, design.to_string(), design.description, member.get(name, ()),
+                               name in shipped_names))
+    return sorted(out, key=lambda e: (not e.shipped, order.get(e.name, len(order)), e.name))
 
 
 def design_group_names() -> dict[str, list[str]]:
@@ -55,6 +120,15 @@ def checkpoint_label(path: Path) -> str:
         return str(path.resolve().relative_to(paths.home().resolve()))
     except ValueError:
         return str(path)
+
+
+def controller_label(spec: str) -> str:
+    """A controller as people read it: ``tripod``, or a checkpoint by its path under the modbot home
+    (``checkpoints/modbot-paper.pt``), else by its folder and file name (never a long absolute path)."""
+    if not str(spec).endswith(".pt"):
+        return str(spec)
+    label = checkpoint_label(Path(spec))
+    return label if not Path(label).is_absolute() else "/".join(Path(spec).parts[-2:])
 
 
 def controller_options(extra: list[Path] | tuple[Path, ...] = ()) -> dict[str, str]:
@@ -99,6 +173,22 @@ def train_preset(name: str) -> dict:
     if path is None or not path.is_file() or "/" in name:
         raise ValueError(f"training preset {name!r}: not found; available: {', '.join(train_presets())}")
     return dict(yaml.safe_load(path.read_text()) or {})
+
+
+FINETUNE_PRESET = "finetune"
+
+
+def finetune_preset() -> dict:
+    """The ``finetune`` preset with its ``init_checkpoint`` as an absolute path (under the modbot home); {} if
+    the trainer is not installed."""
+    try:
+        preset = train_preset(FINETUNE_PRESET)
+    except ValueError:
+        return {}
+    init = preset.get("init_checkpoint")
+    if init and not Path(init).is_absolute():
+        preset["init_checkpoint"] = str(paths.home() / init)
+    return preset
 
 
 def _presets_dir() -> Path | None:

@@ -21,8 +21,10 @@ from modbot.design.catalog import CATALOG
 from modbot.design.design import Design
 from modbot.design.urdf import build_urdf
 
-PORT_MARKER_HEIGHT = 0.15  # marker centre above the plate top, m: above the leg's shoulder actuator
-PORT_MARKER_RADIUS = 0.035
+PORT_MARKER_HEIGHT = 0.16  # marker centre above the plate top, m: above the leg's shoulder actuator
+PORT_MARKER_OUTSET = 0.09  # markers sit this far outside their port, radially, m: apart, and off the modules
+PORT_MARKER_RADIUS = 0.05
+MODULE_NAMES = {"leg": "leg", "wheel": "wheel", None: "empty"}
 MODULE_COLOURS = {"leg": (40, 170, 90), "wheel": (50, 120, 230), None: (170, 170, 170)}
 GROUND_COLOUR = (196, 186, 170)
 FEATURE_COLOUR = (150, 130, 110)
@@ -145,41 +147,61 @@ class RobotView:
         self.link_names: list[str] = []
         self.design: Design | None = None
         self._root_handle = None
+        self._drawn: dict[str, object] = {}  # every link frame made so far, shown or hidden
 
     def build(self, design: Design, link_names: list[str], positions=None, wxyz=None) -> None:
-        """(Re)create the frames and meshes for ``design``; ``link_names`` in ``link_poses()`` order.
+        """Show the frames and meshes for ``design``; ``link_names`` in ``link_poses()`` order.
 
-        Links already drawn (same name, hence same visuals) keep their nodes: a port edit only adds and removes
-        the links of the ports that changed, which keeps the click-to-screen time short."""
+        A link's visuals depend only on its name, so a link frame once made is kept (hidden when its port holds
+        something else) and shown again later: after ``prebuild`` a port edit sends no mesh at all, only
+        visibility flags and poses, which keeps the click-to-screen time short."""
         meshes = link_meshes(design)
         missing = [n for n in link_names if n not in meshes]
         if missing:
             raise ValueError(f"robot view: PyBullet links {missing} are not in the URDF of {design}")
-        if self._root_handle is None:
-            self._root_handle = self.scene.add_frame(self.root, show_axes=False)
-        old = dict(zip(self.link_names, self.frames))
-        for name, frame in old.items():
-            if name not in link_names:
-                frame.remove()
+        self._ensure_root()
+        wanted = set(link_names)
+        for name in self.link_names:
+            if name not in wanted and name in self._drawn:
+                self._drawn[name].visible = False
         frames = []
         for i, name in enumerate(link_names):
-            pose = {} if positions is None else {"position": tuple(positions[i]), "wxyz": tuple(wxyz[i])}
-            frame = old.get(name)
-            if frame is not None:
-                if pose:
-                    frame.position, frame.wxyz = pose["position"], pose["wxyz"]
-                frames.append(frame)
-                continue
-            frame = self.scene.add_frame(f"{self.root}/{name}", show_axes=False, **pose)
-            for k, (colour, vertices, faces) in enumerate(meshes[name].parts):
-                colour = self.tint if self.tint is not None else colour
-                self.scene.add_mesh_simple(f"{self.root}/{name}/visual{k}", vertices, faces, color=colour,
-                                           opacity=self.opacity, flat_shading=False,
-                                           cast_shadow=self.opacity is None)
+            pose = None if positions is None else (tuple(positions[i]), tuple(wxyz[i]))
+            frame = self._drawn.get(name)
+            if frame is None:
+                frame = self._make(name, meshes[name], visible=True, pose=pose)
+            else:
+                if pose is not None:
+                    set_pose(frame, *pose)
+                if name not in self.link_names:
+                    frame.visible = True
             frames.append(frame)
         self.frames = frames
         self.link_names = list(link_names)
         self.design = design
+
+    def prebuild(self) -> None:
+        """Make (hidden) every link any design can have, so later port edits only toggle visibility."""
+        if self._root_handle is None:
+            return
+        link_meshes(Design.from_string("llllll"))  # fills the cache of every link's visuals
+        for name, meshes in _LINK_CACHE.items():
+            if name not in self._drawn:
+                self._make(name, meshes, visible=False)
+
+    def _ensure_root(self) -> None:
+        if self._root_handle is None:
+            self._root_handle = self.scene.add_frame(self.root, show_axes=False)
+
+    def _make(self, name: str, meshes: LinkMeshes, visible: bool, pose=None):
+        extra = {} if pose is None else {"position": pose[0], "wxyz": pose[1]}
+        frame = self.scene.add_frame(f"{self.root}/{name}", show_axes=False, visible=visible, **extra)
+        for k, (colour, vertices, faces) in enumerate(meshes.parts):
+            colour = self.tint if self.tint is not None else colour
+            self.scene.add_mesh_simple(f"{self.root}/{name}/visual{k}", vertices, faces, color=colour,
+                                       opacity=self.opacity, flat_shading=False, cast_shadow=self.opacity is None)
+        self._drawn[name] = frame
+        return frame
 
     def update(self, positions: np.ndarray, wxyz: np.ndarray) -> None:
         """Set every link frame's world pose (call inside ``atomic()``)."""
@@ -198,16 +220,21 @@ class RobotView:
         self.frames = []
         self.link_names = []
         self.design = None
+        self._drawn = {}
 
 
 def port_local_position(port: int) -> np.ndarray:
     """Where port ``port``'s marker sits in the body frame."""
     p = CATALOG.body.ports[port - 1]
-    return np.array([p.x, p.y, CATALOG.body.half_thickness + PORT_MARKER_HEIGHT])
+    radial = np.array([p.x, p.y]) / max(float(np.hypot(p.x, p.y)), 1e-9)
+    x, y = np.array([p.x, p.y]) + PORT_MARKER_OUTSET * radial
+    return np.array([x, y, CATALOG.body.half_thickness + PORT_MARKER_HEIGHT])
 
 
 class PortMarkers:
-    """Six clickable spheres (with number labels) in a frame that follows the body pose."""
+    """Six clickable spheres, each labelled with its number and what it holds ("2 wheel"), in a frame that
+    follows the body pose; they sit outside and above their ports so that neither they nor their labels
+    overlap, and no module hides one."""
 
     def __init__(self, scene, on_click, root: str = "/ports"):
         self.scene = scene
@@ -215,12 +242,14 @@ class PortMarkers:
         self.root = root
         self.on_click = on_click
         self.handles: dict[int, object] = {}
+        self.labels: dict[int, object] = {}
         self.kinds: dict[int, str | None] = {}
         for port in range(1, 7):
             self._add(port, None)
             p = port_local_position(port)
-            scene.add_label(f"{root}/label{port}", str(port), position=tuple(p + [0, 0, 0.06]),
-                            anchor="bottom-center")
+            self.labels[port] = scene.add_label(f"{root}/label{port}", f"{port} {MODULE_NAMES[None]}",
+                                                position=tuple(p + [0, 0, PORT_MARKER_RADIUS + 0.01]),
+                                                anchor="bottom-center", font_screen_scale=1.15)
 
     def _add(self, port: int, kind: str | None) -> None:
         handle = self.scene.add_icosphere(f"{self.root}/port{port}", radius=PORT_MARKER_RADIUS,
@@ -235,6 +264,7 @@ class PortMarkers:
         for port, kind in enumerate(ports, start=1):
             if self.kinds.get(port, "unset") != kind:
                 self.handles[port].color = MODULE_COLOURS[kind]
+                self.labels[port].text = f"{port} {MODULE_NAMES[kind]}"
                 self.kinds[port] = kind
 
     def follow(self, position, wxyz) -> None:
@@ -250,19 +280,33 @@ class PortMarkers:
         return quat_to_matrix(self.frame.wxyz) @ port_local_position(port) + np.asarray(self.frame.position)
 
 
+GROUND_MARGIN = (10.0, 40.0, 25.0)  # drawn ground beyond the features: behind, ahead, to each side, m
+
+
+def ground_extent(terrain) -> tuple[float, float, float, float]:
+    """The drawn ground: the features' extent plus ``GROUND_MARGIN``. PyBullet's ground plane is unbounded, so
+    a robot that walks past the last feature (or turns off to the side) is still drawn on ground: no robot gets
+    this far in a run at any speed the catalogue's modules reach (40 m ahead is > 2 m/s for 16.7 s)."""
+    x_min, x_max, y_min, y_max = terrain.extent
+    back, ahead, side = GROUND_MARGIN
+    return x_min - back, x_max + ahead, y_min - side, y_max + side
+
+
 def draw_terrain(scene, terrain, name: str = "/terrain") -> None:
     """The terrain as meshes: the ground quad and the feature boxes in a darker colour."""
     from modbot.terrain import terrain_mesh
 
     vertices, faces = terrain_mesh(terrain)
-    scene.add_mesh_simple(f"{name}/ground", vertices[:4], faces[:2], color=GROUND_COLOUR, flat_shading=True,
+    gx0, gx1, gy0, gy1 = ground_extent(terrain)
+    ground = np.array([[gx0, gy0, 0.0], [gx1, gy0, 0.0], [gx1, gy1, 0.0], [gx0, gy1, 0.0]], np.float32)
+    scene.add_mesh_simple(f"{name}/ground", ground, faces[:2], color=GROUND_COLOUR, flat_shading=True,
                           side="double", cast_shadow=False)
     if len(faces) > 2:
         scene.add_mesh_simple(f"{name}/features", vertices[4:], faces[2:] - 4, color=FEATURE_COLOUR,
                               flat_shading=True)
     else:
         scene.remove_by_name(f"{name}/features")
-    x_min, x_max, y_min, y_max = terrain.extent
+    x_min, x_max, y_min, y_max = gx0, gx1, gy0, gy1
     scene.add_grid(f"{name}/grid", width=x_max - x_min, height=y_max - y_min, cell_size=0.5,
                    section_size=1.0, position=((x_min + x_max) / 2, (y_min + y_max) / 2, 0.001),
                    cell_color=(170, 160, 145), section_color=(130, 120, 105))

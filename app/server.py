@@ -1,9 +1,10 @@
 """8. Wiring: the viser server, one ``Session`` per browser tab, the training-job ticker, and the CLI.
 
 ``modbot-serve [--host 127.0.0.1] [--port 8080] [--design NAME|STRING] [--terrain NAME] [--height-cm H]
-[--checkpoint PATH] [--max-sessions N] [--lite]`` starts the studio and prints its URL. Defaults: loopback only,
-the hexapod, stairs at 10 cm, the newest checkpoint in ``checkpoints/`` (else the tripod baseline), 4 live
-simulations. ``--lite`` turns shadows and the environment map off (software WebGL, e.g. headless browsers).
+[--checkpoint PATH] [--max-sessions N] [--lite | --full]`` starts the studio and prints its URL. Defaults: loopback
+only, the hexapod, stairs at 10 cm, the newest checkpoint in ``checkpoints/`` (else the tripod baseline), 4 live
+simulations, and per tab the render its browser can draw quickly (``app.page``); ``--lite`` always turns shadows
+and the environment map off, ``--full`` always on.
 
 Everything is per client (``client.scene`` / ``client.gui`` from ``server.on_client_connect``); only the
 training job is shared, so every tab shows it and a reload finds it again. viser silently moves to the next
@@ -36,7 +37,8 @@ class StudioConfig:
     seed: int = 0
     checkpoint: str | None = None  # None: newest in checkpoints/, else tripod
     max_sessions: int = 4
-    lite: bool = False
+    lite: bool = False  # always the light render (no probe)
+    full: bool = False  # always the full render (no probe)
     fps: float = 40.0
     runs_dir: str | None = None  # training runs; default MODBOT_HOME/runs/app
 
@@ -51,9 +53,10 @@ class Studio:
         if cfg.terrain not in options.terrain_names():
             raise ValueError(f"--terrain {cfg.terrain!r}: not in {paths.terrains_dir()}; "
                              f"available: {', '.join(options.terrain_names())}")
-        lo, hi, _ = options.HEIGHT_RANGE_CM
-        if not lo <= cfg.height_cm <= hi:
-            raise ValueError(f"--height-cm {cfg.height_cm:g}: allowed {lo:g}..{hi:g}")
+        try:
+            options.check_height_cm(cfg.height_cm)
+        except ValueError as err:
+            raise ValueError(f"--height-cm: {err}") from None
         runs_dir = Path(cfg.runs_dir) if cfg.runs_dir else paths.home() / "runs" / "app"
         self.jobs = JobManager(runs_dir, command=job_command)
         if cfg.checkpoint in (None, ""):
@@ -205,7 +208,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--checkpoint", default=None,
                         help="policy checkpoint (.pt) or 'tripod' (default: newest in checkpoints/, else tripod)")
     parser.add_argument("--max-sessions", type=int, default=4, help="live simulations at once (default 4)")
-    parser.add_argument("--lite", action="store_true", help="lite render: no shadows, no environment map")
+    render = parser.add_mutually_exclusive_group()
+    render.add_argument("--lite", action="store_true", help="always the light render: no shadows, no environment "
+                        "map (default: chosen per tab from the browser's WebGL renderer and frame rate)")
+    render.add_argument("--full", action="store_true", help="always the full render, even under software WebGL")
     parser.add_argument("--fps", type=float, default=40.0, help="pose stream rate, Hz (default 40)")
     parser.add_argument("--runs-dir", default=None, help="where training jobs write (default MODBOT_HOME/runs/app)")
 
@@ -213,7 +219,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def config_from_args(args: argparse.Namespace) -> StudioConfig:
     return StudioConfig(host=args.host, port=args.port, design=args.design, terrain=args.terrain,
                         height_cm=args.height_cm, seed=args.seed, checkpoint=args.checkpoint,
-                        max_sessions=args.max_sessions, lite=args.lite, fps=args.fps, runs_dir=args.runs_dir)
+                        max_sessions=args.max_sessions, lite=args.lite, full=args.full, fps=args.fps,
+                        runs_dir=args.runs_dir)
 
 
 def serve(args: argparse.Namespace) -> int:

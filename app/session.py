@@ -16,10 +16,11 @@ import threading
 import time
 import traceback
 from collections import deque
+from pathlib import Path
 
 import numpy as np
 
-from app import options
+from app import options, page
 from app.gui import StudioGui
 from app.scene import HeightmapView, PortMarkers, RobotView, draw_terrain
 from app.sim_worker import Frame, SimWorker
@@ -52,6 +53,16 @@ def training_config(current: Design, terrain: str, seed: int, controller_spec: s
     config.update(designs=chosen, terrains=[terrain] if terrains == TRAIN_TERRAINS[0] else options.terrain_names(),
                   iterations=int(iterations), init_checkpoint=init, seed=int(seed))
     return config
+
+
+# The default view: from behind-left and above, looking a little ahead of the body.
+VIEW_OFFSET = np.array([-1.15, -1.2, 0.85])  # camera position − look-at point, m
+LOOK_AHEAD = np.array([0.2, 0.0, -0.1])  # look-at point − body position, m
+
+
+def follow_target(body_position) -> np.ndarray:
+    """Where the camera looks for a robot body at ``body_position``."""
+    return np.asarray(body_position, dtype=float)[:3] + LOOK_AHEAD
 
 
 class SessionLimit:
@@ -129,18 +140,18 @@ class Session:
         self.frame_times: deque = deque(maxlen=400)
         self.frame_costs: deque = deque(maxlen=400)  # wall seconds per pose update (one atomic block)
         self._last_readout_t = 0.0
-        self._follow_xy: np.ndarray | None = None
         self._urdf_cache: dict[str, tuple[str, str]] = {}
         self._urdf_timer: threading.Timer | None = None
         self._submitted = self.editor.design.ports
 
         scene = client.scene
-        if cfg.lite:
-            scene.configure_default_lights(cast_shadow=False)
-            scene.configure_environment_map(None)
-            # Without the environment map, faces turned away from the sun would be black: add a soft fill.
-            scene.add_light_hemisphere("/fill_light", sky_color=(255, 255, 255), ground_color=(120, 110, 100),
-                                       intensity=1.2)
+        # Every tab starts in the light render; the page script's report turns the full one on where the
+        # browser has a GPU and draws quickly (app.page). --lite and --full fix the choice.
+        self.lite = not cfg.full
+        self._render_decided = cfg.lite or cfg.full
+        self._render_by_user = False
+        self.browser: page.PageReport | None = None
+        page.configure(scene, self.lite)
         self.robot_view = RobotView(scene, "/robot")
         # The comparison robot is drawn where it is simulated, translucent over the same ground: drawing it
         # beside the robot would show it on ground it does not walk on (staggered terrain differs across y).
@@ -152,15 +163,20 @@ class Session:
         self.gui.show_module(self.module, self.editor.mirror)
         self._design_changed(submit=False)
         self.show_job(studio.jobs.poll())
+        self._body_position = np.zeros(3)
+        self._prebuild_scheduled = False
+        self._view_pending = True  # the default view is set once the browser has reported its camera
+        self.reset_view()
         try:
-            client.camera.position = (-0.95, -1.2, 0.95)
-            client.camera.look_at = (0.2, 0.0, 0.1)
+            client.camera.on_update(self._camera_reported)
         except Exception:
-            pass  # the browser has not reported its camera yet; viser's default view is fine
+            pass
 
         self.worker = SimWorker(self, self.editor.design, self.terrain_args, self.controller_spec,
                                 fps=cfg.fps, name=f"sim-client{client.client_id}")
         self.worker.start()
+        page.run_script(client, page.page_script(self.gui.browser_txt._impl.uuid,
+                                                 measure_fps=not self._render_decided, shortcuts=True))
 
     # --- lifetime ----------------------------------------------------------------------------------------------
     def close(self) -> None:
@@ -211,7 +227,8 @@ class Session:
             self.notify("Redo", "nothing to redo", "info")
         self._design_changed()
 
-    def load_design(self, name: str) -> None:
+    def load_design(self, label: str) -> None:
+        name = self.gui.design_name_for(label)
         named = available()
         if name not in named:
             raise DesignError(f"design {name!r} is not in designs/; available: {', '.join(named) or 'none'}")
@@ -240,24 +257,25 @@ class Session:
         self.studio.refresh_design_lists()
 
     def refresh_design_list(self) -> None:
-        names = options.design_names()
-        if names and tuple(names) != tuple(self.gui.design_dd.options):
-            self.gui.design_dd.options = names
+        self.gui.set_design_entries(options.design_entries())
 
     def download_urdf(self) -> None:
         from modbot.design.urdf import urdf_string
 
         design = self.editor.design
-        self.client.send_file_download(f"{design.to_string()}.urdf", urdf_string(design).encode(),
-                                       save_immediately=True)
+        # Named after the design (its saved or shipped name, else its port string), not always the ports.
+        name = design.name or design.to_string()
+        self.client.send_file_download(f"{name}.urdf", urdf_string(design).encode(), save_immediately=True)
 
     def _urdf_texts(self, design: Design) -> tuple[str, str]:
         key = design.to_string()
         if key not in self._urdf_cache:
             from modbot.design.urdf import build_urdf, total_mass
 
+            from modbot.design.urdf import urdf_string
+
             urdf = build_urdf(design)
-            text = urdf.write_xml_string().decode()
+            text = urdf_string(design)
             summary = (f"`{key}.urdf`: {len(urdf.robot.links)} links, {len(urdf.robot.joints)} joints "
                        f"({design.num_joints} actuated), {total_mass(design):.2f} kg")
             self._urdf_cache[key] = (summary, text)
@@ -273,6 +291,7 @@ class Session:
             self.worker.submit("design", design)
         self.markers.set_kinds(ports)
         self.gui.show_design(editor)
+        self.gui.show_finetune(design, self.terrain_args)
         if not submit:
             self.gui.show_onscreen(self.onscreen or "(building)")
             self.gui.show_urdf(*self._urdf_texts(design))
@@ -294,7 +313,30 @@ class Session:
 
     def set_follow(self, on: bool) -> None:
         self.follow = bool(on)
-        self._follow_xy = None
+
+    def reset_view(self) -> None:
+        """The default three-quarter view from behind-left, looking at the robot wherever it is."""
+        target = follow_target(self._body_position)
+        try:
+            with self.client.atomic():
+                self.client.camera.position = target + VIEW_OFFSET
+                self.client.camera.look_at = target
+            self._view_pending = False
+        except Exception:
+            pass  # the browser has not reported its camera yet: set when it does (_camera_reported)
+
+    def _camera_reported(self, camera) -> None:
+        if self._view_pending:
+            self.reset_view()
+
+    def protocol_run(self) -> None:
+        self.worker.submit("protocol")
+
+    def protocol_progress(self, protocol) -> None:
+        self.gui.show_protocol(protocol)
+
+    def set_ghost_blind(self, on: bool) -> None:
+        self.worker.submit("ghost_blind", bool(on))
 
     def set_heightmap_visible(self, on: bool) -> None:
         self.show_heightmap = bool(on)
@@ -304,13 +346,18 @@ class Session:
         self.worker.submit("blind", bool(on))
 
     def set_terrain(self, name: str, height_cm: float, seed: float) -> None:
+        """Rebuild on another terrain; a value that is refused puts the widgets back to what is running."""
+        try:
+            self._set_terrain(name, height_cm, seed)
+        except ValueError:
+            self.gui.show_terrain(*self.terrain_args)
+            raise
+
+    def _set_terrain(self, name: str, height_cm: float, seed: float) -> None:
         names = options.terrain_names()
         if name not in names:
             raise ValueError(f"terrain {name!r}: not in terrains/; available: {', '.join(names)}")
-        lo, hi, step = options.HEIGHT_RANGE_CM
-        height = float(height_cm)
-        if not lo <= height <= hi:
-            raise ValueError(f"feature height {height:g} cm: allowed {lo:g}..{hi:g} cm")
+        height = options.check_height_cm(height_cm)
         try:
             seed_i = int(seed)
         except (TypeError, ValueError):
@@ -318,6 +365,7 @@ class Session:
         if seed_i != seed or seed_i < 0:
             raise ValueError(f"seed {seed!r}: must be a whole number ≥ 0")
         self.terrain_args = (name, height, seed_i)
+        self.gui.show_finetune(self.editor.design, self.terrain_args)
         self.worker.submit("terrain", name, height, seed_i)
         self.worker.submit("seed", seed_i)
 
@@ -341,6 +389,91 @@ class Session:
         self.compare, self.ghost_spec = bool(on), opts[label]
         self.worker.submit("compare", self.compare, self.ghost_spec)
 
+    # --- View: render quality, the page's reports, shortcuts and links ---------------------------------------
+    def set_lite(self, lite: bool, by_user: bool = False) -> None:
+        lite = bool(lite)
+        if by_user:
+            self._render_by_user = self._render_decided = True
+        if lite != self.lite:
+            self.lite = lite
+            page.configure(self.client.scene, lite)
+        self.gui.show_lite(lite)
+
+    def page_report(self, text: str) -> None:
+        """A line from the page script (app.page): renderer / frame rate, link parameters or a shortcut key."""
+        report = page.parse_report(text)
+        if report is None:
+            return
+        try:
+            if report.key:
+                self.shortcut(report.key)
+                return
+            if report.port:
+                self.on_port_click(report.port)
+                return
+            if report.phase == "initial":
+                self.browser = report
+                if report.query:
+                    self.apply_link(report.query)
+            elif report.fps is not None:
+                self.browser = report
+            self._decide_render(report)
+        finally:
+            if self.browser is not None:
+                fps = f" · {self.browser.fps:.0f} fps" if self.browser.fps is not None else ""
+                kind = " (software)" if self.browser.software else ""
+                self.gui.show_browser(f"{self.browser.renderer[:60]}{kind}{fps}")
+
+    def _decide_render(self, report) -> None:
+        if report.phase == "recheck":  # the full render was turned on by itself: is it quick enough?
+            if not self.lite and not self._render_by_user and report.slow:
+                self.set_lite(True)
+                self.notify("Switched to the light render", f"{report.reason()} with shadows and the environment "
+                            "map on; they are off now (View → Light render).", "info")
+            return
+        if self._render_decided:
+            return
+        if report.software or report.slow:
+            self._render_decided = True
+            self.set_lite(True)
+            self.notify("Light render", f"{report.reason()}: shadows and the environment map stay off so the "
+                        "studio stays quick (View → Light render to change).", "info")
+        elif report.fps is not None:
+            self._render_decided = True
+            self.set_lite(False)
+            page.run_script(self.client, page.page_script(self.gui.browser_txt._impl.uuid, measure_fps=True,
+                                                          shortcuts=False, phase="recheck"))
+
+    def shortcut(self, key: str) -> None:
+        if key == "space":
+            self.worker.submit("toggle")
+        elif key == "r":
+            self.worker.submit("reset")
+        elif key == "z":
+            self.undo()
+        elif key == "y":
+            self.redo()
+
+    def apply_link(self, query: str) -> None:
+        """``?design=...&terrain=...&height=...&seed=...``: open that design on that terrain."""
+        try:
+            params = page.link_parameters(query)
+            if "design" in params:
+                design = options.resolve_one_design(params["design"])
+                with self.lock:
+                    self.editor.load(design)
+                self._design_changed()
+            if {"terrain", "height", "seed"} & set(params):
+                name, height, seed = self.terrain_args
+                try:
+                    seed = int(params.get("seed", seed))
+                except ValueError:
+                    raise ValueError(f"link seed {params['seed']!r}: must be a whole number") from None
+                self.set_terrain(params.get("terrain", name), params.get("height", height), seed)
+                self.gui.show_terrain(*self.terrain_args)
+        except (DesignError, ValueError, FileNotFoundError) as err:
+            self.notify("Link: not done", f"{err}; the studio opened with its defaults", "warning")
+
     # --- Train tab -------------------------------------------------------------------------------------------------
     def training_config(self, designs: str, terrains: str, iterations: int, finetune: bool,
                         preset: str = options.NO_PRESET) -> dict:
@@ -361,6 +494,52 @@ class Session:
         self.notify("Training started", f"{status.name}: {', '.join(config['designs'])} on "
                     f"{', '.join(config['terrains'])}{note}", "success")
         self.studio.broadcast_job()
+
+    def finetune_config(self, iterations: int) -> dict:
+        """The ``finetune`` preset on the editor's design and the Run tab's terrain."""
+        if int(iterations) < 1:
+            raise ValueError(f"iterations {iterations}: must be at least 1")
+        config = options.finetune_preset()
+        if not config:
+            raise ValueError("the trainer's finetune preset is not installed (modbot/train/presets/finetune.yaml)")
+        init = config.get("init_checkpoint")
+        if not init or not Path(init).is_file():
+            raise FileNotFoundError(f"the shipped policy {init} is missing: nothing to fine-tune")
+        config.update(designs=[self.editor.design.to_string()], terrains=[self.terrain_args[0]],
+                      iterations=int(iterations), seed=int(self.terrain_args[2]))
+        return config
+
+    def start_finetune(self, iterations: int) -> None:
+        from app.jobs import JobError
+
+        config = self.finetune_config(iterations)
+        name = f"finetune-{config['designs'][0]}-{time.strftime('%Y%m%d-%H%M%S')}"
+        try:
+            status = self.studio.jobs.start(config, name=name)
+        except JobError as err:
+            self.notify("Fine-tune not started", str(err))
+            return
+        self.finetuned_from = config["init_checkpoint"]
+        self.notify("Fine-tune started", f"{status.name}: the shipped policy on {config['designs'][0]}, "
+                    f"{config['terrains'][0]}, {iterations} iterations", "success")
+        self.studio.broadcast_job()
+
+    def compare_with_shipped(self) -> None:
+        """The finished job's policy on the robot, the shipped policy on the ghost (Run tab)."""
+        status = self.studio.jobs.poll()
+        if status is None or status.state != "done" or not status.checkpoint:
+            raise ValueError("no finished training job to compare")
+        shipped = options.finetune_preset().get("init_checkpoint")
+        opts = self.controller_options()
+        labels = {spec: label for label, spec in opts.items()}
+        result = options.label_for_spec(status.checkpoint, opts)
+        if result not in opts:
+            raise ValueError(f"the job's checkpoint {status.checkpoint} is not in the controller list")
+        self.set_controller(result)
+        ghost = options.label_for_spec(shipped, opts) if shipped else options.TRIPOD
+        self.set_compare(True, ghost if ghost in opts else labels.get(options.TRIPOD, options.TRIPOD))
+        self.gui.compare.value = True
+        self.notify("Compare", f"robot: {result}; ghost: {ghost}. Run tab → Protocol run.", "info")
 
     def cancel_training(self) -> None:
         if not self.studio.jobs.cancel():
@@ -383,6 +562,13 @@ class Session:
                 self.onscreen = design.to_string()
                 self.gui.show_onscreen(self.onscreen)
         self.client.flush()
+        if slot == "main" and not self._prebuild_scheduled:
+            # Once the first robot is on screen, make every other link hidden in the background (app.scene).
+            self._prebuild_scheduled = True
+            timer = threading.Timer(1.5, lambda: self.closed or self.worker.submit(
+                "call", lambda w: self.robot_view.prebuild(), _Sink()))
+            timer.daemon = True
+            timer.start()
         if slot == "main":
             if self.click_started is not None:
                 self.click_latencies.append(time.perf_counter() - self.click_started)
@@ -414,6 +600,7 @@ class Session:
 
     def frame(self, f: Frame) -> None:
         now = time.perf_counter()
+        self._body_position = np.asarray(f.positions[0], dtype=float)
         with self.client.atomic():
             self.robot_view.update(f.positions, f.wxyz)
             self.markers.follow(f.positions[0], f.wxyz[0])
@@ -431,16 +618,22 @@ class Session:
         self.frame_costs.append(time.perf_counter() - now)
 
     def _follow_camera(self, body_position) -> None:
-        xy = np.asarray(body_position[:2], dtype=float)
-        if self._follow_xy is None:
-            self._follow_xy = xy
-            return
-        delta = xy - self._follow_xy
-        if float(np.hypot(*delta)) < 0.005:
-            return
+        """Keep the camera's look-at point on the robot, keeping the user's viewing direction and distance.
+
+        The new pose is computed from the robot's position, not by adding the robot's motion to the camera's:
+        the browser echoes its camera back with a delay, so added increments were overwritten by stale poses
+        and the camera fell behind until the robot left the frame. Only the view vector (position − look-at)
+        is taken from the camera, and that is the same in a stale echo."""
+        target = follow_target(body_position)
         try:
-            self.client.camera.position = self.client.camera.position + np.array([delta[0], delta[1], 0.0])
-            self._follow_xy = xy
+            camera = self.client.camera
+            look = np.asarray(camera.look_at, dtype=float)
+            if float(np.linalg.norm(target - look)) < 0.005:
+                return
+            view = np.asarray(camera.position, dtype=float) - look
+            if not np.all(np.isfinite(view)) or float(np.linalg.norm(view)) < 1e-3:
+                view = VIEW_OFFSET
+            camera.position = target + view  # viser moves look_at by the same offset: it lands on the target
         except Exception:
             pass  # no camera reported yet
 
@@ -452,6 +645,7 @@ class Session:
         self.gui.set_controller_options(self.controller_options(), self.controller_spec, self.ghost_spec)
 
     def playing_changed(self, playing: bool) -> None:
+        self.markers.set_visible(not playing)  # the port markers are for editing; a run hides them
         if self.last_readouts:
             self.gui.show_readouts({**self.last_readouts, "playing": playing})
 

@@ -53,6 +53,56 @@ class Display(Protocol):
 
     def notify(self, title: str, body: str, level: str = "error") -> None: ...
 
+    def protocol_progress(self, protocol: Protocol) -> None: ...
+
+
+PROTOCOL_STEPS = 200  # the paper's episode: 200 control steps at 12 Hz, 16.7 s
+
+
+def protocol_start_seed(seed: int) -> int:
+    """The start (perturbation) seed of the first episode of ``modbot eval --seed SEED`` (modbot.evaluate)."""
+    return seed * 1000
+
+
+@dataclass
+class ProtocolTrack:
+    """One robot's protocol episode: distance over time, and how it ended."""
+
+    controller: str
+    blind: bool
+    times: list = field(default_factory=list)
+    distances: list = field(default_factory=list)
+    done: bool = False
+    flipped: bool = False
+    heading_error: float = 0.0  # |yaw| at the end, rad
+
+    @property
+    def distance(self) -> float:
+        return self.distances[-1] if self.distances else 0.0
+
+    @property
+    def steps(self) -> int:
+        return len(self.times) - 1
+
+
+@dataclass
+class Protocol:
+    """A protocol run in progress or finished: the episode of ``modbot eval --seed SEED --episodes 1`` for the
+    robot and the ghost. Each episode ends after ``steps`` control steps, or when the body flips (as in eval)."""
+
+    seed: int
+    design: str
+    terrain: str
+    height_cm: float
+    steps: int = PROTOCOL_STEPS
+    tracks: dict = field(default_factory=dict)  # slot ("main", "ghost") -> ProtocolTrack
+    finished: bool = False
+    cancelled: str = ""  # why it stopped early (a reset, a rebuild)
+
+    @property
+    def start_seed(self) -> int:
+        return protocol_start_seed(self.seed)
+
 
 @dataclass
 class Frame:
@@ -161,7 +211,8 @@ class SimWorker(threading.Thread):
         self.controller_spec = controller
         self.compare = False
         self.ghost_spec = TRIPOD
-        self.blind = False
+        self.blind = False  # the main robot's blindfold
+        self.ghost_blind = False  # the ghost's own, so sighted and blind can run side by side
         self.seed = 0
         self.terrain = None
         self.main: _World | None = None
@@ -173,13 +224,16 @@ class SimWorker(threading.Thread):
         self._halt = threading.Event()
         self._anchor: tuple[float, float] | None = None  # (wall, sim time) of the real-time clock
         self._new_step = False
+        self.protocol: Protocol | None = None  # the protocol run in progress (or the last one)
+        self._protocol_reported = 0.0
         self.ready = threading.Event()  # the first world is built (or failed)
 
     # --- the public, thread-safe side ---------------------------------------------------------------------------
     def submit(self, *command) -> None:
         """Enqueue a command: ("design", Design), ("terrain", name, height_cm, seed), ("controller", spec),
         ("compare", enabled, spec), ("play",), ("pause",), ("toggle",), ("reset",), ("step",), ("speed", x),
-        ("blind", bool), ("seed", int), ("call", fn, result_queue)."""
+        ("blind", bool), ("ghost_blind", bool), ("seed", int), ("protocol",) (the paper's episode for the robot and
+        the ghost, from the start of ``modbot eval --seed SEED``, SEED the terrain seed), ("call", fn, result_queue)."""
         self.commands.put(command)
 
     def call(self, fn: Callable, timeout: float = 10.0):
@@ -256,6 +310,9 @@ class SimWorker(threading.Thread):
             elif kind == "blind":
                 refeed = refeed or bool(cmd[1]) != self.blind
                 self.blind = bool(cmd[1])
+            elif kind == "ghost_blind":
+                refeed = refeed or bool(cmd[1]) != self.ghost_blind
+                self.ghost_blind = bool(cmd[1])
             elif kind == "seed":
                 self.seed = int(cmd[1])
             else:
@@ -287,8 +344,11 @@ class SimWorker(threading.Thread):
         elif kind == "pause" or kind == "toggle":
             self._set_playing(False)
         elif kind == "reset":
+            self._cancel_protocol("reset")
             self._reset_worlds()
             self._publish(force=True)
+        elif kind == "protocol":
+            self._start_protocol()
         elif kind == "step":
             self._set_playing(False)
             if self._step_once():
@@ -306,6 +366,7 @@ class SimWorker(threading.Thread):
     # --- building worlds ------------------------------------------------------------------------------------------
     def _rebuild(self, world: bool, controllers: bool, ghost: bool, initial: bool = False) -> None:
         started = time.perf_counter()
+        self._cancel_protocol("the design, terrain or a controller changed")
         was_playing = self.playing
         self._set_playing(False)
         if world:
@@ -396,13 +457,15 @@ class SimWorker(threading.Thread):
         self.ghost = _World(sim=sim, controller=ctl, spec=spec, link_names=link_names_of(sim))
         self.display.controller_changed("ghost", spec)
 
-    def _reset_worlds(self) -> None:
+    def _reset_worlds(self, start_seed: int | None = None) -> None:
+        """Both worlds back to their start: the perturbed start of ``start_seed`` (default: the terrain seed)."""
         self.t = 0.0
         self._anchor = None
+        start_seed = self.seed if start_seed is None else start_seed
         for w in self._worlds():
             try:
-                w.state = w.sim.reset(self.seed)
-                w.controller.reset(self.seed)
+                w.state = w.sim.reset(start_seed)
+                w.controller.reset(start_seed)
             except Exception as err:
                 self._notify("Reset failed", f"{err}")
                 continue
@@ -427,12 +490,16 @@ class SimWorker(threading.Thread):
     # --- stepping ------------------------------------------------------------------------------------------------
     def _feed_heightmap(self, w: _World) -> np.ndarray:
         """What the controller sees: the real heightmap, or under the blindfold a flat one at the ground height
-        directly under the body (so 'flat ground' as far as the policy can tell)."""
+        directly under the body (so 'flat ground' as far as the policy can tell). The robot and the ghost each
+        have their own blindfold."""
         s = w.state
-        if self.blind:
+        if self.is_blind(w):
             ground = float(w.sim.terrain.height_at(s[0], s[1]))
             return np.full((21, 21), ground - s[2])
         return w.sim.heightmap(s)
+
+    def is_blind(self, w: _World) -> bool:
+        return self.ghost_blind if w is self.ghost else self.blind
 
     def _step_world(self, w: _World, slot: str) -> bool:
         try:
@@ -486,8 +553,11 @@ class SimWorker(threading.Thread):
     def _step_once(self) -> bool:
         started = time.perf_counter()
         ok = True
+        p = self.protocol if self.protocol is not None and not self.protocol.finished else None
         for slot, w in (("main", self.main), ("ghost", self.ghost)):
-            if w is not None and not self._step_world(w, slot):
+            if w is None or (p is not None and p.tracks.get(slot) is not None and p.tracks[slot].done):
+                continue  # a protocol episode that has ended stays where it ended
+            if not self._step_world(w, slot):
                 ok = False
                 break
         self.stats.step_wall += time.perf_counter() - started
@@ -496,7 +566,60 @@ class SimWorker(threading.Thread):
             self.stats.steps += 1
             self.stats.step_times.append((time.perf_counter(), self.t))
             self._new_step = True
+            if p is not None:
+                self._protocol_step(p)
+        elif p is not None:
+            self._cancel_protocol("a controller or the simulation failed")
         return ok
+
+    # --- the protocol run ---------------------------------------------------------------------------------------
+    def _start_protocol(self) -> None:
+        """The paper's episode for the robot and the ghost: reset both to the perturbed start that
+        ``modbot eval --seed SEED`` gives its first episode, then play ``PROTOCOL_STEPS`` steps."""
+        name, height, seed = self.terrain.spec.name, self.terrain.height_cm, self.terrain.seed
+        p = Protocol(seed=int(seed), design=self.design.to_string(), terrain=name, height_cm=float(height))
+        self._cancel_protocol("a new protocol run started")
+        self._reset_worlds(p.start_seed)
+        for slot, w in (("main", self.main), ("ghost", self.ghost)):
+            if w is not None:
+                p.tracks[slot] = ProtocolTrack(controller=w.spec, blind=self.is_blind(w), times=[0.0],
+                                               distances=[0.0])
+        self.protocol = p
+        self._report_protocol(force=True)
+        self._publish(force=True)
+        self._set_playing(True)
+
+    def _protocol_step(self, p: Protocol) -> None:
+        for slot, track in p.tracks.items():
+            w = self.main if slot == "main" else self.ghost
+            if track.done or w is None:
+                continue
+            track.times.append(round(self.t, 4))
+            track.distances.append(float(w.state[0] - w.x0))
+            if w.sim.flipped(w.state) or track.steps >= p.steps:
+                track.done, track.flipped = True, bool(w.sim.flipped(w.state))
+                track.heading_error = abs(heading(w.state))
+                w.prev = w.cur  # drawn standing where it ended, not replaying its last step
+        if all(t.done for t in p.tracks.values()):
+            p.finished = True
+            self._set_playing(False)
+        self._report_protocol(force=p.finished)
+
+    def _cancel_protocol(self, why: str) -> None:
+        p = self.protocol
+        if p is not None and not p.finished and not p.cancelled:
+            p.cancelled = why
+            self._report_protocol(force=True)
+
+    def _report_protocol(self, force: bool = False) -> None:
+        now = time.perf_counter()
+        if not force and now - self._protocol_reported < 0.25:
+            return
+        self._protocol_reported = now
+        try:
+            self.display.protocol_progress(self.protocol)
+        except Exception:
+            traceback.print_exc()
 
     def _advance(self) -> None:
         now = time.perf_counter()
@@ -533,11 +656,12 @@ class SimWorker(threading.Thread):
         out = {"time": self.t, "distance": float(w.state[0] - w.x0), "speed": w.speed_ema,
                "heading_deg": math.degrees(heading(w.state)),
                "flipped": bool(w.sim.flipped(w.state)), "controller": w.spec, "blind": self.blind,
-               "playing": self.playing, "speed_factor": self.speed}
+               "playing": self.playing, "speed_factor": self.speed,
+               "terrain": (self.terrain.spec.name, self.terrain.height_cm, self.terrain.seed)}
         if self.ghost is not None:
             g = self.ghost
             out.update(ghost_controller=g.spec, ghost_distance=float(g.state[0] - g.x0),
-                       ghost_flipped=bool(g.sim.flipped(g.state)))
+                       ghost_flipped=bool(g.sim.flipped(g.state)), ghost_blind=self.ghost_blind)
         return out
 
     def _publish(self, force: bool = False, interpolate: bool = True) -> None:

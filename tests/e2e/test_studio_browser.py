@@ -81,7 +81,8 @@ def test_click_port_attaches_wheel(tab):
 def test_load_shipped_design(tab):
     page, session = tab
     page.get_by_label("Shipped design").click()
-    page.get_by_role("option", name="wlllwl", exact=True).click()
+    page.get_by_role("option", name="wlllwl (test)", exact=True).click()
+    page_shows(page, "Four legs")  # the selected design's description
     page.get_by_role("button", name="Load design").click()
     wait_for(lambda: session.onscreen == "wlllwl", what="loaded design on screen")
     page_shows(page, "Robot on screen: wlllwl")
@@ -91,6 +92,7 @@ def test_load_shipped_design(tab):
     assert download.value.suggested_filename == "wlllwl.urdf"
     text = open(download.value.path()).read()
     assert 'robot name="modbot_wlllwl"' in text and "port5_wheel_steer" in text
+    assert text.count("\n") > 100  # indented, one element per line
 
 
 def test_run_moves_forward(tab):
@@ -134,12 +136,22 @@ def test_invalid_action_notifies_and_app_still_answers(tab):
 
 def test_train_job_progress_survives_reload_and_checkpoint_is_listed(tab, studio):
     page, session = tab
+    import yaml
+
     page.get_by_role("tab", name="Train").click()
-    page.get_by_role("button", name="Start training").click()
+    page_shows(page, "Budget: 3 iterations")
+    if studio.jobs.poll() is None:
+        assert page.get_by_role("button", name="Cancel training").is_disabled()  # no job: nothing to cancel
+    finetune = page.get_by_role("button", name="Fine-tune the shipped policy on this design")
+    finetune.click()
     page_shows(page, "running")
     job = studio.jobs.poll()
-    assert job.state == "running"
-    page.get_by_role("button", name="Start training").click()  # one job at a time
+    assert job.state == "running" and job.name.startswith("finetune-llllll")
+    config = yaml.safe_load((Path(job.run_dir) / "config.yaml").read_text())
+    assert config["designs"] == ["llllll"] and config["terrains"] == ["stairs"]
+    assert Path(config["init_checkpoint"]).is_absolute() and config["init_checkpoint"].endswith("modbot-paper.pt")
+    assert page.get_by_role("button", name="Cancel training").is_enabled()
+    finetune.click()  # one job at a time
     page_shows(page, "already running")
     # A reload is a new tab and session: the job is still there.
     page.reload()
@@ -208,4 +220,6 @@ def test_save_checks_names_and_confirms_overwrite(tab, tmp_path, monkeypatch):
     fill_text(page, session.gui.name_txt, "Name", "my-bot")
     page.get_by_role("button", name="Save design").click()
     wait_for(lambda: (home / "designs" / "my-bot.json").exists(), what="the new design file")
-    wait_for(lambda: "my-bot" in session.gui.design_dd.options, what="the saved design in the load list")
+    # Saved designs are listed apart from the shipped ones.
+    wait_for(lambda: "my-bot (wnllnw)" in session.gui.user_dd.options, what="the saved design in 'Your designs'")
+    assert not any(o.startswith("my-bot") for o in session.gui.design_dd.options)
