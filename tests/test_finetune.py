@@ -9,7 +9,8 @@ import yaml
 
 from modbot import paths
 from modbot.learn import DynamicsConfig, PolicyConfig
-from modbot.train.checkpoint import load_policy_controller, load_policy_file
+from modbot.control.learned import load_policy_controller
+from modbot.learn.policy_file import load_policy_file
 from modbot.train.config import ConfigError, load_config
 
 SHIPPED = paths.PACKAGE_ROOT / "checkpoints" / "modbot-paper.pt"
@@ -58,7 +59,9 @@ def test_finetune_a_design_from_the_shipped_checkpoint_end_to_end(tmp_path):
     assert saved["dynamics"] == DynamicsConfig.model_validate(shipped["model"]["config"]).model_dump(mode="json")
     assert saved["policy"] != PolicyConfig().model_dump(mode="json")  # the shipped networks are not the defaults
     final = load_policy_file(run_dir / "policy.pt")
-    assert final["policy"]["config"] == shipped["policy"]["config"]
+    same = PolicyConfig.model_validate(final["policy"]["config"]) == PolicyConfig.model_validate(
+        shipped["policy"]["config"])
+    assert same, "the fine-tuned policy has other networks than the checkpoint it started from"
     changed = [k for k, v in final["policy"]["state_dict"].items()
                if not (v == shipped["policy"]["state_dict"][k]).all()]
     assert changed, "the policy was not trained at all"

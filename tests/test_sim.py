@@ -19,7 +19,7 @@ from modbot.sim.config import NoiseConfig
 from modbot.sim.gym_env import ModbotEnv
 from modbot.sim.layout import DesignLayout
 from modbot.sim.observation import ObservationFunction, observation_size
-from modbot.sim.parallel import EpisodeJob, run_jobs
+from modbot.control.parallel import EpisodeJob, run_jobs
 from modbot.sim.rollout import Trajectory, run_episode
 from modbot.sim.simulator import Simulator
 from modbot.terrain import make_terrain
@@ -94,12 +94,13 @@ def test_observation_drops_odometry_adds_noise_and_latency():
     hm = np.zeros((21, 21))
     first = clean(s0, hm)
     second = clean(s1, hm)
-    np.testing.assert_array_equal(first.body, s0[[3, 4, 9, 10, 11]])  # roll, pitch, angular velocity
-    np.testing.assert_array_equal(second.body, s0[[3, 4, 9, 10, 11]])  # one step late
-    assert second.flat().shape == (observation_size(design),)
-    noisy = ObservationFunction(design, NoiseConfig(), latency_steps=0, seed=0)(s1, hm)
-    assert not np.allclose(noisy.body, s1[[3, 4, 9, 10, 11]])
-    assert np.abs(noisy.body - s1[[3, 4, 9, 10, 11]]).max() < 0.5
+    np.testing.assert_array_equal(first[:5], s0[[3, 4, 9, 10, 11]])  # roll, pitch, angular velocity
+    np.testing.assert_array_equal(second[:5], s0[[3, 4, 9, 10, 11]])  # one step late
+    np.testing.assert_array_equal(second[5:11], s0[12:18])  # the first module's reading as it is
+    assert second.shape == (observation_size(design),)
+    noisy = ObservationFunction(design, NoiseConfig(), latency_steps=0, seed=0)(s1, hm)[:5]
+    assert not np.allclose(noisy, s1[[3, 4, 9, 10, 11]])
+    assert np.abs(noisy - s1[[3, 4, 9, 10, 11]]).max() < 0.5
 
 
 # The observation space is unbounded on purpose (rates and heightmap values have no fixed range); the checker's
@@ -133,7 +134,7 @@ def test_parallel_runner_matches_serial():
 def test_jobs_run_in_this_process_use_one_torch_thread_and_restore_the_callers(monkeypatch):
     import torch
 
-    from modbot.sim import parallel
+    from modbot.control import parallel
 
     seen = []
     monkeypatch.setattr(parallel, "run_job", lambda job: seen.append(torch.get_num_threads()) or job.seed)
@@ -187,7 +188,7 @@ def test_workers_exit_when_their_parent_is_killed(tmp_path):
     """A killed training run must not leave simulation workers behind, holding memory and cores."""
     script = (
         "import time\n"
-        "from modbot.sim.parallel import EpisodeJob, WorkerPool\n"
+        "from modbot.control.parallel import EpisodeJob, WorkerPool\n"
         "if __name__ == '__main__':\n"
         "    pool = WorkerPool(2)\n"
         "    pool.run([EpisodeJob('lwllwl', 'flat', 0, 'zero', seed=k, steps=2) for k in range(2)], progress=False)\n"

@@ -18,70 +18,53 @@ action is the mean of the two answers, the second mirrored back. The policy then
 a mirrored history gives the mirrored action, so a symmetric design on symmetric ground has no preferred side.
 Its hidden vectors are the two halves side by side (``hidden_size`` = 2 × the network's).
 
-Contact inputs (``config.contact_probes``): each limb node also gets its contact point and its clearance over the
-terrain at and ahead of it (``modbot.learn.foot_clearance``, the dynamics model's contact inputs), worked out from
-the observed joint angles, roll, pitch and heightmap, so a leg is told where its foot stands against a riser
-instead of having to find it in the body's heightmap through its own kinematics.
-
 Latency: the policy does not delay anything itself; a caller that wants the paper's one-step latency feeds the
-observation of step t-1 at step t (``model_rollout`` and ``controller`` do).
+observation of step t-1 at step t (``model_env`` carries the previous state along its rollout; ``controller``
+uses ``modbot.sim.observation.Delay``, as the simulator's own observation function does).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Protocol
 
 import torch
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from pydantic import ConfigDict, Field
 from torch import Tensor, nn
 
 from modbot.design.catalog import CATALOG
 from modbot.design.design import Design
-from modbot.learn.foot_clearance import (ContactProbes, check_probes_have_heightmap, contact_input_size,
-                                         limb_contact_inputs)
 from modbot.learn.graph import LIMB_TYPES, DesignGraph, GraphBatch, NodeTensors, as_batch
 from modbot.learn.networks import HEIGHTMAP_POINTS, GNNConfig, GNNStep, ModularGNN
 from modbot.learn.mirror import ACTION_MAP, OBSERVATION_MAP, mirror_doubled, mirror_heightmap, mirror_values
 from modbot.learn.normalizer import TypeNormalizers
-from modbot.sim.layout import BODY_OBS, BODY_OBS_INDEX, action_size
+from modbot.retired import RetiringModel
+from modbot.sim.layout import BODY_OBS_INDEX, action_size
+from modbot.sim.observation import NoiseLike
+from modbot.sim.observation import noise_std as noise_std_of
 
 POLICY_INPUT_SIZES = {"body": len(BODY_OBS_INDEX), "leg": 6, "wheel": 3}
-OBS_ROLL, OBS_PITCH = BODY_OBS.index("roll"), BODY_OBS.index("pitch")
 LOG_2PI_E = math.log(2 * math.pi * math.e)
 
 
-class PolicyConfig(BaseModel):
+class PolicyConfig(RetiringModel):
     """Recurrent modular policy architecture and action distribution."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
+    RETIRED = {"contact_probes": ()}
+    SECTION = "policy."
 
     gnn: GNNConfig = Field(default_factory=lambda: GNNConfig(update="gru"),
-                           description="network architecture (update should be 'gru')")
-    init_std: float = Field(0.3, gt=0, description="action std of a fresh policy, fraction of max joint speed")
-    min_std: float = Field(0.02, gt=0, description="lower clamp of the action std, fraction of max speed")
-    max_std: float = Field(1.0, gt=0, description="upper clamp of the action std, fraction of max speed")
+                           description="network architecture (update should be 'gru': the policy's memory)")
+    init_std: float = Field(0.3, gt=0, description="action std of a fresh policy, fraction of max joint speed: its "
+                                                   "first exploration")
+    min_std: float = Field(0.02, gt=0, description="lower clamp of the action std, fraction of max speed: some "
+                                                   "exploration is always left")
+    max_std: float = Field(1.0, gt=0, description="upper clamp of the action std, fraction of max speed: the actions "
+                                                  "are not all clipped at ±1")
     mirror: bool = Field(False, description="left-right equivariant: average the network with its mirror image "
                                             "(2× compute; symmetric designs cannot learn a turn)")
-    contact_probes: ContactProbes = Field((), description="distances ahead (+x, m) of each limb's contact point "
-                                          "at which the limb also sees its clearance over the terrain, besides "
-                                          "the one at the contact point (as the model's); () = none")
-
-    @model_validator(mode="after")
-    def _probes_need_heightmap(self) -> PolicyConfig:
-        check_probes_have_heightmap(self.contact_probes, self.gnn.heightmap, "policy.")
-        return self
-
-
-class NoiseLike(Protocol):
-    """Per-field observation noise (``modbot.sim.config.NoiseConfig`` fits): standard deviations."""
-
-    orientation: float  # rad
-    angular_velocity: float  # rad/s
-    joint_angle: float  # rad
-    joint_velocity: float  # rad/s
-    heightmap: float  # m
 
 
 @dataclass
@@ -95,17 +78,10 @@ class Observation:
     """(N_body, 21, 21) terrain height minus body z, m."""
 
 
-def _noise_vectors(noise: float | NoiseLike) -> tuple[dict[str, list[float]], float]:
-    if isinstance(noise, (int, float)):
-        n = float(noise)
-        return {"body": [n] * 5, "leg": [n] * 6, "wheel": [n] * 3}, n
-    o, w, q, v = noise.orientation, noise.angular_velocity, noise.joint_angle, noise.joint_velocity
-    return {"body": [o, o, w, w, w], "leg": [q] * 3 + [v] * 3, "wheel": [q, v, v]}, float(noise.heightmap)
-
-
 def observe(graph: GraphBatch, state: NodeTensors, heightmap: Tensor, noise_std: float | NoiseLike | None = 0.0,
             generator: torch.Generator | None = None) -> Observation:
-    """The observation function O(s): drops x, y, yaw and linear velocity, adds Gaussian noise if asked.
+    """The observation function O(s) (``modbot.sim.observation``) on packed tensors, differentiable: drops x, y, yaw
+    and linear velocity, adds Gaussian noise if asked (the noise layout of ``modbot.sim.observation.noise_std``).
 
     ``noise_std``: one std for every entry (and the heightmap, in m), or a per-field object (:class:`NoiseLike`).
     """
@@ -123,7 +99,7 @@ def add_observation_noise(nodes: NodeTensors, heightmap: Tensor, noise_std: floa
     """``observe``'s noise: per type in ``nodes`` order (body, leg, wheel), then the heightmap (if its std > 0)."""
     if no_noise(noise_std):
         return nodes, heightmap
-    per_type, hm_std = _noise_vectors(noise_std)
+    per_type, hm_std = noise_std_of(noise_std)
     noisy = {}
     for t, x in nodes.items():
         std = x.new_tensor(per_type[t])
@@ -166,9 +142,7 @@ class ModularPolicy(nn.Module):
         super().__init__()
         self.config = config or PolicyConfig()
         out_sizes = {"body": 0, **{t: 2 * action_size(t) for t in LIMB_TYPES}}
-        extra = contact_input_size(self.config.contact_probes)
-        net_inputs = {t: n + (extra if t != "body" else 0) for t, n in POLICY_INPUT_SIZES.items()}
-        self.net = ModularGNN(net_inputs, out_sizes, self.config.gnn)
+        self.net = ModularGNN(POLICY_INPUT_SIZES, out_sizes, self.config.gnn)
         self.input_norm = TypeNormalizers(POLICY_INPUT_SIZES, min_std=1e-3)
         for t, (mean, std) in _catalog_input_stats().items():
             self.input_norm[t].set(torch.tensor(mean), torch.tensor(std))
@@ -190,22 +164,9 @@ class ModularPolicy(nn.Module):
         """-> (mean ``{limb type: (rows, A)}``, std, new hidden)."""
         if self.config.mirror:
             return self._mirrored_distribution(obs, hidden)
-        x = self.network_inputs(obs.graph, obs.nodes, obs.heightmap, self.input_norm.normalize(obs.nodes))
-        out, h = self.net(obs.graph, x, obs.heightmap, hidden)
+        out, h = self.net(obs.graph, self.input_norm.normalize(obs.nodes), obs.heightmap, hidden)
         mean, std = self._heads(out)
         return mean, std, h
-
-    def network_inputs(self, graph: GraphBatch, nodes: NodeTensors, heightmap: Tensor | None,
-                       normalized: NodeTensors) -> NodeTensors:
-        """The network's node inputs: the ``normalized`` observation, with the limbs' contact inputs (from the raw
-        ``nodes``, whose limb rows lead with their joint angles) appended when the config asks for them."""
-        probes = self.config.contact_probes
-        if not probes:
-            return normalized
-        body = nodes["body"]
-        contact = limb_contact_inputs(graph, nodes, body[:, OBS_ROLL], body[:, OBS_PITCH], heightmap, probes,
-                                      self.config.gnn.heightmap_clip)
-        return {t: torch.cat([v, contact[t]], -1) if t in contact else v for t, v in normalized.items()}
 
     def _heads(self, out: NodeTensors) -> tuple[NodeTensors, NodeTensors]:
         lo, hi = self._log_std_bounds
@@ -224,8 +185,7 @@ class ModularPolicy(nn.Module):
         hm = torch.cat([hm, mirror_heightmap(hm)])
         h_in = None if hidden is None else {t: stack_halves(h) for t, h in hidden.items()}
         doubled = mirror_doubled(graph)
-        out, h = self.net(doubled, self.network_inputs(doubled, nodes, hm, self.input_norm.normalize(nodes)), hm,
-                          h_in)
+        out, h = self.net(doubled, self.input_norm.normalize(nodes), hm, h_in)
         mean2, std2 = self._heads(out)
         mean, std = {}, {}
         for t in LIMB_TYPES:
@@ -344,7 +304,7 @@ class PolicyStep:
         normalized = dict(x)
         for t, mean, std in self.norm:
             normalized[t] = (x[t] - mean) / std
-        out, h = self.net(self.policy.network_inputs(self.net_graph, x, heightmap, normalized), heightmap, hidden)
+        out, h = self.net(normalized, heightmap, hidden)
         p = self.policy
         lo, hi = p._log_std_bounds
         action = {}

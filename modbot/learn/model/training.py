@@ -1,26 +1,17 @@
 """Supervised training of the dynamics model on trajectory datasets (the model-learning phase of Algorithm 1).
 
-Each step draws, for every design, ``batch_size / num_designs`` windows of H = ``multistep_horizon`` transitions
-from the training trajectories, feeds the model its own predictions along each window, and minimises
-    L_0 + multistep_weight × mean(L_1 .. L_{H-1})
-where L_k is the error of the predicted change from the (predicted) state k to the true state k+1, normalised like
-the one-step targets. L_0 starts from a true state: it is the one-step loss. Heightmaps are the recorded ones
-(those at the true poses). With H = 1 (or weight 0) only the one-step loss is used; the cost is H model passes.
-Errors are the model's weighted mean squared error of normalised state changes (``ModularDynamics.weighted_error``,
-as in ``ModularDynamics.loss``). A held-out share of whole trajectories per design gives the validation loss; the
-best-validation parameters are kept (``keep_best``). A training run gives every fit all data so far: with a fresh
-split each fit, most held-out trajectories were trained on by earlier fits and the validation loss reads close to a
-training loss; ``stable_split`` holds each dataset's held-out part fixed. A NaN/inf loss raises
+Each step draws, for every design, ``batch_size / num_designs`` transitions from the training trajectories and
+minimises the one-step loss: the error of the predicted change from the true state to the next, normalised like
+the targets, with the recorded heightmaps (a multi-step loss through the model's own predictions was measured and
+not kept). Errors are the model's weighted mean squared error of normalised state changes
+(``ModularDynamics.weighted_error``, as in ``ModularDynamics.loss``). A held-out share of whole trajectories per
+design gives the validation loss; the best-validation parameters are kept (``keep_best``). A NaN/inf loss raises
 :class:`~modbot.learn.errors.NonFiniteLossError`.
-
-``recent_share`` draws that share of each design's windows from its newest ``recent_transitions`` transitions (the
-datasets given last, in the order given) and the rest from all its data, so that the states the current policy
-reaches (e.g. standing at a riser it cannot climb) are not outweighed by the flat-ground data of early iterations.
 
 ``mirror_data`` adds the left-right mirror image of every trajectory (``modbot.learn.mirror``) after the split,
 to the training and to the validation part alike, so no held-out trajectory has its twin among the training ones.
 
-The split, the newest share and the mirror images refer to the given datasets' trajectories by index, and each
+The split and the mirror images refer to the given datasets' trajectories by index, and each
 dataset is mirrored once: with ``mirror_data`` a fit holds the data set twice (its own and the mirror image), not
 three times (a 50-iteration ``paper`` run gathers 3 GB of data).
 """
@@ -30,48 +21,60 @@ from __future__ import annotations
 import copy
 import math
 import time
-import zlib
 from collections import defaultdict
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import torch
-from pydantic import BaseModel, ConfigDict, Field
+
+from pydantic import ConfigDict, Field
 from torch import Tensor
 
-from modbot.learn.data import TrajectoryData
-from modbot.learn.dynamics import ModularDynamics, apply_delta, state_delta
+from modbot.learn.model.data import TrajectoryData
+from modbot.learn.model.dynamics import ModularDynamics, state_delta
 from modbot.learn.errors import NonFiniteLossError
 from modbot.learn.graph import compile_batch
-from modbot.learn.mirror import mirror_trajectories
+from modbot.learn.mirror import mirror_design, mirror_flat, mirror_heightmap
+from modbot.retired import RetiringModel
 
 
-class ModelTrainConfig(BaseModel):
+class ModelTrainConfig(RetiringModel):
     """Settings of supervised model learning."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
+    RETIRED = {"recent_share": 0.0, "recent_transitions": 6000, "stable_split": False, "multistep_horizon": 1,
+               "multistep_weight": 1.0}
+    SECTION = "model."
 
-    steps: int = Field(1000, ge=0, description="gradient steps per fit() call")
-    batch_size: int = Field(512, ge=1, description="windows per step, all designs together (split evenly)")
+    steps: int = Field(1000, ge=0, description="gradient steps per fit() call: every iteration fits on all data so "
+                                               "far, from the last model")
+    batch_size: int = Field(512, ge=1, description="transitions per step, all designs together (split evenly, so that "
+                                                   "no design dominates)")
     lr: float = Field(1e-3, gt=0, description="Adam learning rate")
-    weight_decay: float = Field(0.0, ge=0, description="Adam (L2) weight decay")
-    grad_clip: float = Field(10.0, ge=0, description="max global gradient norm (0 = no clipping)")
-    multistep_horizon: int = Field(1, ge=1, description="H, transitions per window; 1 = one-step loss only")
-    multistep_weight: float = Field(1.0, ge=0, description="weight of the multi-step loss")
-    val_fraction: float = Field(0.1, ge=0, lt=1, description="share of each design's trajectories held out")
+    weight_decay: float = Field(0.0, ge=0, description="Adam (L2) weight decay: a regulariser for models fitted on "
+                                                       "little data (0 in every preset)")
+    grad_clip: float = Field(10.0, ge=0, description="max global gradient norm (0 = no clipping): one batch of "
+                                                     "tumbling episodes cannot wreck the model")
+    val_fraction: float = Field(0.1, ge=0, lt=1, description="share of each design's trajectories held out: the "
+                                                             "validation loss keep_best and the run log read")
     eval_every: int = Field(100, ge=1, description="steps between validation losses")
-    max_val_windows: int = Field(2048, ge=1, description="validation windows per design (a fixed random set)")
-    keep_best: bool = Field(True, description="end with the parameters of the best validation loss")
-    refit_normalizers: bool = Field(True, description="fit the model's normalisers on the training data first")
+    max_val_windows: int = Field(2048, ge=1, description="validation transitions per design (a fixed random set): "
+                                                         "bounds the cost of each validation")
+    keep_best: bool = Field(True, description="end with the parameters of the best validation loss: a fit can "
+                                              "overshoot, and the policy is optimised through what is kept")
+    refit_normalizers: bool = Field(True, description="fit the model's normalisers on the training data first: the "
+                                                      "data's scale changes as the robots reach new terrain")
     seed: int = Field(0, description="seed of the split and the minibatch sampling")
-    mirror_data: bool = Field(False, description="also train on each trajectory's left-right mirror image")
-    recent_share: float = Field(0.0, ge=0, le=1, description="share of each design's windows drawn from its "
-                                "newest data only (0 = all data alike)")
-    recent_transitions: int = Field(6000, ge=1, description="how much data per design counts as newest, in "
-                                    "transitions (whole datasets, newest first, until this many)")
-    stable_split: bool = Field(False, description="hold out the same trajectories of each dataset in every fit "
-                               "(seeded by seed, design and the dataset's place in the list), so that no fit "
-                               "validates on trajectories an earlier fit trained on; False: a fresh split each fit")
+    mirror_data: bool = Field(False, description="also train on each trajectory's left-right mirror image: twice the "
+                                                 "data, since the physics commute with the reflection (paper preset: "
+                                                 "on)")
+
+
+def mirror_trajectories(data: TrajectoryData) -> TrajectoryData:
+    """The mirror image of recorded trajectories: a valid data set of the twin design (the same one when the
+    design is left-right symmetric), since the simulator's physics commute with the reflection."""
+    return TrajectoryData(mirror_design(data.design), mirror_flat(data.design, data.states),
+                          mirror_flat(data.design, data.actions, "action"), mirror_heightmap(data.heightmaps))
 
 
 @dataclass(frozen=True)
@@ -140,24 +143,6 @@ def _with_mirror_images(groups: dict[str, list[_Trajectories]], twins: dict[int,
     return out
 
 
-def _newest(groups: dict[str, list[_Trajectories]], transitions: int) -> dict[str, list[_Trajectories]]:
-    """Each design's last parts (in the order given) until they hold ``transitions`` transitions."""
-    out = {}
-    for d, parts in groups.items():
-        picked, total = [], 0
-        for p in reversed(parts):
-            if total >= transitions:
-                break
-            picked.append(p)
-            total += p.transitions
-        out[d] = picked[::-1]
-    return out
-
-
-def _concat(parts: Sequence[tuple[Tensor, Tensor, Tensor]]) -> tuple[Tensor, Tensor, Tensor]:
-    return tuple(torch.cat(xs) for xs in zip(*parts))
-
-
 class ModelTrainer:
     """Fits a :class:`ModularDynamics` to trajectories; see the module docstring."""
 
@@ -171,31 +156,18 @@ class ModelTrainer:
 
     # --- losses -------------------------------------------------------------------------------------------
     def window_loss(self, designs: Sequence[str], batches: Sequence[tuple[Tensor, Tensor, Tensor]]) -> Tensor:
-        """Composite loss of per-design windows ``[(states (b,H+1,S), actions (b,H,A), heightmaps)]``."""
-        model, cfg = self.model, self.config
+        """One-step loss of per-design transitions ``[(states (b,2,S), actions (b,1,A), heightmaps (b,2,21,21))]``."""
+        model = self.model
         device = next(model.parameters()).device
         batches = [tuple(x.to(device) for x in b) for b in batches]
-        H = batches[0][1].shape[1]
         sizes = [s.shape[0] for s, _, _ in batches]
         g = compile_batch(designs, sizes, device=device)
         state = g.pack_state([x[:, 0] for x, _, _ in batches])
-        steps = H if cfg.multistep_weight > 0 else 1
-        one_step, multi = None, None
-        for k in range(steps):
-            act = g.pack_action([u[:, k] for _, u, _ in batches])
-            true_next = g.pack_state([x[:, k + 1] for x, _, _ in batches])
-            hm_k = torch.cat([h[:, k] for _, _, h in batches])
-            pred = model(g, state, act, hm_k)
-            err = model.weighted_error(g, pred, model.output_norm.normalize(state_delta(state, true_next)))
-            if k == 0:
-                one_step = err  # from a true state: the one-step loss
-            else:
-                multi = err if multi is None else multi + err
-            if k + 1 < steps:
-                state = apply_delta(state, model.output_norm.denormalize(pred))
-        if multi is None:
-            return one_step
-        return one_step + cfg.multistep_weight * multi / (steps - 1)
+        act = g.pack_action([u[:, 0] for _, u, _ in batches])
+        true_next = g.pack_state([x[:, 1] for x, _, _ in batches])
+        heightmap = torch.cat([h[:, 0] for _, _, h in batches])
+        pred = model(g, state, act, heightmap)
+        return model.weighted_error(g, pred, model.output_norm.normalize(state_delta(state, true_next)))
 
     # --- fitting ------------------------------------------------------------------------------------------
     def _fit_normalizers(self, train: dict[str, list[_Trajectories]]) -> None:
@@ -227,11 +199,8 @@ class ModelTrainer:
         train, val = {}, {}
         for d, chunks in groups.items():
             train[d], val[d] = [], []
-            for position, c in enumerate(chunks):
-                # a dataset's own generator keeps its held-out part fixed as later fits add datasets after it
-                gen = (torch.Generator().manual_seed(zlib.crc32(f"{cfg.seed}:{d}:{position}".encode()))
-                       if cfg.stable_split else self.generator)
-                fit_rows, val_rows = c.split_indices(cfg.val_fraction, gen)
+            for c in chunks:
+                fit_rows, val_rows = c.split_indices(cfg.val_fraction, self.generator)
                 train[d].append(_Trajectories(c, fit_rows))
                 if val_rows is not None:
                     val[d].append(_Trajectories(c, val_rows))
@@ -243,18 +212,16 @@ class ModelTrainer:
         ...}``: ``val_loss[0]`` is the model as given (step 0), ``best_step`` the step of ``best_val``."""
         cfg = self.config
         steps = cfg.steps if steps is None else steps
-        H = cfg.multistep_horizon
+        H = 1  # transitions per window
         groups = _group(datasets)
         if not groups:
             raise ValueError("ModelTrainer.fit: no datasets given")
         train, val = self.split(groups)
-        newest = _newest(train, cfg.recent_transitions) if cfg.recent_share > 0 else {}
         if cfg.mirror_data:
             twins = {id(c): mirror_trajectories(c) for chunks in groups.values() for c in chunks}
-            train, val, newest = (_with_mirror_images(x, twins) for x in (train, val, newest))
+            train, val = (_with_mirror_images(x, twins) for x in (train, val))
         designs = list(train)
         train_w = [_Windows(train[d], H) for d in designs]
-        newest_w = [_Windows(newest.get(d, []), H) for d in designs]
         for d, w in zip(designs, train_w):
             if len(w) == 0:
                 raise ValueError(f"ModelTrainer.fit: design {d} has no trajectory with at least {H} steps")
@@ -269,7 +236,6 @@ class ModelTrainer:
         self.model.requires_grad_(True)
         self.model.train()
         b = max(1, cfg.batch_size // len(designs))
-        b_new = [round(b * cfg.recent_share) if len(w) else 0 for w in newest_w]
         history: dict = {"train_loss": [], "val_loss": [], "best_val": None, "best_step": None, "seconds": 0.0}
         best_state, best_val = None, math.inf
         t0 = time.perf_counter()
@@ -290,11 +256,7 @@ class ModelTrainer:
 
         check_val(0)
         for step in range(1, steps + 1):
-            batches = []
-            for w, w_new, n_new in zip(train_w, newest_w, b_new):
-                parts = [x.gather(torch.randint(len(x), (n,), generator=self.generator))
-                         for x, n in ((w, b - n_new), (w_new, n_new)) if n]
-                batches.append(parts[0] if len(parts) == 1 else _concat(parts))
+            batches = [w.gather(torch.randint(len(w), (b,), generator=self.generator)) for w in train_w]
             loss = self.window_loss(designs, batches)
             if not torch.isfinite(loss):
                 raise NonFiniteLossError(
