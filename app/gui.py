@@ -119,7 +119,7 @@ class StudioGui:
             # The page script (app.page) types its reports here; the server writes a summary back.
             self.browser_txt = gui.add_text("Browser", "", disabled=True,
                                             hint="this page's WebGL renderer and frame rate, as it reported them")
-            self.browser_txt.on_update(lambda e: s.page_report(self.browser_txt.value))
+            self.browser_txt.on_update(guarded(s, "Page")(lambda e: s.page_report(self.browser_txt.value)))
         with gui.add_folder("Help", expand_by_default=False):
             keys = " · ".join(f"**{'Space' if k == 'space' else k}** {what}" for k, what in SHORTCUTS.items())
             gui.add_markdown(

@@ -192,11 +192,17 @@ def finetune_preset() -> dict:
 
 
 def _presets_dir() -> Path | None:
+    # Found through the package's location, not by importing modbot.train.config: that import pulls in torch
+    # and the learning code (seconds on a busy laptop) before the first robot is on screen.
+    import importlib.util
+
     try:
-        from modbot.train.config import PRESETS_DIR
-    except Exception:  # the trainer is optional for the studio
+        spec = importlib.util.find_spec("modbot.train")
+    except (ImportError, ValueError):
         return None
-    return Path(PRESETS_DIR)
+    if spec is None or not spec.submodule_search_locations:
+        return None  # the trainer is optional for the studio
+    return Path(list(spec.submodule_search_locations)[0]) / "presets"
 
 
 def resolve_one_design(spec: str) -> Design:

@@ -67,6 +67,13 @@ class Studio:
             if not Path(cfg.checkpoint).is_file():
                 raise FileNotFoundError(f"--checkpoint {cfg.checkpoint}: no such file")
             self.initial_controller = str(cfg.checkpoint)
+        # Warm what every tab's first robot needs (link meshes, the URDF file PyBullet loads), so the first page
+        # load does not pay for it.
+        from app.scene import link_meshes
+        from modbot.sim.simulator import urdf_path
+
+        link_meshes(self.initial_design)
+        urdf_path(self.initial_design)
         self.limit = SessionLimit(cfg.max_sessions)
         self.sessions: dict[int, Session] = {}
         self._waiting: dict[int, object] = {}

@@ -1,0 +1,73 @@
+"""The page script's reports, link parameters, the studio's height grid, design lists and controller labels."""
+
+import json
+
+import pytest
+
+from app import options
+from app.page import MIN_FPS, link_parameters, page_script, parse_report
+
+
+def test_reports_and_the_render_decision():
+    r = parse_report(json.dumps({"renderer": "ANGLE (Google, Vulkan 1.3.0 (SwiftShader Device (Subzero)))",
+                                 "fps": None, "phase": "initial", "query": "?design=lwllwl"}))
+    assert r.software and not r.slow and r.query == "?design=lwllwl" and "software WebGL" in r.reason()
+    gpu = parse_report(json.dumps({"renderer": "ANGLE (NVIDIA GeForce RTX 3060)", "fps": MIN_FPS - 1,
+                                   "phase": "fps"}))
+    assert not gpu.software and gpu.slow and "frames per second" in gpu.reason()
+    assert not parse_report(json.dumps({"renderer": "Apple M2", "fps": 60.0, "phase": "fps"})).slow
+    assert parse_report(json.dumps({"key": "space"})).key == "space"
+    assert parse_report(json.dumps({"port": 3})).port == 3
+    for junk in ("", "typed by hand", "[1, 2]", json.dumps({"port": 9})):
+        assert parse_report(junk) is None
+
+
+def test_link_parameters_refuse_unknown_keys():
+    assert link_parameters("?design=lwllwl&terrain=curbs&height=6") == {"design": "lwllwl", "terrain": "curbs",
+                                                                        "height": "6"}
+    assert link_parameters("") == {}
+    with pytest.raises(ValueError, match="link parameter 'hieght': unknown; allowed: design, terrain"):
+        link_parameters("?hieght=6")
+
+
+def test_the_script_reports_into_its_field_and_lists_the_keys():
+    js = page_script("abc-123", measure_fps=True, shortcuts=True)
+    assert 'label[for="\' + fieldId + \'"]' in js and '"abc-123"' in js and '["space", "r", "z", "y"]' in js
+    assert "[]" in page_script("abc-123", measure_fps=True, shortcuts=False, phase="recheck")
+
+
+@pytest.mark.parametrize("value,ok", [(0, True), (10, True), ("8", True), (20.0, True), (7, False), (25, False),
+                                      (-2, False), (10.5, False), ("x", False)])
+def test_heights_on_the_sliders_grid_only(value, ok):
+    if ok:
+        assert options.check_height_cm(value) == float(value)
+    else:
+        with pytest.raises(ValueError, match="allowed 0..20 cm in 2 cm steps"):
+            options.check_height_cm(value)
+
+
+def test_design_lists_keep_shipped_and_saved_designs_apart(tmp_path, monkeypatch):
+    import shutil
+
+    from modbot import paths
+    from modbot.design.design import Design
+
+    shutil.copytree(paths.designs_dir(), tmp_path / "designs")
+    Design.from_string("wnllnw").save(tmp_path / "designs" / "my-bot.json")
+    monkeypatch.setenv("MODBOT_HOME", str(tmp_path))
+    entries = options.design_entries()
+    shipped = [e for e in entries if e.shipped]
+    assert [e.name for e in entries if not e.shipped] == ["my-bot"]
+    assert [e.name for e in shipped[:3]] == ["wllllw", "lwllwl", "llwwll"]  # the train group first
+    lw = next(e for e in shipped if e.name == "lwllwl")
+    assert lw.label == "lwllwl (train)" and "paper training design" in lw.describe()
+    assert next(e for e in entries if e.name == "my-bot").label == "my-bot (wnllnw)"
+
+
+def test_controller_labels_are_short():
+    from modbot import paths
+
+    assert options.controller_label("tripod") == "tripod"
+    assert options.controller_label(str(paths.checkpoints_dir() / "modbot-paper.pt")) == \
+        "checkpoints/modbot-paper.pt"
+    assert options.controller_label("/tmp/some/where/run7/policy.pt") == "run7/policy.pt"
