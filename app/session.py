@@ -65,6 +65,21 @@ def follow_target(body_position) -> np.ndarray:
     return np.asarray(body_position, dtype=float)[:3] + LOOK_AHEAD
 
 
+GHOST_IN_VIEW_M = 2.5  # the camera frames robot and ghost together while they are at most this far apart
+
+
+def view_centre(body, ghost_body=None) -> np.ndarray:
+    """What the camera follows: the robot's body, or the middle of robot and ghost while both fit in the view
+    (beyond ``GHOST_IN_VIEW_M`` apart, the robot)."""
+    body = np.asarray(body, dtype=float)
+    if ghost_body is None:
+        return body
+    ghost_body = np.asarray(ghost_body, dtype=float)
+    if float(np.linalg.norm(body[:2] - ghost_body[:2])) > GHOST_IN_VIEW_M:
+        return body
+    return (body + ghost_body) / 2
+
+
 class SessionLimit:
     """At most ``max_sessions`` live sessions; the others queue in arrival order."""
 
@@ -140,6 +155,7 @@ class Session:
         self.frame_times: deque = deque(maxlen=400)
         self.frame_costs: deque = deque(maxlen=400)  # wall seconds per pose update (one atomic block)
         self._last_readout_t = 0.0
+        self._last_heightmap_t = 0.0
         self._urdf_cache: dict[str, tuple[str, str]] = {}
         self._urdf_timer: threading.Timer | None = None
         self._submitted = self.editor.design.ports
@@ -165,6 +181,7 @@ class Session:
         self.show_job(studio.jobs.poll())
         self._body_position = np.zeros(3)
         self._prebuild_scheduled = False
+        self._body_pose = None  # (position, wxyz) of the body in the newest frame
         self._view_pending = True  # the default view is set once the browser has reported its camera
         self.reset_view()
         try:
@@ -600,17 +617,24 @@ class Session:
 
     def frame(self, f: Frame) -> None:
         now = time.perf_counter()
-        self._body_position = np.asarray(f.positions[0], dtype=float)
+        self._body_pose = (f.positions[0], f.wxyz[0])
+        self._body_position = view_centre(f.positions[0], None if f.ghost_positions is None else f.ghost_positions[0])
         with self.client.atomic():
             self.robot_view.update(f.positions, f.wxyz)
-            self.markers.follow(f.positions[0], f.wxyz[0])
+            if not f.readouts["playing"]:  # hidden while playing; posed again by the frame sent on pausing
+                self.markers.follow(f.positions[0], f.wxyz[0])
             if f.ghost_positions is not None and self.ghost_view.frames:
                 self.ghost_view.update(f.ghost_positions, f.ghost_wxyz)
-            if f.new_step and self.show_heightmap:
+            # The browser redraws the points and re-renders the readouts' markdown on every change: at "max"
+            # every frame has a new step, so both are rate-limited (12 Hz, the control rate; 5 Hz) to leave
+            # software WebGL its frames.
+            if f.new_step and self.show_heightmap and (now - self._last_heightmap_t >= 1 / 15 or not
+                                                       f.readouts["playing"]):
+                self._last_heightmap_t = now
                 self.heightmap_view.update(f.state, f.heightmap, f.blind)
             if self.follow:
-                self._follow_camera(f.positions[0])
-            if f.new_step and (now - self._last_readout_t > 0.1 or not f.readouts["playing"]):
+                self._follow_camera(self._body_position)
+            if f.new_step and (now - self._last_readout_t > 0.2 or not f.readouts["playing"]):
                 self.gui.show_readouts(f.readouts)
                 self._last_readout_t = now
         self.last_readouts = f.readouts
@@ -645,6 +669,8 @@ class Session:
         self.gui.set_controller_options(self.controller_options(), self.controller_spec, self.ghost_spec)
 
     def playing_changed(self, playing: bool) -> None:
+        if not playing and self._body_pose is not None:
+            self.markers.follow(*self._body_pose)
         self.markers.set_visible(not playing)  # the port markers are for editing; a run hides them
         if self.last_readouts:
             self.gui.show_readouts({**self.last_readouts, "playing": playing})

@@ -35,7 +35,7 @@ for i in range(1, n + 1):
     (run / "p.tmp").write_text(json.dumps({"iteration": i, "iterations": n, "phase": "policy", "eta_s": n - i,
                                            "history": hist}))
     (run / "p.tmp").replace(run / "progress.json")
-    time.sleep(0.6)
+    time.sleep(1.5)  # long enough for a loaded machine's browser to see the job running
 (run / "policy.pt").write_bytes(b"not a real checkpoint")
 '''
 

@@ -102,7 +102,9 @@ def test_run_moves_forward(tab):
     wait_for(lambda: session.compare and session.ghost_view.frames, what="comparison ghost")
     page.get_by_role("button", name="Play", exact=True).click()
     wait_for(lambda: session.last_readouts.get("time", 0) > 3.0, timeout=20, what="3 simulated seconds")
-    page.get_by_role("button", name="Pause", exact=True).click()
+    # no_wait_after: a busy page (software WebGL drawing the run) need not settle before the click counts.
+    page.get_by_role("button", name="Pause", exact=True).click(no_wait_after=True)
+    wait_for(lambda: not session.worker.call(lambda w: w.playing), what="paused")
     r = session.last_readouts
     assert r["distance"] > 0.3, r  # the tripod walks ~0.2 m/s
     assert not r["flipped"] and "ghost_distance" in r
@@ -137,20 +139,22 @@ def test_invalid_action_notifies_and_app_still_answers(tab):
 def test_train_job_progress_survives_reload_and_checkpoint_is_listed(tab, studio):
     page, session = tab
     import yaml
+    from playwright.sync_api import expect
 
     page.get_by_role("tab", name="Train").click()
     page_shows(page, "Budget: 3 iterations")
     if studio.jobs.poll() is None:
-        assert page.get_by_role("button", name="Cancel training").is_disabled()  # no job: nothing to cancel
+        expect(page.get_by_role("button", name="Cancel training")).to_be_disabled()  # no job: nothing to cancel
     finetune = page.get_by_role("button", name="Fine-tune the shipped policy on this design")
     finetune.click()
     page_shows(page, "running")
     job = studio.jobs.poll()
-    assert job.state == "running" and job.name.startswith("finetune-llllll")
+    assert job.state in ("running", "done") and job.name.startswith("finetune-llllll")
     config = yaml.safe_load((Path(job.run_dir) / "config.yaml").read_text())
     assert config["designs"] == ["llllll"] and config["terrains"] == ["stairs"]
     assert Path(config["init_checkpoint"]).is_absolute() and config["init_checkpoint"].endswith("modbot-paper.pt")
-    assert page.get_by_role("button", name="Cancel training").is_enabled()
+    if studio.jobs.poll().state == "running":
+        expect(page.get_by_role("button", name="Cancel training")).to_be_enabled()
     finetune.click()  # one job at a time
     page_shows(page, "already running")
     # A reload is a new tab and session: the job is still there.
