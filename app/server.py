@@ -1,9 +1,10 @@
 """8. Wiring: the viser server, one ``Session`` per browser tab, the training-job ticker, and the CLI.
 
 ``modbot-serve [--host 127.0.0.1] [--port 8080] [--design NAME|STRING] [--terrain NAME] [--height-cm H]
-[--checkpoint PATH] [--max-sessions N] [--lite]`` starts the studio and prints its URL. Defaults: loopback only,
-the hexapod, stairs at 10 cm, the newest checkpoint in ``checkpoints/`` (else the tripod baseline), 4 live
-simulations. ``--lite`` turns shadows and the environment map off (software WebGL, e.g. headless browsers).
+[--checkpoint PATH] [--max-sessions N] [--lite | --full]`` starts the studio and prints its URL. Defaults: loopback
+only, the hexapod, stairs at 10 cm, the newest checkpoint in ``checkpoints/`` (else the tripod baseline), 4 live
+simulations, and per tab the render its browser can draw quickly (``app.page``); ``--lite`` always turns shadows
+and the environment map off, ``--full`` always on.
 
 Everything is per client (``client.scene`` / ``client.gui`` from ``server.on_client_connect``); only the
 training job is shared, so every tab shows it and a reload finds it again. viser silently moves to the next
@@ -37,7 +38,8 @@ class StudioConfig:
     seed: int = 0
     checkpoint: str | None = None  # None: newest in checkpoints/, else tripod
     max_sessions: int = 4
-    lite: bool = False
+    lite: bool = False  # always the light render (no probe)
+    full: bool = False  # always the full render (no probe)
     fps: float = 40.0
     runs_dir: str | None = None  # training runs; default MODBOT_HOME/runs/app
     allow_origins: tuple[str, ...] = ()  # web origins besides the studio's own (a proxy in front of it)
@@ -54,9 +56,10 @@ class Studio:
         if cfg.terrain not in options.terrain_names():
             raise ValueError(f"--terrain {cfg.terrain!r}: not in {paths.terrains_dir()}; "
                              f"available: {', '.join(options.terrain_names())}")
-        lo, hi, _ = options.HEIGHT_RANGE_CM
-        if not lo <= cfg.height_cm <= hi:
-            raise ValueError(f"--height-cm {cfg.height_cm:g}: allowed {lo:g}..{hi:g}")
+        try:
+            options.check_height_cm(cfg.height_cm)
+        except ValueError as err:
+            raise ValueError(f"--height-cm: {err}") from None
         if not is_loopback(cfg.host) and not cfg.allow_remote:
             raise ValueError(f"--host {cfg.host}: the studio has no login, and every machine that reaches "
                              f"{cfg.host} could drive it and start training jobs; add --allow-remote to listen there "
@@ -73,6 +76,13 @@ class Studio:
             if not Path(cfg.checkpoint).is_file():
                 raise FileNotFoundError(f"--checkpoint {cfg.checkpoint}: no such file")
             self.initial_controller = str(cfg.checkpoint)
+        # Warm what every tab's first robot needs (link meshes, the URDF file PyBullet loads), so the first page
+        # load does not pay for it.
+        from app.scene import link_meshes
+        from modbot.sim.simulator import urdf_path
+
+        link_meshes(self.initial_design)
+        urdf_path(self.initial_design)
         self.limit = SessionLimit(cfg.max_sessions)
         self.sessions: dict[int, Session] = {}
         self._waiting: dict[int, object] = {}
@@ -236,7 +246,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--checkpoint", default=None,
                         help="policy checkpoint (.pt) or 'tripod' (default: newest in checkpoints/, else tripod)")
     parser.add_argument("--max-sessions", type=int, default=4, help="live simulations at once (default 4)")
-    parser.add_argument("--lite", action="store_true", help="lite render: no shadows, no environment map")
+    render = parser.add_mutually_exclusive_group()
+    render.add_argument("--lite", action="store_true", help="always the light render: no shadows, no environment "
+                        "map (default: chosen per tab from the browser's WebGL renderer and frame rate)")
+    render.add_argument("--full", action="store_true", help="always the full render, even under software WebGL")
     parser.add_argument("--fps", type=float, default=40.0, help="pose stream rate, Hz (default 40)")
     parser.add_argument("--runs-dir", default=None, help="where training jobs write (default MODBOT_HOME/runs/app)")
 
@@ -244,8 +257,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def config_from_args(args: argparse.Namespace) -> StudioConfig:
     return StudioConfig(host=args.host, port=args.port, design=args.design, terrain=args.terrain,
                         height_cm=args.height_cm, seed=args.seed, checkpoint=args.checkpoint,
-                        max_sessions=args.max_sessions, lite=args.lite, fps=args.fps, runs_dir=args.runs_dir,
-                        allow_origins=tuple(args.allow_origin), allow_remote=args.allow_remote)
+                        max_sessions=args.max_sessions, lite=args.lite, full=args.full, fps=args.fps,
+                        runs_dir=args.runs_dir, allow_origins=tuple(args.allow_origin), allow_remote=args.allow_remote)
 
 
 def serve(args: argparse.Namespace) -> int:

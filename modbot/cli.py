@@ -425,7 +425,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("what", choices=["sim", "learn", "gaits", "collect", "sweep", "export"],
                    help="sim: simulator throughput; learn: learning phases; gaits: the baseline on every design; "
                         "collect: the training data phase against a raw PyBullet loop; sweep: Ray's overhead on "
-                        "four small trainings, and the faster trial layout; export: the exported policy's cost per step")
+                        "four small trainings, and the faster trial layout; export: the exported policy's cost per "
+                        "step")
     p.add_argument("--out", default=None, help="JSON output (default: bench/results/WHAT.json)")
     p.add_argument("--run-dir", help="learn: read MBRL phase times from this training run's metrics.csv")
     p.add_argument("--episodes", type=int, default=None, help="gaits: episodes per design (default 2)")

@@ -29,10 +29,12 @@ from modbot import files
 from modbot.design.design import Design
 from modbot.design.library import resolve_all
 from modbot.learn import (
+    DynamicsConfig,
     ModelTrainer,
     ModularDynamics,
     ModularPolicy,
     NonFiniteLossError,
+    PolicyConfig,
     PolicyOptimizer,
     StartStates,
     TrajectoryData,
@@ -114,11 +116,20 @@ class Trainer:
     def _start_fresh(self) -> None:
         if (self.run_dir / RUN_STATE).exists():
             raise FileExistsError(f"{self.run_dir} already holds a run; use --resume {self.run_dir} to continue it")
+        data = None
+        if self.config.init_checkpoint:
+            # Read before anything is written: a missing or unreadable checkpoint leaves no half-made run.
+            data = load_policy_file(Path(self.config.init_checkpoint))
+            # The networks trained are the checkpoint's: the saved config must describe those, not the defaults
+            # (else a resumed run or a reader of config.yaml would build other networks).
+            update = {"policy": PolicyConfig.model_validate(data["policy"]["config"])}
+            if data.get("model") is not None:
+                update["dynamics"] = DynamicsConfig.model_validate(data["model"]["config"])
+            self.config = self.config.model_copy(update=update)
         self.run_dir.mkdir(parents=True, exist_ok=True)
         self.config.dump(self.run_dir / "config.yaml")
         write_environment(self.run_dir, self.config.seed)
-        if self.config.init_checkpoint:
-            data = load_policy_file(Path(self.config.init_checkpoint))
+        if data is not None:
             self.policy = build_policy(data["policy"], self.config.init_checkpoint)
             if data.get("model") is not None:
                 self.model = build_model(data["model"], self.config.init_checkpoint)
