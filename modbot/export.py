@@ -25,13 +25,13 @@ import copy
 import hashlib
 import io
 import json
-import os
 import warnings
 from pathlib import Path
 
 import torch
 from torch import Tensor, nn
 
+from modbot import files
 from modbot import __version__
 from modbot.design.catalog import CATALOG
 from modbot.design.design import Design
@@ -232,12 +232,7 @@ def _file_digest(path: Path) -> str:
 
 def _atomic_write(data: bytes, path: Path) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "wb") as f:
-        f.write(data)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    files.write_bytes(path, data)
 
 
 def output_format(path: str | Path, fmt: str | None = None) -> str:

@@ -46,15 +46,11 @@ def test_heights_on_the_sliders_grid_only(value, ok):
             options.check_height_cm(value)
 
 
-def test_design_lists_keep_shipped_and_saved_designs_apart(tmp_path, monkeypatch):
-    import shutil
-
+def test_design_lists_keep_shipped_and_saved_designs_apart():
     from modbot import paths
     from modbot.design.design import Design
 
-    shutil.copytree(paths.designs_dir(), tmp_path / "designs")
-    Design.from_string("wnllnw").save(tmp_path / "designs" / "my-bot.json")
-    monkeypatch.setenv("MODBOT_HOME", str(tmp_path))
+    Design.from_string("wnllnw").save(paths.user_designs_dir() / "my-bot.json")  # this test's own user folder
     entries = options.design_entries()
     shipped = [e for e in entries if e.shipped]
     assert [e.name for e in entries if not e.shipped] == ["my-bot"]

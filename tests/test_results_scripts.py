@@ -2,6 +2,7 @@
 
 import csv
 import json
+import fnmatch
 import re
 import subprocess
 import sys
@@ -98,14 +99,19 @@ def test_ablations_refuses_a_row_whose_effect_its_figures_do_not_give(tmp_path):
     assert f"row {measured + 1}" in proc.stderr and "effect_table1_mean_m" in proc.stderr and "+9.99" in proc.stderr
 
 
-def test_every_kept_result_file_is_cited_by_the_page_and_every_cited_file_exists():
-    page = PAGE.read_text()
+def test_every_kept_result_file_is_cited_by_the_docs_and_every_cited_file_exists():
+    """docs/results.md, or the topic page it links to (docs/*.md), cites every data file under results/."""
+    pages = [PAGE.read_text()] + [p.read_text() for p in sorted(PAGE.parent.glob("*.md")) if p != PAGE]
+    docs = "\n".join(pages)
     readme = (ROOT / "README.md").read_text()
     kept = {p.relative_to(ROOT).as_posix() for p in RESULTS.rglob("*")
             if p.is_file() and p.suffix in {".json", ".csv"}}
-    assert kept and all(path in page for path in kept), sorted(p for p in kept if p not in page)
-    for text in (page, readme):
-        for cited in set(re.findall(r"(?<![\w/])results/[\w./-]+\.(?:json|csv|py)", text)):
+    # a page may cite a family of files by a pattern, e.g. results/paper-trials/curb-hexapod-*.json
+    patterns = set(re.findall(r"(?<![\w/])results/[\w./*-]+\.(?:json|csv)", docs))
+    uncited = sorted(p for p in kept if not any(fnmatch.fnmatchcase(p, pattern) for pattern in patterns))
+    assert kept and not uncited, uncited
+    for text in (*pages, readme):
+        for cited in set(re.findall(r"(?<![\w/*])results/[\w./-]+\.(?:json|csv|py)(?![\w*])", text)):
             assert (ROOT / cited).is_file(), cited
 
 

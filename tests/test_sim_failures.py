@@ -66,13 +66,14 @@ def test_the_urdf_cache_never_trusts_a_file_it_did_not_write(tmp_path, monkeypat
 
 
 @pytest.mark.slow
-def test_commands_print_no_pybullet_banner():
-    for args in (["urdf", "lwllwl", "-o", "/dev/null"], _eval("lwllwl", 1)):
+def test_commands_print_no_pybullet_banner(tmp_path):
+    out = str(tmp_path / "design.urdf")
+    for args in (["urdf", "lwllwl", "-o", out], _eval("lwllwl", 1)):
         run = subprocess.run([sys.executable, "-m", "modbot.cli", *args], capture_output=True, text=True,
                              timeout=300)
         assert run.returncode == 0, run.stderr
         assert "pybullet build time" not in run.stdout + run.stderr
     check = subprocess.run([sys.executable, "-c", "import modbot.cli, sys; modbot.cli.main(['urdf', 'llllll', "
-                            "'-o', '/dev/null']); print('pybullet' in sys.modules)"], capture_output=True, text=True,
+                            f"'-o', '{out}']); print('pybullet' in sys.modules)"], capture_output=True, text=True,
                            timeout=300)
     assert check.stdout.strip().endswith("False")  # `modbot urdf` does not even import PyBullet

@@ -54,8 +54,8 @@ def test_joint_limits_efforts_and_speeds_come_from_the_catalog():
     hip, knee = joints["port1_leg_hip"], joints["port1_leg_knee"]
     assert (hip.limit.lower, hip.limit.upper) == pytest.approx((math.pi / 6, 5 * math.pi / 6))
     assert hip.limit.velocity == pytest.approx(3.14)
-    assert hip.limit.effort == pytest.approx(0.8 * 20)
-    assert knee.limit.effort == pytest.approx(0.8 * 13)
+    assert hip.limit.effort == pytest.approx(20)  # peak (stall) torque: the most the torque–speed line gives
+    assert knee.limit.effort == pytest.approx(13)
     assert joints["port2_wheel_drive"].type == "continuous"
     assert joints["port2_wheel_steer"].limit.upper == pytest.approx(math.pi / 3)
 

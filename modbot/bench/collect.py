@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
-import shutil
 import tempfile
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -29,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from modbot import files
 from modbot.design.design import Design
 from modbot.paths import checkpoints_dir
 from modbot.sim.config import SimConfig
@@ -137,7 +137,7 @@ def benchmark_collect(quick: bool = False, workers: int | None = None) -> dict:
             steps = 0
             for r in range(rounds):
                 checkpoint = Path(tmp) / f"policy-{name}-{r}.pt"  # a new file, as each iteration writes one
-                shutil.copyfile(checkpoints_dir() / "modbot-paper.pt", checkpoint)
+                files.copy_file(checkpoints_dir() / "modbot-paper.pt", checkpoint)
                 c, w, n = _round(pool, raw, _jobs(str(checkpoint), episodes, STEPS, controllers, 1000 * r,
                                                     cells))
                 collect_s, raw_s, steps = collect_s + c, raw_s + w, steps + n

@@ -81,7 +81,10 @@ def motor_command(peak, no_load_speed, speed, target):
     step_target = speed + APPROACH * (target - speed)
     # Written out rather than through available_torque: it runs for every joint at every physics sub-step.
     step_speed = np.abs(step_target)
-    slowing = (step_target * speed > 0) & (step_speed < np.abs(speed) - BRAKING_MARGIN * APPROACH * no_load_speed)
+    # A joint turning at or past its no-load speed is being driven by its load (the motor alone cannot get there):
+    # the back-EMF exceeds the supply and the motor brakes, up to the current limit, as when the loop slows down.
+    slowing = (step_target * speed > 0) & ((step_speed < np.abs(speed) - BRAKING_MARGIN * APPROACH * no_load_speed)
+                                           | (np.abs(speed) >= no_load_speed))
     # PyBullet stops updating a motor's reported torque at a zero force bound: keep a token one (1e-4 of peak).
     force = peak * np.clip(1.0 - step_speed / no_load_speed, MIN_FORCE_SHARE, 1.0)
     # Braking aims straight at the target (or at standstill, if the target is the other way), so that a joint

@@ -8,9 +8,10 @@ mean and 95 % interval.
 
 from __future__ import annotations
 
-import os
+import io
 from pathlib import Path
 
+from modbot import files
 from modbot.sweep.spec import SweepSpec, load_spec, trial_dir
 from modbot.sweep.stats import LEVEL, paired, summarise
 from modbot.sweep.trial import TABLE, read_json, row_key, table1_mean, write_json_atomic
@@ -75,9 +76,7 @@ def build_report(sweep_dir: str | Path) -> dict:
 
 
 def _write_text(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
+    files.write_text(path, text)
 
 
 def _m(value: float | None) -> str:
@@ -166,7 +165,7 @@ def plot(report: dict, path: Path) -> None:
     axes[0][0].legend(fontsize=7, loc="best")
     fig.suptitle(f"sweep {report['sweep']}", fontsize=10)
     fig.tight_layout()
-    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp.png")
-    fig.savefig(tmp, dpi=110)
+    image = io.BytesIO()
+    fig.savefig(image, dpi=110, format="png")
     plt.close(fig)
-    os.replace(tmp, path)
+    files.write_bytes(path, image.getvalue())

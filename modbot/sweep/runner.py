@@ -12,6 +12,7 @@ by Ray: a killed or failed trial is reported, and the next run of the same comma
 from __future__ import annotations
 
 import fcntl
+import os
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -101,7 +102,7 @@ def run_sweep(spec: SweepSpec, sweep_dir: Path, address: str | None = None, work
     ``evaluate=False`` trains only (the benchmark's like-for-like against plain ``modbot train`` runs)."""
     sweep_dir = Path(sweep_dir)
     sweep_dir.mkdir(parents=True, exist_ok=True)
-    lock = open(sweep_dir / LOCK, "w")
+    lock = os.open(sweep_dir / LOCK, os.O_CREAT | os.O_RDWR, 0o600)  # held as the sweep's lock, never written
     try:
         fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:
@@ -109,7 +110,7 @@ def run_sweep(spec: SweepSpec, sweep_dir: Path, address: str | None = None, work
     try:
         return _run_locked(spec, sweep_dir, address, workers_per_trial, evaluate, say, poll_s, line_every_s)
     finally:
-        lock.close()
+        os.close(lock)
 
 
 def _run_locked(spec: SweepSpec, sweep_dir: Path, address: str | None, workers_per_trial: int, evaluate: bool,

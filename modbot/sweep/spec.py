@@ -7,13 +7,13 @@ again resumes the same sweep, and a different one is refused instead of mixing t
 from __future__ import annotations
 
 import json
-import os
 import re
 from pathlib import Path
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field
 
+from modbot import files
 from modbot.train.cli import SEED_FIELDS, parse_overrides, with_seed
 from modbot.train.config import TrainConfig, config_with_overrides, load_config
 
@@ -230,6 +230,4 @@ def reconcile(stored: SweepSpec, wanted: SweepSpec, sweep_dir: Path) -> SweepSpe
 def save_spec(spec: SweepSpec, sweep_dir: Path) -> None:
     sweep_dir.mkdir(parents=True, exist_ok=True)
     path = sweep_dir / SPEC_FILE
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(spec.model_dump(mode="json"), indent=1) + "\n")
-    os.replace(tmp, path)
+    files.write_text(path, json.dumps(spec.model_dump(mode="json"), indent=1) + "\n")

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from modbot import files
 from modbot.sweep.spec import SweepSpec
 
 TRIAL_STATE = "trial.json"
@@ -24,9 +25,7 @@ BASELINE_CONTROLLER = "tripod"
 
 def write_json_atomic(path: Path, data: dict) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(data, indent=1) + "\n")
-    os.replace(tmp, path)
+    files.write_text(path, json.dumps(data, indent=1) + "\n")
 
 
 def read_json(path: Path) -> dict | None:
