@@ -161,18 +161,27 @@ def main() -> None:
     parser.add_argument("--skip-policy", action="store_true")
     parser.add_argument("--table", action="store_true", help="also the tripod's baseline table at this step")
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--parts", default="speed,slip,contact",
+                        help="comma-separated figures to measure: speed, slip, contact, table (default: all but "
+                             "table; --table adds it)")
     args = parser.parse_args()
+    parts = {p.strip() for p in args.parts.split(",") if p.strip()} | ({"table"} if args.table else set())
+    unknown = parts - {"speed", "slip", "contact", "table"}
+    if unknown:
+        parser.exit(2, f"measure_simulation: unknown --parts {', '.join(sorted(unknown))}\n")
     config = SimConfig() if args.substeps is None else SimConfig(substeps=args.substeps)
     controllers = ["tripod"] + ([] if args.skip_policy else [POLICY])
     t0 = time.perf_counter()
-    result = {
-        "physics_dt": config.physics_dt, "substeps": config.substeps,
-        "hexapod_flat_speed": [hexapod_speed(c, args.episodes, args.steps, config) for c in controllers],
-        "wheel_slip_flat": [wheel_slip(c, max(2, args.episodes // 5), args.steps, config) for c in controllers],
-        "contact": [contact_figures(t, h, max(2, args.episodes // 2), args.steps, config)
-                    for t, h in (("flat", 0.0), ("stairs", 10.0), ("curbs", 10.0))],
-    }
-    if args.table:
+    result = {"physics_dt": config.physics_dt, "substeps": config.substeps}
+    if "speed" in parts:
+        result["hexapod_flat_speed"] = [hexapod_speed(c, args.episodes, args.steps, config) for c in controllers]
+    if "slip" in parts:
+        result["wheel_slip_flat"] = [wheel_slip(c, max(2, args.episodes // 5), args.steps, config)
+                                     for c in controllers]
+    if "contact" in parts:
+        result["contact"] = [contact_figures(t, h, max(2, args.episodes // 2), args.steps, config)
+                             for t, h in (("flat", 0.0), ("stairs", 10.0), ("curbs", 10.0))]
+    if "table" in parts:
         result["baseline_table"] = baseline_table(args.episodes, args.steps, config, args.workers)
     result["wall_s"] = round(time.perf_counter() - t0, 1)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)

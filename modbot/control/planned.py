@@ -3,6 +3,11 @@
 From the simulator's start state, the policy is rolled through the learned model for the whole episode to get a
 planned action sequence u_1:T; spline noise (the same kind as the initial random data) is added and the result is
 played open-loop in simulation. This explores around what the policy intends, where the model must be accurate.
+
+The plan is the deterministic rollout of ``modbot.learn.model_env.rollout`` (the policy sees the previous imagined
+state, the model steps from the current one), written as a loop of the policy's compiled fast path
+(:class:`~modbot.learn.controller.PolicyController`) and the model's prediction: it computes no rewards and no
+entropies, which nobody reads here, and was the most expensive part of a worker's episode.
 """
 
 from __future__ import annotations
@@ -14,8 +19,9 @@ from modbot.control.spline import spline_noise
 from modbot.design.design import Design
 from modbot.learn.model.dynamics import ModularDynamics
 from modbot.learn.graph import compile_batch
+from modbot.learn.controller import PolicyController
 from modbot.learn.height_grid import TorchHeightGrid
-from modbot.learn.model_env import rollout
+from modbot.learn.model_env import sample_heightmap
 from modbot.learn.policy import ModularPolicy
 from modbot.learn.policy_file import build_model, build_policy, check_design, load_policy_file
 from modbot.terrain import Terrain
@@ -28,6 +34,7 @@ class PlannedNoiseController:
                  steps: int, noise: float, knots: int = 10):
         self.policy, self.model, self.design = policy, model, design
         self.graph = compile_batch([design], 1)
+        self._policy_step = PolicyController(policy, design, deterministic=True, noise=0.0, latency=True)
         self.heightmap = TorchHeightGrid(terrain.grid)
         self.steps, self.noise, self.knots = steps, noise, knots
         self._rng = np.random.default_rng()
@@ -40,12 +47,23 @@ class PlannedNoiseController:
         self._plan = None
         self._t = 0
 
-    @torch.no_grad()
+    @torch.inference_mode()
     def _make_plan(self, state: np.ndarray) -> np.ndarray:
-        s = self.graph.pack_state([torch.as_tensor(state, dtype=torch.float32)[None]])
-        res = rollout(self.model, self.policy, self.graph, self.heightmap.sample, s, None, self.steps,
-                      deterministic=True, keep_states=True)
-        planned = np.stack([self.graph.unpack_action(a)[0][0].numpy() for a in res.actions])
+        act = self._policy_step
+        act.reset()  # zero hidden vectors; its one-step latency: step t's action comes from imagined state t-1
+        flat = torch.as_tensor(state, dtype=torch.float32)[None]
+        s = self.graph.pack_state([flat])
+        hm = sample_heightmap(self.heightmap.sample, s["body"])
+        planned = []
+        for t in range(self.steps):
+            a = act(flat, hm)
+            planned.append(a[0].numpy())
+            if t == self.steps - 1:
+                break
+            s = self.model.predict(self.graph, s, self.graph.pack_action([a]), hm)
+            flat = self.graph.unpack_state(s)[0]
+            hm = sample_heightmap(self.heightmap.sample, s["body"])
+        planned = np.stack(planned).astype(float)
         noise = spline_noise(self._rng, self.steps, planned.shape[1], self.knots, self.steps, self.noise)
         return np.clip(planned + noise, -1.0, 1.0)
 
