@@ -6,8 +6,9 @@ played open-loop in simulation. This explores around what the policy intends, wh
 
 The plan is the deterministic rollout of ``modbot.learn.model_env.rollout`` (the policy sees the previous imagined
 state, the model steps from the current one), written as a loop of the policy's compiled fast path
-(:class:`~modbot.learn.controller.PolicyController`) and the model's prediction: it computes no rewards and no
-entropies, which nobody reads here, and was the most expensive part of a worker's episode.
+(:class:`~modbot.learn.controller.PolicyController`) and the model's prediction through its network's compiled
+step (:meth:`~modbot.learn.networks.ModularGNN.compile_step`): it computes no rewards and no entropies, which nobody
+reads here. The plan had been the most expensive part of a worker's episode.
 """
 
 from __future__ import annotations
@@ -17,7 +18,8 @@ import torch
 
 from modbot.control.spline import spline_noise
 from modbot.design.design import Design
-from modbot.learn.model.dynamics import ModularDynamics
+from modbot.learn.model.dynamics import ModularDynamics, apply_delta, model_features
+from modbot.learn.networks import ModularGNN
 from modbot.learn.graph import compile_batch
 from modbot.learn.controller import PolicyController
 from modbot.learn.height_grid import TorchHeightGrid
@@ -35,6 +37,7 @@ class PlannedNoiseController:
         self.policy, self.model, self.design = policy, model, design
         self.graph = compile_batch([design], 1)
         self._policy_step = PolicyController(policy, design, deterministic=True, noise=0.0, latency=True)
+        self._predict = self._model_step()
         self.heightmap = TorchHeightGrid(terrain.grid)
         self.steps, self.noise, self.knots = steps, noise, knots
         self._rng = np.random.default_rng()
@@ -46,6 +49,20 @@ class PlannedNoiseController:
         torch.manual_seed(0 if seed is None else seed)
         self._plan = None
         self._t = 0
+
+    def _model_step(self):
+        """``(state, action, heightmap) -> next state``: ``model.predict`` on this design, through the network's
+        compiled inference step when the model is the plain ``ModularDynamics`` (same figures to float rounding)."""
+        m, graph = self.model, self.graph
+        if type(m).predict is ModularDynamics.predict and type(m).forward is ModularDynamics.forward \
+                and type(m.net).forward is ModularGNN.forward:
+            step = m.net.compile_step(graph)
+
+            def predict(state, action, heightmap):
+                out, _ = step(m.input_norm.normalize(model_features(state, action)), heightmap, None)
+                return apply_delta(state, m.output_norm.denormalize(out))
+            return predict
+        return lambda state, action, heightmap: m.predict(graph, state, action, heightmap)
 
     @torch.inference_mode()
     def _make_plan(self, state: np.ndarray) -> np.ndarray:
@@ -60,7 +77,7 @@ class PlannedNoiseController:
             planned.append(a[0].numpy())
             if t == self.steps - 1:
                 break
-            s = self.model.predict(self.graph, s, self.graph.pack_action([a]), hm)
+            s = self._predict(s, self.graph.pack_action([a]), hm)
             flat = self.graph.unpack_state(s)[0]
             hm = sample_heightmap(self.heightmap.sample, s["body"])
         planned = np.stack(planned).astype(float)

@@ -83,7 +83,8 @@ def motor_command(peak, no_load_speed, speed, target):
     step_speed = np.abs(step_target)
     slowing = (step_target * speed > 0) & (step_speed < np.abs(speed) - BRAKING_MARGIN * APPROACH * no_load_speed)
     # PyBullet stops updating a motor's reported torque at a zero force bound: keep a token one (1e-4 of peak).
-    force = peak * np.clip(1.0 - step_speed / no_load_speed, MIN_FORCE_SHARE, 1.0)
+    # np.minimum/np.maximum rather than np.clip: the same figures without np.clip's wrapper (~10 us per call)
+    force = peak * np.minimum(np.maximum(1.0 - step_speed / no_load_speed, MIN_FORCE_SHARE), 1.0)
     # Braking aims straight at the target (or at standstill, if the target is the other way), so that a joint
     # dragged faster than its command is held to it with the full current, not let off half way.
     brake_to = np.where(target * speed > 0, target, 0.0)
