@@ -106,8 +106,10 @@ def wheel_slip(controller: str, episodes: int, steps: int, config: SimConfig) ->
             "mean_body_speed_m_s": round(float(np.mean(body_speeds)), 4), "designs": per_design}
 
 
-def contact_figures(terrain: str, height: float, episodes: int, steps: int, config: SimConfig) -> dict:
-    """Foot penetration and body jitter of the tripod on the hexapod (legs only: every contact is a foot's)."""
+def contact_figures(terrain: str, height: float, episodes: int, steps: int, config: SimConfig,
+                    design: str = "llllll") -> dict:
+    """Foot penetration and body jitter of the tripod on ``design`` (the hexapod: legs only, so every contact is a
+    foot's; on a design with wheels the deepest contact may be a tyre's)."""
     depths, accels, flips = [], [], 0
     last_vz = [None]
 
@@ -118,10 +120,10 @@ def contact_figures(terrain: str, height: float, episodes: int, steps: int, conf
             accels.append((state[8] - last_vz[0]) / config.control_dt)
         last_vz[0] = state[8]
 
-    runs, wall = _episodes("llllll", terrain, height, "tripod", episodes, steps, config, record)
+    runs, wall = _episodes(design, terrain, height, "tripod", episodes, steps, config, record)
     flips = sum(f for _, f in runs)
     d = np.array(depths) * 1000
-    return {"terrain": terrain, "height_cm": height, "episodes": episodes, "steps": steps,
+    return {"design": design, "terrain": terrain, "height_cm": height, "episodes": episodes, "steps": steps,
             "penetration_p95_mm": round(float(np.percentile(d, 95)), 3), "penetration_max_mm": round(float(d.max()), 3),
             "vertical_accel_std_m_s2": round(float(np.std(accels)), 3), "flipped": flips,
             "mean_distance_m": round(float(np.mean([r for r, _ in runs])), 3),
@@ -161,6 +163,8 @@ def main() -> None:
     parser.add_argument("--skip-policy", action="store_true")
     parser.add_argument("--table", action="store_true", help="also the tripod's baseline table at this step")
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--contact-design", default="llllll", help="design of the contact figures (default: the "
+                                                                       "hexapod)")
     parser.add_argument("--parts", default="speed,slip,contact",
                         help="comma-separated figures to measure: speed, slip, contact, table (default: all but "
                              "table; --table adds it)")
@@ -179,7 +183,8 @@ def main() -> None:
         result["wheel_slip_flat"] = [wheel_slip(c, max(2, args.episodes // 5), args.steps, config)
                                      for c in controllers]
     if "contact" in parts:
-        result["contact"] = [contact_figures(t, h, max(2, args.episodes // 2), args.steps, config)
+        result["contact"] = [contact_figures(t, h, max(2, args.episodes // 2), args.steps, config,
+                                             args.contact_design)
                              for t, h in (("flat", 0.0), ("stairs", 10.0), ("curbs", 10.0))]
     if "table" in parts:
         result["baseline_table"] = baseline_table(args.episodes, args.steps, config, args.workers)

@@ -91,14 +91,15 @@ def raw_episode(design: str, terrain: str, height_cm: float, sim: SimConfig, sta
 
 
 def _jobs(checkpoint: str, episodes: int, steps: int, controllers: list[str], seed0: int,
-          cells: int | None = None) -> list[EpisodeJob]:
+          cells: int | None = None, sim: SimConfig | None = None) -> list[EpisodeJob]:
     """``episodes`` of each controller on each design × terrain (the first ``cells`` of them, if given)."""
     jobs, seed = [], seed0
     for design, (terrain, height) in [(d, t) for d in DESIGNS for t in TERRAINS][:cells]:
         for controller in controllers:
             for _ in range(episodes):
                 jobs.append(EpisodeJob(design=design, terrain=terrain, height_cm=height,
-                                       controller=controller.format(ckpt=checkpoint), seed=seed, steps=steps))
+                                       controller=controller.format(ckpt=checkpoint), seed=seed, steps=steps,
+                                       sim=sim or SimConfig()))
                 seed += 1
     return jobs
 
@@ -118,8 +119,10 @@ def _round(pool: WorkerPool, raw: ProcessPoolExecutor, jobs: list[EpisodeJob]) -
     return collect_s, raw_s, steps
 
 
-def benchmark_collect(quick: bool = False, workers: int | None = None) -> dict:
+def benchmark_collect(quick: bool = False, workers: int | None = None, sim: SimConfig | None = None) -> dict:
+    """``sim``: the simulator settings of both sides (default: ``SimConfig()``, what training uses)."""
     machine = bench_machine()
+    sim = sim or SimConfig()
     workers = workers or int(machine["cores"])
     # quick: one round on two of the six design × terrain cells (one per worker), one episode per controller
     rounds, episodes, cells = (1, 1, 2) if quick else (3, 2, None)
@@ -130,7 +133,7 @@ def benchmark_collect(quick: bool = False, workers: int | None = None) -> dict:
             ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=_init_worker,
                                 initargs=(os.getpid(),)) as raw:
         # warm both pools: worker start-up and the simulators' construction are paid once per training run
-        warm = _jobs("unused", 1, 2, ["tripod"], 10**6, cells)
+        warm = _jobs("unused", 1, 2, ["tripod"], 10**6, cells, sim)
         _round(pool, raw, warm)
         for name, controllers in mixes.items():
             collect_s = raw_s = 0.0
@@ -139,7 +142,7 @@ def benchmark_collect(quick: bool = False, workers: int | None = None) -> dict:
                 checkpoint = Path(tmp) / f"policy-{name}-{r}.pt"  # a new file, as each iteration writes one
                 shutil.copyfile(checkpoints_dir() / "modbot-paper.pt", checkpoint)
                 c, w, n = _round(pool, raw, _jobs(str(checkpoint), episodes, STEPS, controllers, 1000 * r,
-                                                    cells))
+                                                    cells, sim))
                 collect_s, raw_s, steps = collect_s + c, raw_s + w, steps + n
             results[name] = {"controllers": [c.format(ckpt="CHECKPOINT") for c in controllers],
                              "control_steps": steps, "collect_steps_per_s": round(steps / collect_s, 1),
@@ -148,6 +151,7 @@ def benchmark_collect(quick: bool = False, workers: int | None = None) -> dict:
             print(f"{name:<9} collection {steps / collect_s:7.1f} steps/s  raw PyBullet {steps / raw_s:7.1f} "
                   f"steps/s  ratio {raw_s / collect_s:.3f}  ({steps} control steps, {workers} processes)")
     return {"benchmark": "collect", "machine": machine, "quick": quick, "workers": workers,
+            "physics_dt": sim.physics_dt, "substeps": sim.substeps,
             "designs": list(DESIGNS), "terrains": [f"{t} {h:g} cm" for t, h in TERRAINS], "episode_steps": STEPS,
             "rounds": rounds, "cells": len(DESIGNS) * len(TERRAINS) if cells is None else cells,
             "episodes_per_cell_and_controller": episodes,
