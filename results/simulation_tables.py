@@ -2,6 +2,7 @@
 
     python results/simulation_tables.py                 # every table whose files exist
     python results/simulation_tables.py baseline        # one of: baseline, table1, speed, slip, contact, step
+    python results/simulation_tables.py --root DIR ...  # the same files under DIR instead of results/
 
 Every table is Markdown. A table whose files are missing is skipped with a note on stderr; a file that is not what
 its table reads stops the script with a one-line error naming it (exit code 2).
@@ -14,9 +15,6 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent
-SIM = ROOT / "simulation-v2"
-BEFORE, AFTER, STEP = SIM / "before", SIM / "after", SIM / "step"
-POLICY = "checkpoints/modbot-paper.pt"
 
 
 class BadFile(Exception):
@@ -31,7 +29,7 @@ def load(path: Path):
 
 
 def need(*paths: Path) -> bool:
-    missing = [str(p.relative_to(ROOT.parent)) for p in paths if not p.exists()]
+    missing = [str(p) for p in paths if not p.exists()]
     if missing:
         print(f"skipped: missing {', '.join(missing)}", file=sys.stderr)
     return not missing
@@ -127,31 +125,42 @@ def contact(columns: list[tuple[str, Path]]) -> str:
     return "\n".join(lines)
 
 
-TABLES = {
-    "baseline": lambda: need(BEFORE / "baseline.json", AFTER / "baseline.json") and baseline_table(
-        [("before", BEFORE / "baseline.json"), ("after", AFTER / "baseline.json")]),
-    "table1": lambda: need(ROOT / "table1/shipped.json", AFTER / "compare.json") and table1(
-        [("before", ROOT / "table1/shipped.json"), ("after", AFTER / "compare.json")]),
-    "speed": lambda: need(BEFORE / "measure.json", AFTER / "measure.json") and speed(
-        [("before", BEFORE / "measure.json"), ("after", AFTER / "measure.json")]),
-    "slip": lambda: need(BEFORE / "measure.json", AFTER / "measure.json") and slip(
-        [("before", BEFORE / "measure.json"), ("after", AFTER / "measure.json")]),
-    "contact": lambda: need(STEP / "contact-substeps10.json", STEP / "contact-substeps5.json") and contact(
-        [("1/120 s × 10", STEP / "contact-substeps10.json"), ("1/60 s × 5", STEP / "contact-substeps5.json")]),
-    "step": lambda: need(AFTER / "baseline.json", STEP / "table-substeps5.json") and baseline_table(
-        [("1/120 s × 10", AFTER / "baseline.json"), ("1/60 s × 5", STEP / "table-substeps5.json")]),
-}
+def tables(root: Path) -> dict:
+    sim = root / "simulation-v2"
+    before, after, step = sim / "before", sim / "after", sim / "step"
+    return {
+        "baseline": lambda: need(before / "baseline.json", after / "baseline.json") and baseline_table(
+            [("before", before / "baseline.json"), ("after", after / "baseline.json")]),
+        "table1": lambda: need(root / "table1/shipped.json", after / "compare.json") and table1(
+            [("before", root / "table1/shipped.json"), ("after", after / "compare.json")]),
+        "speed": lambda: need(before / "measure.json", after / "measure.json") and speed(
+            [("before", before / "measure.json"), ("after", after / "measure.json")]),
+        "slip": lambda: need(before / "measure.json", after / "measure.json") and slip(
+            [("before", before / "measure.json"), ("after", after / "measure.json")]),
+        "contact": lambda: need(*(step / f"contact{d}-substeps{n}.json" for d in ("", "-wllllw") for n in (10, 5)))
+        and contact([(f"{label}, {d or 'llllll'}", step / f"contact{'-' + d if d else ''}-substeps{n}.json")
+                     for d in ("", "wllllw") for n, label in ((10, "1/120 s × 10"), (5, "1/60 s × 5"))]),
+        "step": lambda: need(after / "baseline.json", step / "table-substeps5.json") and baseline_table(
+            [("1/120 s × 10", after / "baseline.json"), ("1/60 s × 5", step / "table-substeps5.json")]),
+    }
 
 
 def main(argv: list[str]) -> int:
-    names = argv or list(TABLES)
-    unknown = [n for n in names if n not in TABLES]
+    root = ROOT
+    if argv[:1] == ["--root"]:
+        if len(argv) < 2 or not Path(argv[1]).is_dir():
+            print(f"simulation_tables: --root {argv[1] if len(argv) > 1 else ''}: not a folder", file=sys.stderr)
+            return 2
+        root, argv = Path(argv[1]), argv[2:]
+    known = tables(root)
+    names = argv or list(known)
+    unknown = [n for n in names if n not in known]
     if unknown:
-        print(f"simulation_tables: unknown table {unknown[0]!r} (one of {', '.join(TABLES)})", file=sys.stderr)
+        print(f"simulation_tables: unknown table {unknown[0]!r} (one of {', '.join(known)})", file=sys.stderr)
         return 2
     try:
         for n in names:
-            text = TABLES[n]()
+            text = known[n]()
             if text:
                 print(f"### {n}\n\n{text}\n")
     except BadFile as err:
