@@ -154,6 +154,25 @@ def baseline_table(episodes: int, steps: int, config: SimConfig, workers: int) -
             "wall_s": round(wall, 1), "control_steps_per_s": round(steps_run / wall, 1), "workers": workers}
 
 
+def step_throughput(substeps: list[int], rounds: int = 3, steps: int = 200) -> dict:
+    """Control steps per second of one process at each physics step, in alternating rounds (so that a change in the
+    machine's load hits every setting alike): the tripod on the hexapod on flat ground and on lwllwl on 10 cm stairs,
+    ``sim.step`` alone timed."""
+    cases = (("llllll", "flat", 0.0), ("lwllwl", "stairs", 10.0))
+    walls = {n: {c: 0.0 for c in cases} for n in substeps}
+    for _ in range(rounds):
+        for n in substeps:
+            for case in cases:
+                _, wall = _episodes(*case, "tripod", 1, steps, SimConfig(substeps=n), lambda sim, st: None)
+                walls[n][case] += wall
+    out = {"rounds": rounds, "steps": steps, "cases": {}}
+    for case in cases:
+        name = f"{case[0]} {case[1]}" + (f" {case[2]:g} cm" if case[2] else "")
+        out["cases"][name] = {f"substeps_{n}": round(rounds * steps / walls[n][case], 1) for n in substeps}
+        out["cases"][name]["ratio"] = round(walls[substeps[0]][case] / walls[substeps[-1]][case], 3)
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", required=True)
@@ -165,10 +184,18 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--contact-design", default="llllll", help="design of the contact figures (default: the "
                                                                        "hexapod)")
+    parser.add_argument("--throughput", default=None, metavar="N,M",
+                        help="only the control steps/s of one process at these sub-step counts, alternating rounds")
     parser.add_argument("--parts", default="speed,slip,contact",
                         help="comma-separated figures to measure: speed, slip, contact, table (default: all but "
                              "table; --table adds it)")
     args = parser.parse_args()
+    if args.throughput:
+        result = step_throughput([int(n) for n in args.throughput.split(",")])
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.out).write_text(json.dumps(result, indent=2) + "\n")
+        print(json.dumps(result, indent=2))
+        return
     parts = {p.strip() for p in args.parts.split(",") if p.strip()} | ({"table"} if args.table else set())
     unknown = parts - {"speed", "slip", "contact", "table"}
     if unknown:
