@@ -3,17 +3,20 @@
 import numpy as np
 import pytest
 
-from modbot.bench.collect import _jobs, raw_episode
+from modbot.bench.collect import _jobs, raw_episode, start_joint_angles
 from modbot.cli import main
 from modbot.control.parallel import run_jobs
 
 
 def test_the_raw_loop_replays_the_collected_episode():
-    """The raw loop runs the collected actions from the collected start in the same world: it must walk the
-    robot about as far (it lacks only the torque-speed line and the settling, so not bit for bit)."""
+    """The raw loop runs the collected actions from the collected start (pose and joint angles) in the same world:
+    it must walk the robot about as far (it lacks only the torque-speed line, so not bit for bit)."""
     job = _jobs("unused", 1, 40, ["tripod"], 0, cells=1)[0]
     traj = run_jobs([job], workers=1, progress=False)[0]
-    assert raw_episode(job.design, job.terrain, job.height_cm, job.sim, traj.states[0][:6], traj.actions) == 40
+    angles = start_joint_angles(job.design, traj.states[0])
+    assert angles.shape == traj.actions.shape[1:] and np.abs(angles).max() > 0.1  # the standing pose, not zeros
+    assert raw_episode(job.design, job.terrain, job.height_cm, job.sim, traj.states[0][:6], traj.actions,
+                       angles) == 40
     from modbot.bench.collect import _RAW_WORLDS
     from modbot.bullet import pybullet
 

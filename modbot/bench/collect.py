@@ -7,9 +7,10 @@ mix of controllers: the policy's own episodes and its plan through the model wit
 (``planned:0.3:...``), 100 control steps each, on the training designs and terrains. The checkpoint is a fresh copy
 each round, as after a training iteration, so every worker loads it again.
 
-The raw loop is the physics alone in as many worker processes: the same robot in the same world, reset to the
-same start pose by ``restoreState``, replaying the same actions with one ``setJointMotorControlArray`` per control
-step (peak torque, no torque-speed line) and the sub-steps' ``stepSimulation`` calls. Nothing else: no state, no
+The raw loop is the physics alone in as many worker processes: the same robot in the same world, reset by
+``restoreState`` and put at the collected episode's start pose and joint angles, replaying the same actions with
+one ``setJointMotorControlArray`` per control step (peak torque, no torque-speed line) and the sub-steps'
+``stepSimulation`` calls. Nothing else: no state, no
 heightmap, no controller, no result sent back beyond a count.
 
 ``ratio`` = collection control steps/s ÷ raw loop control steps/s, from alternating rounds of both, so that a
@@ -72,9 +73,25 @@ def _raw_world(design: str, terrain: str, height_cm: float, sim: SimConfig):
     return _RAW_WORLDS[key]
 
 
+def start_joint_angles(design: str, state: np.ndarray) -> np.ndarray:
+    """The actuated joints' angles in a design's state vector, in action order (a wheel's drive angle, which the
+    state does not keep, as 0)."""
+    from modbot.sim.layout import DesignLayout
+
+    d = Design.from_string(design)
+    angles = []
+    for node, sl in zip(d.nodes, DesignLayout.of(d).state_slices):
+        if node.type == "leg":
+            angles += list(state[sl][:3])
+        elif node.type == "wheel":
+            angles += [state[sl][0], 0.0]
+    return np.array(angles)
+
+
 def raw_episode(design: str, terrain: str, height_cm: float, sim: SimConfig, start_pose: np.ndarray,
-                actions: np.ndarray) -> int:
-    """Replay ``actions`` from ``start_pose`` (x, y, z, roll, pitch, yaw) in the bare world; returns the steps."""
+                actions: np.ndarray, joint_angles: np.ndarray | None = None) -> int:
+    """Replay ``actions`` from ``start_pose`` (x, y, z, roll, pitch, yaw) and ``joint_angles`` (action order; default:
+    the URDF's zero pose) in the bare world; returns the steps."""
     from modbot.bullet import pybullet
 
     pb = pybullet()
@@ -82,6 +99,9 @@ def raw_episode(design: str, terrain: str, height_cm: float, sim: SimConfig, sta
     pb.restoreState(saved, physicsClientId=c)
     pb.resetBasePositionAndOrientation(robot, start_pose[:3].tolist(),
                                        pb.getQuaternionFromEuler(start_pose[3:6].tolist()), physicsClientId=c)
+    if joint_angles is not None:
+        for j, q in zip(joints, joint_angles):
+            pb.resetJointState(robot, j, float(q), 0.0, physicsClientId=c)
     for a in actions:
         pb.setJointMotorControlArray(robot, joints, pb.VELOCITY_CONTROL, targetVelocities=(a * max_speed).tolist(),
                                      forces=forces, physicsClientId=c)
@@ -111,8 +131,8 @@ def _round(pool: WorkerPool, raw: ProcessPoolExecutor, jobs: list[EpisodeJob]) -
     collect_s = time.perf_counter() - t0
     steps = sum(r.steps for r in runs)
     t0 = time.perf_counter()
-    futures = [raw.submit(raw_episode, j.design, j.terrain, j.height_cm, j.sim, r.states[0][:6], r.actions)
-               for j, r in zip(jobs, runs)]
+    futures = [raw.submit(raw_episode, j.design, j.terrain, j.height_cm, j.sim, r.states[0][:6], r.actions,
+                          start_joint_angles(j.design, r.states[0])) for j, r in zip(jobs, runs)]
     raw_steps = sum(f.result() for f in futures)
     raw_s = time.perf_counter() - t0
     assert raw_steps == steps
