@@ -11,10 +11,13 @@ class SimConfig(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     control_dt: float = Field(CONTROL_DT, gt=0, description="control period, s (the paper's 12 Hz)")
-    # 1/120 s × 10: feet sink ~2.7 mm (p95) against ~6.7 mm at the paper's 1/60 s, which matters on stair
-    # edges, at about half the throughput (~450 control steps/s/core measured); 1/240 s buys little more.
-    substeps: int = Field(10, ge=1, description="physics steps per control step: 1/120 s steps keep feet from sinking "
-                                                "into stair edges (see above)")
+    # 1/60 s × 5, the paper's step, decided by measurement (docs/simulation.md): against 1/120 s × 10 the baseline
+    # table's mean is the same (3.31 m over its 30 cells, 2 cm cells within 3.2 %, no flips), contacts on 10 cm
+    # stairs and curbs are as steady (no flips, body jitter within 10 %), a seed-paired learning sweep cannot tell
+    # the two apart, and a control step costs about half; feet sink deeper (p95 5 mm at 10 cm edges against 2 mm,
+    # the foot's radius is 20 mm).
+    substeps: int = Field(5, ge=1, description="physics steps per control step: 5 gives the paper's 1/60 s step "
+                                               "(see docs/simulation.md for the measurements against 1/120 s)")
     solver_iterations: int = Field(50, ge=1, description="PyBullet constraint solver iterations: enough for the joint "
                                                          "limits and contacts to hold")
     spawn_clearance: float = Field(0.03, ge=0,
