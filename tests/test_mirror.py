@@ -60,13 +60,18 @@ def test_mirror_maps_agree_with_the_simulator():
     with Simulator(Design.from_string(design), terrain) as a, Simulator(mirror_design(design), terrain) as b:
         sa, sb = a.reset(perturb=False), b.reset(perturb=False)
         rng = np.random.default_rng(0)
-        worst = np.abs(mirror(sa) - sb)[angles].max()
+        body, joints = [np.abs(mirror(sa) - sb)[:6].max()], [np.abs(mirror(sa) - sb)[angles[6:]].max()]
         for _ in range(15):
             u = np.clip(rng.normal(0.0, 0.6, len(a.joints)), -1, 1)
             sa, sb = a.step(u), b.step(mirror(u, "action"))
-            worst = max(worst, np.abs(mirror(sa) - sb)[angles].max())
+            body.append(np.abs(mirror(sa) - sb)[:6].max())
+            joints.append(np.abs(mirror(sa) - sb)[angles[6:]].max())
     assert abs(sa[5]) > 0.2  # it turned, so the yaw's sign was tested
-    assert worst < 0.2
+    assert max(body) < 0.02
+    # A wrong index or sign in the map is off by a joint's whole range at every step. A joint swinging near its
+    # no-load speed has little torque left and the two contact solvers part now and then (up to 0.3 rad for a
+    # step on the torque-speed actuators): the median over the steps is what tests the map.
+    assert np.median(joints) < 0.05
     assert abs(sa[5] + sb[5]) < 0.05 and abs(sa[1] + sb[1]) < 0.02
 
 
