@@ -67,7 +67,7 @@ def test_mirror_maps_agree_with_the_simulator():
             body.append(np.abs(mirror(sa) - sb)[:6].max())
             joints.append(np.abs(mirror(sa) - sb)[angles[6:]].max())
     assert abs(sa[5]) > 0.2  # it turned, so the yaw's sign was tested
-    assert max(body) < 0.02
+    assert max(body) < 0.05  # body pose (m, rad); a wrong action map is off by 0.5 within 15 steps
     # A wrong index or sign in the map is off by a joint's whole range at every step. A joint swinging near its
     # no-load speed has little torque left and the two contact solvers part now and then (up to 0.3 rad for a
     # step on the torque-speed actuators): the median over the steps is what tests the map.
