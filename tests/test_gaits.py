@@ -12,9 +12,10 @@ import pytest
 
 from modbot.cli import main
 from modbot.control.registry import make_controller
-from modbot.control.tripod import CannotWalkError, TripodController
+from modbot.control.tripod import CannotWalkError, TripodConfig, TripodController
 from modbot.design.catalog import CATALOG
 from modbot.design.design import Design
+from modbot.design import gait_plan
 from modbot.design.gait_plan import DYNAMIC_TOLERANCE, MIN_MARGIN, plan_gait
 from modbot.design.stability import check_design, format_report
 from modbot.design.support import centre_of_mass, support_margin
@@ -66,7 +67,38 @@ def test_each_design_gets_its_family(letters, family):
     report = check_design(Design.from_string(letters))
     assert report.accepted and report.family == family
     assert report.standing_margin >= MIN_MARGIN
-    assert min(report.phase_margins, default=report.standing_margin) >= -DYNAMIC_TOLERANCE
+    for margin, vaults in zip(report.phase_margins, report.phase_vaults):
+        assert margin >= -DYNAMIC_TOLERANCE or vaults
+
+
+def test_pentapods_vault_over_the_middle_pair_or_take_a_shorter_stride():
+    """Five legs with both middle legs: radial feet, the middle pair against the other three, the pair's line
+    across the body carried over the centre of mass by the stroke; with a middle leg missing: the searched split,
+    on the shorter, higher stride that the controller then walks."""
+    for letters, groups in (("llllln", ((1, 3, 4), (2, 5))), ("nlllll", ((2, 5), (3, 4, 6))),
+                            ("lllnll", ((1, 3, 6), (2, 5))), ("llnlll", ((1, 4, 6), (2, 5)))):
+        plan = plan_gait(Design.from_string(letters))
+        assert plan.family == "pentapod" and plan.groups == groups and not plan.hip_offsets
+        pair = groups.index((2, 5))
+        assert plan.phase_vaults[pair] and plan.phase_margins[pair] < -DYNAMIC_TOLERANCE  # accepted by vaulting
+        assert plan.period is None
+    for letters in ("llllnl", "lnllll"):
+        design = Design.from_string(letters)
+        plan = plan_gait(design)
+        assert plan.family == "pentapod" and not any(plan.phase_vaults)
+        assert (plan.period, plan.lift) == (gait_plan.PENTAPOD_PERIOD, gait_plan.PENTAPOD_LIFT)
+        assert plan.stroke == pytest.approx(gait_plan.SPEED * gait_plan.PENTAPOD_PERIOD / 2)
+        controller = TripodController(design)
+        assert (controller.config.period, controller.config.lift) == (plan.period, plan.lift)
+        # A caller's own timing wins over the plan's.
+        assert TripodController(design, config=TripodConfig(period=1.0)).config.period == 1.0
+    # The vaulting test: a pair across the body that the stroke does not carry over the centre of mass fails.
+    design = Design.from_string("llllln")
+    com = centre_of_mass(design)
+    assert gait_plan.vaults([2, 5], {}, np.zeros((0, 2)), com)
+    assert not gait_plan.vaults([2, 5], {}, np.zeros((0, 2)), com - (0.05, 0.0))  # 9 cm behind: past the 7.5
+    assert not gait_plan.vaults([1, 4], {}, np.zeros((0, 2)), com)  # a diagonal, not across
+    assert not gait_plan.vaults([2, 5], {}, np.array([[0.3, 0.1]]), com)  # wheels: not two feet alone
 
 
 def test_shipped_mixed_designs_keep_the_tripod_port_groups():

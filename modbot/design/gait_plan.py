@@ -11,11 +11,17 @@ Families, chosen from the design:
 - ``tripod``: six legs, ports 1, 3, 5 against 2, 4, 6 (the paper's baseline, unchanged).
 - ``legs+wheels``: legs and wheels where the tripod's port grouping already leaves a supporting polygon in both
   halves (the shipped four-leg/two-wheel designs): the tripod as before, wheels driving at its ground speed.
-- ``trot`` (four legs), ``pentapod`` (five legs), ``legs+wheels`` (other mixes): the two groups and hip turns
+- ``pentapod`` (five legs): with both middle legs, radial feet and the middle pair against the other three: the
+  body vaults over the pair's line across it (see below). With a middle leg missing, the search below, with a
+  shorter, higher stride (``PENTAPOD_PERIOD``, ``PENTAPOD_LIFT``).
+- ``trot`` (four legs), ``legs+wheels`` (other mixes): the two groups and hip turns
   that keep the centre of mass best supported, found by search. A four-legged trot stands on two diagonal
   feet at a time: the support is a line, and the body stays up because the swinging pair lands within half a
   cycle (a dynamically balanced gait, as real trotting quadrupeds). Such a gait is accepted when that line passes
-  within ``DYNAMIC_TOLERANCE`` of the centre of mass over the whole stroke.
+  within ``DYNAMIC_TOLERANCE`` of the centre of mass over the whole stroke. Two feet on a line *across* the body
+  (within 30° of the y axis, the centre of mass between them) are accepted too when the stroke carries the line
+  over the centre of mass (``vaults``): the body then tips only forward or back, as a walker vaults over its
+  stance foot, and the other group's feet land ahead of and behind it; it cannot roll over sideways.
 - ``drive``: wheels only, differential drive.
 - ``none``: the design cannot walk; ``reason`` says why (it cannot stand, or no grouping of its legs keeps it
   supported while half of them swing).
@@ -23,6 +29,7 @@ Families, chosen from the design:
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 from dataclasses import dataclass, field
@@ -44,6 +51,13 @@ STROKE = SPEED * PERIOD / 2  # m: how far a stance foot travels back relative to
 HIP_OFFSETS = tuple(math.radians(a) for a in (-30, 0, 30))  # leaves ±30° of the hip's ±60° for the stroke
 FINE_HIP_OFFSETS = tuple(math.radians(a) for a in range(-40, 41, 10))  # ±40° leaves ±20°: the stroke needs ±16°
 TRIPOD_GROUPS = ((1, 3, 5), (2, 4, 6))
+# A pentapod without one middle leg stands on feet turned toward the x axis, so its stroke is partly radial and the
+# shoulder and knee, on their torque-speed lines, must move fast: a shorter cycle (a 10.5 cm stroke) and a higher
+# lift measured 3.5 m where the tripod's timing gave 2.5 m (docs/gaits.md).
+PENTAPOD_PERIOD = 0.7  # s
+PENTAPOD_LIFT = 0.10  # m
+MIDDLE_PORTS = (2, 5)
+VAULT_ANGLE = math.radians(30)  # how far from the y axis a two-foot support line may run and still count as across
 FAMILIES = ("tripod", "legs+wheels", "trot", "pentapod", "drive", "none")
 
 
@@ -61,6 +75,17 @@ class GaitPlan:
     standing_margin: float = 0.0
     phase_margins: tuple[float, ...] = ()
     reason: str = ""
+    # The gait's timing where it is not the tripod's (``TripodConfig``): cycle (s) and foot lift (m); None: its own.
+    period: float | None = None
+    lift: float | None = None
+    # Per group: whether its stance is a two-foot line across the body that the stroke carries over the centre of
+    # mass (``vaults``), accepted whatever its margin.
+    phase_vaults: tuple[bool, ...] = ()
+
+    @property
+    def stroke(self) -> float:
+        """How far a stance foot travels back relative to the body over a stance (m)."""
+        return SPEED * (self.period or PERIOD) / 2
 
     @property
     def walks(self) -> bool:
@@ -72,6 +97,10 @@ class GaitPlan:
         worst = min(self.phase_margins, default=self.standing_margin)
         return "static" if worst >= MIN_MARGIN else "dynamic"
 
+    def phase_ok(self, i: int) -> bool:
+        """Whether group ``i``'s stance keeps the robot up: within the dynamic tolerance, or vaulting."""
+        return self.phase_margins[i] >= -DYNAMIC_TOLERANCE or (i < len(self.phase_vaults) and self.phase_vaults[i])
+
     def phase_offset(self, port: int) -> float:
         """Where in the cycle a leg's stance starts: 0 for the first group, ½ for the second."""
         return 0.0 if port in self.groups[0] else 0.5
@@ -82,13 +111,34 @@ def _stance_points(legs: list[int], offsets: dict[int, float], wheels: np.ndarra
     return np.array(feet + list(wheels)).reshape(-1, 2)
 
 
-def phase_margin(stance_legs: list[int], offsets: dict[int, float], wheels: np.ndarray, com: np.ndarray) -> float:
+def phase_margin(stance_legs: list[int], offsets: dict[int, float], wheels: np.ndarray, com: np.ndarray,
+                 stroke: float = STROKE) -> float:
     """Worst support margin while ``stance_legs`` (and every wheel) carry the robot, over their stroke (feet from
     ahead of to behind home). The margin of a fixed point in a polygon that translates along a line is concave in
     the translation (a signed distance to a convex set is convex), so the worst is at one end of the stroke."""
     if not stance_legs and len(wheels) == 0:
         return -math.inf
-    return min(support_margin(_stance_points(stance_legs, offsets, wheels, s), com) for s in (STROKE / 2, -STROKE / 2))
+    return min(support_margin(_stance_points(stance_legs, offsets, wheels, s), com) for s in (stroke / 2, -stroke / 2))
+
+
+def vaults(stance_legs: list[int], offsets: dict[int, float], wheels: np.ndarray, com: np.ndarray,
+           stroke: float = STROKE) -> bool:
+    """Whether two feet alone (no wheels) carry the robot on a line across the body (within ``VAULT_ANGLE`` of
+    the y axis) with the centre of mass between them (``MIN_MARGIN`` from either end, along the line) and the
+    stroke carries the line from ahead of the centre of mass to behind it: the body tips forward or back only, over
+    a support as wide as the robot, and vaults over it as the stance goes on."""
+    if len(stance_legs) != 2 or len(wheels):
+        return False
+    a, b = (foot_home(p, offsets.get(p, 0.0))[:2] for p in stance_legs)
+    d = b - a
+    length = float(np.hypot(*d))
+    if abs(d[0]) > abs(d[1]) * math.tan(VAULT_ANGLE):
+        return False
+    along = float((com - a) @ d) / length
+    if not MIN_MARGIN <= along <= length - MIN_MARGIN:
+        return False
+    x_line = a[0] + d[0] * (com[1] - a[1]) / d[1]  # where the line crosses the centre of mass's y
+    return bool(abs(x_line - com[0]) <= stroke / 2)
 
 
 def _standing(legs: list[int], offsets: dict[int, float], wheels: np.ndarray, com: np.ndarray) -> float:
@@ -103,13 +153,16 @@ def _partitions(legs: list[int]):
         yield a, tuple(p for p in legs if p not in a)
 
 
-def _finish(design: Design, family: str, groups, offsets: dict[int, float], reason: str) -> GaitPlan:
+def _finish(design: Design, family: str, groups, offsets: dict[int, float], reason: str,
+            period: float | None = None, lift: float | None = None, vaulting: bool = False) -> GaitPlan:
     legs = [n.port for n in design.modules if n.type == "leg"]
     wheels = np.array([wheel_contact(n.port) for n in design.modules if n.type == "wheel"]).reshape(-1, 2)
     com = centre_of_mass(design, offsets)
     standing = _standing(legs, offsets, wheels, com)
-    margins = tuple(phase_margin(list(g), offsets, wheels, com) for g in groups) if legs else ()
-    return GaitPlan(design.to_string(), family, groups, offsets, standing, margins, reason)
+    stroke = SPEED * (period or PERIOD) / 2
+    margins = tuple(phase_margin(list(g), offsets, wheels, com, stroke) for g in groups) if legs else ()
+    vaulted = tuple(vaulting and vaults(list(g), offsets, wheels, com, stroke) for g in groups) if legs else ()
+    return GaitPlan(design.to_string(), family, groups, offsets, standing, margins, reason, period, lift, vaulted)
 
 
 @lru_cache(maxsize=1024)
@@ -133,6 +186,15 @@ def _plan(letters: str) -> GaitPlan:
         plan = _finish(design, "legs+wheels", tripod, {}, "")
         if min(plan.phase_margins) >= MIN_MARGIN and plan.standing_margin >= MIN_MARGIN:
             return _with_reason(plan, "legs in the tripod's port groups, wheels driving")
+
+    if len(legs) == 5 and not wheel_ports and all(p in legs for p in MIDDLE_PORTS):
+        groups = tuple(sorted((MIDDLE_PORTS, tuple(p for p in legs if p not in MIDDLE_PORTS))))
+        plan = _finish(design, "pentapod", groups, {}, "", vaulting=True)
+        if _acceptable(plan):
+            return _with_reason(plan, f"5 legs, radial, the middle pair vaulting: "
+                                      f"{' / '.join(_groups_text((g,)) for g in groups)}")
+    # The search ranks on the tripod's stroke; the plan's margins are then those of its own timing.
+    timing = (PENTAPOD_PERIOD, PENTAPOD_LIFT) if len(legs) == 5 and not wheel_ports else (None, None)
 
     # Search: the two groups and hip turns that make the best gait (see ``_rank``), then the smallest hip turns.
     phase_cache: dict = {}
@@ -173,11 +235,13 @@ def _plan(letters: str) -> GaitPlan:
         # true centre of mass.
         refined = [finish(_refine(rank, *entry)) for entry in per_split]
         plan = max(refined, key=_verdict_rank)
+    if timing[0] is not None:
+        plan = _finish(design, family, plan.groups, plan.hip_offsets, "", *timing)
     groups = plan.groups
-    worst = min(plan.phase_margins)
+    worst = min((m for i, m in enumerate(plan.phase_margins) if not plan.phase_ok(i)), default=0.0)
     if plan.standing_margin < MIN_MARGIN:
         return _cannot(plan, _why_cannot_stand(plan, len(legs) + len(wheel_ports)))
-    if worst < -DYNAMIC_TOLERANCE:
+    if not _acceptable(plan):
         return _cannot(plan, f"no split of its {len(legs)} legs into two alternating groups keeps it supported: "
                              f"with the best one ({_groups_text(groups)}) the centre of mass is "
                              f"{-worst * 100:.0f} cm outside the support while a group swings")
@@ -186,7 +250,7 @@ def _plan(letters: str) -> GaitPlan:
 
 
 def _acceptable(plan: GaitPlan) -> bool:
-    return plan.standing_margin >= MIN_MARGIN and min(plan.phase_margins) >= -DYNAMIC_TOLERANCE
+    return plan.standing_margin >= MIN_MARGIN and all(plan.phase_ok(i) for i in range(len(plan.phase_margins)))
 
 
 def _verdict_rank(plan: GaitPlan) -> tuple:
@@ -243,13 +307,11 @@ def _why_cannot_stand(plan: GaitPlan, n_contacts: int) -> str:
 
 
 def _cannot(plan: GaitPlan, reason: str) -> GaitPlan:
-    return GaitPlan(plan.design, "none", plan.groups, plan.hip_offsets, plan.standing_margin, plan.phase_margins,
-                    reason)
+    return dataclasses.replace(plan, family="none", reason=reason)
 
 
 def _with_reason(plan: GaitPlan, reason: str) -> GaitPlan:
-    return GaitPlan(plan.design, plan.family, plan.groups, plan.hip_offsets, plan.standing_margin,
-                    plan.phase_margins, reason)
+    return dataclasses.replace(plan, reason=reason)
 
 
 def plan_gait(design: Design) -> GaitPlan:

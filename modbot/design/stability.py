@@ -6,7 +6,8 @@ projected centre of mass at least ``MIN_MARGIN`` inside its edge. Walking: its g
 (``gait_plan.plan_gait``) alternates two groups of legs; with one group in swing, the other group's feet (over the
 whole stance stroke) and the wheels must hold the centre of mass too, at least ``MIN_MARGIN`` inside (a
 *statically* stable gait) or at most ``DYNAMIC_TOLERANCE`` outside (a *dynamically* balanced one, such as a trot on
-two diagonal feet). A design is accepted when both hold; otherwise the report says why it cannot walk.
+two diagonal feet), or, for a five-legged gait, on two feet across the body that the stroke carries over the centre
+of mass (``gait_plan.vaults``). A design is accepted when both hold; otherwise the report says why it cannot walk.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ import math
 from dataclasses import dataclass
 
 from modbot.design.design import Design
-from modbot.design.gait_plan import DYNAMIC_TOLERANCE, MIN_MARGIN, plan_gait
+from modbot.design.gait_plan import DYNAMIC_TOLERANCE, MIN_MARGIN, PERIOD, SPEED, plan_gait
 from modbot.design.support import Contact, centre_of_mass, contacts
 
 
@@ -32,6 +33,8 @@ class StabilityReport:
     groups: tuple[tuple[int, ...], tuple[int, ...]]
     hip_offsets: dict[int, float]
     reason: str
+    phase_vaults: tuple[bool, ...] = ()  # per group: a two-foot line across the body the stroke carries over the CoM
+    period_s: float = 1.0  # the gait's cycle
 
     def to_dict(self) -> dict:
         return {"design": self.design, "family": self.family, "balance": self.balance, "accepted": self.accepted,
@@ -43,6 +46,7 @@ class StabilityReport:
                              for c in self.contacts],
                 "groups": [list(g) for g in self.groups],
                 "hip_offsets_deg": {str(p): round(math.degrees(a)) for p, a in self.hip_offsets.items()},
+                "phase_vaults": list(self.phase_vaults), "period_s": self.period_s,
                 "reason": self.reason}
 
     def summary(self) -> str:
@@ -61,7 +65,8 @@ def check_design(design: Design) -> StabilityReport:
         design=design.to_string(), family=plan.family, balance=plan.balance if plan.walks else "none",
         accepted=plan.walks, standing_margin=plan.standing_margin, phase_margins=plan.phase_margins,
         centre_of_mass=(float(com[0]), float(com[1])), contacts=tuple(contacts(design, plan.hip_offsets)),
-        groups=plan.groups, hip_offsets=dict(plan.hip_offsets), reason=plan.reason)
+        groups=plan.groups, hip_offsets=dict(plan.hip_offsets), reason=plan.reason,
+        phase_vaults=plan.phase_vaults, period_s=plan.period or PERIOD)
 
 
 def format_report(report: StabilityReport) -> str:
@@ -77,11 +82,15 @@ def format_report(report: StabilityReport) -> str:
         extra = f", hip turned {math.degrees(turn):+.0f}°" if turn else ""
         lines.append(f"    port {c.port} {c.kind:<5} at x {c.xy[0]:+.3f} m, y {c.xy[1]:+.3f} m{extra}")
     if report.phase_margins:
-        for group, margin in zip(report.groups, report.phase_margins):
+        stroke = SPEED * report.period_s / 2
+        for i, (group, margin) in enumerate(zip(report.groups, report.phase_margins)):
             stance = "+".join(map(str, group)) or "none"
+            vault = (", a line across the body that the stroke carries over the centre of mass (vaulting)"
+                     if i < len(report.phase_vaults) and report.phase_vaults[i] else "")
             lines.append(f"  legs {stance} in stance (others swinging): worst margin {margin * 100:+.1f} cm "
-                         f"over the stroke")
+                         f"over the {stroke * 100:.1f} cm stroke{vault}")
         lines.append(f"  swing phases need ≥ {MIN_MARGIN * 100:.0f} cm (static) or ≥ "
-                     f"{-DYNAMIC_TOLERANCE * 100:.0f} cm (dynamic, e.g. a trot's diagonal support line)")
+                     f"{-DYNAMIC_TOLERANCE * 100:.0f} cm (dynamic, e.g. a trot's diagonal support line), or a "
+                     f"five-legged gait's vaulting pair")
     lines.append(f"  gait family: {report.family}" + (f" ({report.reason})" if report.accepted else ""))
     return "\n".join(lines)
