@@ -107,6 +107,12 @@ def test_shipped_mixed_designs_keep_the_tripod_port_groups():
         plan = plan_gait(Design.from_string(letters))
         assert plan.family == "legs+wheels" and plan.balance == "static" and not plan.hip_offsets
         assert all(p % 2 == 1 for p in plan.groups[0]) and all(p % 2 == 0 for p in plan.groups[1])
+        # Their feet press below the wheels' contact height in stance; the heading loop stays the tripod's.
+        assert plan.settings == gait_plan.MIX_SETTINGS
+        assert TripodController(Design.from_string(letters)).config.stance_depth == 0.01
+    assert plan_gait(Design.from_string("llllll")).settings == ()  # the hexapod's tripod: unchanged
+    searched = plan_gait(Design.from_string("nlwnnw"))
+    assert searched.family == "legs+wheels" and dict(searched.settings)["yaw_gain"] == 3.0
 
 
 @pytest.mark.parametrize("letters, fragment", [

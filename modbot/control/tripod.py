@@ -74,10 +74,9 @@ class TripodController:
         self.plan = plan or plan_gait(design)
         if not self.plan.walks:
             raise CannotWalkError(f"design {design.to_string()} cannot walk: {self.plan.reason}")
-        # The plan's own timing (e.g. a pentapod's shorter, higher stride) unless the caller set that field.
+        # The plan's own settings (e.g. a pentapod's shorter, higher stride) unless the caller set that field.
         config = config or TripodConfig()
-        timing = {name: value for name, value in (("period", self.plan.period), ("lift", self.plan.lift))
-                  if value is not None and name not in config.model_fields_set}
+        timing = {name: value for name, value in self.plan.settings if name not in config.model_fields_set}
         self.config = config.model_copy(update=timing) if timing else config
         self.family = self.plan.family
         leg, body = CATALOG.leg, CATALOG.body

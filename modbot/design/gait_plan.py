@@ -56,6 +56,14 @@ TRIPOD_GROUPS = ((1, 3, 5), (2, 4, 6))
 # lift measured 3.5 m where the tripod's timing gave 2.5 m (docs/gaits.md).
 PENTAPOD_PERIOD = 0.7  # s
 PENTAPOD_LIFT = 0.10  # m
+PENTAPOD_SETTINGS = (("period", PENTAPOD_PERIOD), ("lift", PENTAPOD_LIFT))
+# Legs and wheels: the feet press 1 cm below the wheels' contact height in stance, so that the legs, not the wheels,
+# carry the weight: a wheel's drive, on its torque-speed line, has little torque left at the gait's 0.30 m/s
+# (2.9 of 3.1 rad/s), and feet that barely touch slip (six-limb designs with rear wheels: 4.2-4.5 m -> 4.6-4.8 m).
+MIX_SETTINGS = (("stance_depth", 0.01),)
+# Legs and wheels on a searched split (one to three legs, often on one side) push the body around: a stronger
+# heading loop (gain 3 /s, up to 1.5 rad/s) keeps it on course (docs/gaits.md).
+SEARCHED_MIX_SETTINGS = (*MIX_SETTINGS, ("yaw_gain", 3.0), ("max_turn", 1.5))
 MIDDLE_PORTS = (2, 5)
 VAULT_ANGLE = math.radians(30)  # how far from the y axis a two-foot support line may run and still count as across
 FAMILIES = ("tripod", "legs+wheels", "trot", "pentapod", "drive", "none")
@@ -75,12 +83,20 @@ class GaitPlan:
     standing_margin: float = 0.0
     phase_margins: tuple[float, ...] = ()
     reason: str = ""
-    # The gait's timing where it is not the tripod's (``TripodConfig``): cycle (s) and foot lift (m); None: its own.
-    period: float | None = None
-    lift: float | None = None
     # Per group: whether its stance is a two-foot line across the body that the stroke carries over the centre of
     # mass (``vaults``), accepted whatever its margin.
     phase_vaults: tuple[bool, ...] = ()
+    # ``TripodConfig`` fields this gait sets where the tripod's defaults do not serve it, e.g. a pentapod's shorter
+    # cycle (``period``, s) and higher ``lift`` (m); a caller's own config fields win over these.
+    settings: tuple[tuple[str, float], ...] = ()
+
+    @property
+    def period(self) -> float | None:
+        return dict(self.settings).get("period")
+
+    @property
+    def lift(self) -> float | None:
+        return dict(self.settings).get("lift")
 
     @property
     def stroke(self) -> float:
@@ -154,15 +170,15 @@ def _partitions(legs: list[int]):
 
 
 def _finish(design: Design, family: str, groups, offsets: dict[int, float], reason: str,
-            period: float | None = None, lift: float | None = None, vaulting: bool = False) -> GaitPlan:
+            settings: tuple[tuple[str, float], ...] = (), vaulting: bool = False) -> GaitPlan:
     legs = [n.port for n in design.modules if n.type == "leg"]
     wheels = np.array([wheel_contact(n.port) for n in design.modules if n.type == "wheel"]).reshape(-1, 2)
     com = centre_of_mass(design, offsets)
     standing = _standing(legs, offsets, wheels, com)
-    stroke = SPEED * (period or PERIOD) / 2
+    stroke = SPEED * dict(settings).get("period", PERIOD) / 2
     margins = tuple(phase_margin(list(g), offsets, wheels, com, stroke) for g in groups) if legs else ()
     vaulted = tuple(vaulting and vaults(list(g), offsets, wheels, com, stroke) for g in groups) if legs else ()
-    return GaitPlan(design.to_string(), family, groups, offsets, standing, margins, reason, period, lift, vaulted)
+    return GaitPlan(design.to_string(), family, groups, offsets, standing, margins, reason, vaulted, settings)
 
 
 @lru_cache(maxsize=1024)
@@ -183,7 +199,7 @@ def _plan(letters: str) -> GaitPlan:
     if len(legs) == 6:
         return _finish(design, "tripod", tripod, {}, "six legs: alternating tripod")
     if wheel_ports:
-        plan = _finish(design, "legs+wheels", tripod, {}, "")
+        plan = _finish(design, "legs+wheels", tripod, {}, "", MIX_SETTINGS)
         if min(plan.phase_margins) >= MIN_MARGIN and plan.standing_margin >= MIN_MARGIN:
             return _with_reason(plan, "legs in the tripod's port groups, wheels driving")
 
@@ -193,8 +209,8 @@ def _plan(letters: str) -> GaitPlan:
         if _acceptable(plan):
             return _with_reason(plan, f"5 legs, radial, the middle pair vaulting: "
                                       f"{' / '.join(_groups_text((g,)) for g in groups)}")
-    # The search ranks on the tripod's stroke; the plan's margins are then those of its own timing.
-    timing = (PENTAPOD_PERIOD, PENTAPOD_LIFT) if len(legs) == 5 and not wheel_ports else (None, None)
+    # The search ranks on the tripod's stroke; the plan's margins are then those of its own settings.
+    settings = PENTAPOD_SETTINGS if len(legs) == 5 and not wheel_ports else SEARCHED_MIX_SETTINGS if wheel_ports else ()
 
     # Search: the two groups and hip turns that make the best gait (see ``_rank``), then the smallest hip turns.
     phase_cache: dict = {}
@@ -235,8 +251,8 @@ def _plan(letters: str) -> GaitPlan:
         # true centre of mass.
         refined = [finish(_refine(rank, *entry)) for entry in per_split]
         plan = max(refined, key=_verdict_rank)
-    if timing[0] is not None:
-        plan = _finish(design, family, plan.groups, plan.hip_offsets, "", *timing)
+    if settings:
+        plan = _finish(design, family, plan.groups, plan.hip_offsets, "", settings)
     groups = plan.groups
     worst = min((m for i, m in enumerate(plan.phase_margins) if not plan.phase_ok(i)), default=0.0)
     if plan.standing_margin < MIN_MARGIN:
