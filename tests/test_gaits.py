@@ -121,6 +121,7 @@ def test_shipped_mixed_designs_keep_the_tripod_port_groups():
     ("wwwnnn", "cannot stand: the centre of mass is outside"),
     ("lnlnln", "no split of its 3 legs"),
     ("nlllln", "no split of its 4 legs"),
+    ("nlwwwn", "no split of its leg into two alternating groups"),  # 5.9 cm outside: past the 5.7 cm
 ])
 def test_designs_that_cannot_walk_say_why(letters, fragment):
     design = Design.from_string(letters)

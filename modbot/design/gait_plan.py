@@ -41,10 +41,11 @@ from modbot.design.design import Design
 from modbot.design.support import centre_of_mass, foot_home, support_margin, wheel_contact
 
 MIN_MARGIN = 0.03  # m: static support margin a standing robot and a statically stable gait must keep
-# m: how far a dynamically balanced gait's support may leave the centre of mass. Chosen from single episodes of 95
-# random designs with no limit: all inside 6 cm reached 3.6 m, the nearest ones past it fell short (2.7-3.1 m) or
-# flipped, though some further out walked; over all designs 15 inside it miss 3 m (docs/results.md).
-DYNAMIC_TOLERANCE = 0.06
+# m: how far a dynamically balanced gait's support may leave the centre of mass. First chosen as 6 cm from single
+# episodes of 95 random designs with no limit (all inside it reached 3.6 m, the nearest past it fell short or
+# flipped); measured again on all 728 designs with the torque-speed actuators, the seven accepted designs between
+# 5.7 and 6 cm (llwnnl, lnnwll, lnwlln, lwnnwn, nwnnwl, nlwwwn, nwwwln) all missed 3 m, 0.9-2.9 m (docs/gaits.md).
+DYNAMIC_TOLERANCE = 0.057
 SPEED = 0.30  # m/s: the tripod's ground speed (``TripodConfig.speed``; a test keeps the two equal)
 PERIOD = 1.0  # s: the tripod's cycle (``TripodConfig.period``)
 STROKE = SPEED * PERIOD / 2  # m: how far a stance foot travels back relative to the body
@@ -258,9 +259,11 @@ def _plan(letters: str) -> GaitPlan:
     if plan.standing_margin < MIN_MARGIN:
         return _cannot(plan, _why_cannot_stand(plan, len(legs) + len(wheel_ports)))
     if not _acceptable(plan):
-        return _cannot(plan, f"no split of its {len(legs)} legs into two alternating groups keeps it supported: "
+        legs_text = "its leg" if len(legs) == 1 else f"its {len(legs)} legs"
+        return _cannot(plan, f"no split of {legs_text} into two alternating groups keeps it supported: "
                              f"with the best one ({_groups_text(groups)}) the centre of mass is "
-                             f"{-worst * 100:.0f} cm outside the support while a group swings")
+                             f"{-worst * 100:.1f} cm outside the support while a group swings "
+                             f"({DYNAMIC_TOLERANCE * 100:.1f} cm allowed)")
     swing = " / ".join(_groups_text((g,)) for g in groups)
     return _with_reason(plan, f"{len(legs)} legs alternating {swing}" + (", wheels driving" if wheel_ports else ""))
 
