@@ -162,11 +162,12 @@ def test_format_report_lists_each_stance_phase():
     assert "port 2 wheel" in text and "port 5 wheel" in text
 
 
-SHORT_STEPS = 96  # 8 s: the protocol's 200-step targets scaled to the episode's length
-# One design or more per family: six legs, four legs (each arrangement of the two empty ports that the check
-# accepts), five legs, legs plus wheels (all six ports filled, and with empty ports), wheels only (with empties).
-WALKERS = ["llllll", "lnllnl", "llllln", "lwllwl", "llwwll", "lwllnl", "llnwnl", "wlnwnl", "wnwnlw", "wwwwww",
-           "wnwnwn", "wwnwwn"]
+PROTOCOL_STEPS = 200  # the evaluation protocol's episode, against the targets (one episode, seed 0)
+# One design or more per family: six legs, four legs, five legs (vaulting over the middle pair, and the shorter
+# stride without a middle leg), legs plus wheels (all six ports filled in the tripod's groups, with rear wheels,
+# and searched splits with empty ports), wheels only (with empties).
+WALKERS = ["llllll", "lnllnl", "llllln", "lllnll", "llllnl", "lwllwl", "llwwll", "lllwll", "lwllnl", "llnwnl",
+           "nlwnnw", "wlnwnw", "wwwwww", "wnwnwn", "wwnwwn"]
 
 
 @pytest.mark.slow
@@ -176,13 +177,14 @@ def test_baseline_walks_every_family_on_flat_ground(letters):
     report = check_design(design)
     assert report.accepted, report.reason
     six_limbs = all(p is not None for p in design.ports)
-    target = (4.5 if six_limbs else 3.0) * SHORT_STEPS / 200
+    target = 4.5 if six_limbs else 3.0
     with Simulator(design, make_terrain("flat", 10.0)) as sim:
         controller = make_controller("tripod", design, sim.config.control_dt)
         assert isinstance(controller, TripodController) and controller.family == report.family
-        run = run_episode(sim, controller, SHORT_STEPS, seed=0)
+        run = run_episode(sim, controller, PROTOCOL_STEPS, seed=0)
     assert not run.flipped
     assert run.distance >= target, f"{letters} ({report.family}) walked {run.distance:.2f} m < {target:.2f} m"
+    print(f"{letters} {report.family}: {run.distance:.2f} m in {PROTOCOL_STEPS} steps (target {target:.2f} m)")
 
 
 def test_four_leg_arrangements_are_accepted_or_refused_by_the_check():
