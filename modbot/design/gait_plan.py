@@ -44,7 +44,8 @@ MIN_MARGIN = 0.03  # m: static support margin a standing robot and a statically 
 # m: how far a dynamically balanced gait's support may leave the centre of mass. First chosen as 6 cm from single
 # episodes of 95 random designs with no limit (all inside it reached 3.6 m, the nearest past it fell short or
 # flipped); measured again on all 728 designs with the torque-speed actuators, the seven accepted designs between
-# 5.7 and 6 cm (llwnnl, lnnwll, lnwlln, lwnnwn, nwnnwl, nlwwwn, nwwwln) all missed 3 m, 0.9-2.9 m (docs/gaits.md).
+# 5.7 and 6 cm (llwnnl, lnnwll, lnwlln, lwnnwn, nwnnwl, nlwwwn, nwwwln) all missed 3 m (-1.1 to 2.9 m); lnwlln then
+# finds another split inside it (docs/gaits.md).
 DYNAMIC_TOLERANCE = 0.057
 SPEED = 0.30  # m/s: the tripod's ground speed (``TripodConfig.speed``; a test keeps the two equal)
 PERIOD = 1.0  # s: the tripod's cycle (``TripodConfig.period``)
