@@ -108,9 +108,10 @@ def test_shipped_mixed_designs_keep_the_tripod_port_groups():
         assert plan.family == "legs+wheels" and plan.balance == "static" and not plan.hip_offsets
         assert all(p % 2 == 1 for p in plan.groups[0]) and all(p % 2 == 0 for p in plan.groups[1])
         # Their feet press below the wheels' contact height in stance; the heading loop stays the tripod's.
-        assert plan.settings == gait_plan.MIX_SETTINGS
+        assert plan.settings == gait_plan.DEEP_STANCE
         assert TripodController(Design.from_string(letters)).config.stance_depth == 0.01
     assert plan_gait(Design.from_string("llllll")).settings == ()  # the hexapod's tripod: unchanged
+    assert plan_gait(Design.from_string("lwwwwl")).settings == ()  # four wheels hold the centre of mass: they carry
     searched = plan_gait(Design.from_string("nlwnnw"))
     assert searched.family == "legs+wheels" and dict(searched.settings)["yaw_gain"] == 3.0
 
@@ -165,8 +166,8 @@ def test_format_report_lists_each_stance_phase():
 PROTOCOL_STEPS = 200  # the evaluation protocol's episode, against the issue's targets (one episode, seed 0)
 # One design or more per family: six legs, four legs, five legs (vaulting over the middle pair, and the shorter
 # stride without a middle leg), legs plus wheels (all six ports filled in the tripod's groups, with rear wheels,
-# and searched splits with empty ports), wheels only (with empties).
-WALKERS = ["llllll", "lnllnl", "llllln", "lllnll", "llllnl", "lwllwl", "llwwll", "lllwll", "lwllnl", "llnwnl",
+# carried by four wheels, and searched splits with empty ports), wheels only (with empties).
+WALKERS = ["llllll", "lnllnl", "llllln", "lllnll", "llllnl", "lwllwl", "llwwll", "lllwll", "lwwwwl", "lwllnl", "llnwnl",
            "nlwnnw", "wlnwnw", "wwwwww", "wnwnwn", "wwnwwn"]
 
 

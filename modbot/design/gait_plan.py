@@ -59,13 +59,15 @@ TRIPOD_GROUPS = ((1, 3, 5), (2, 4, 6))
 PENTAPOD_PERIOD = 0.7  # s
 PENTAPOD_LIFT = 0.10  # m
 PENTAPOD_SETTINGS = (("period", PENTAPOD_PERIOD), ("lift", PENTAPOD_LIFT))
-# Legs and wheels: the feet press 1 cm below the wheels' contact height in stance, so that the legs, not the wheels,
-# carry the weight: a wheel's drive, on its torque-speed line, has little torque left at the gait's 0.30 m/s
-# (2.9 of 3.1 rad/s), and feet that barely touch slip (six-limb designs with rear wheels: 4.2-4.5 m -> 4.6-4.8 m).
-MIX_SETTINGS = (("stance_depth", 0.01),)
+# Legs and wheels where the wheels alone cannot hold the centre of mass: the feet press 1 cm below the wheels'
+# contact height in stance, so that the legs, not the wheels, carry the weight: a wheel's drive, on its torque-speed
+# line, has little torque left at the gait's 0.30 m/s (2.9 of 3.1 rad/s), and feet that barely touch slip
+# (six-limb designs with rear wheels: 4.2-4.5 m -> 4.6-4.8 m). Where the wheels hold it, they carry the robot as
+# in differential drive, and pressing the feet lifts them (lwwwwl 4.85 -> 4.5 m): nominal stance there.
+DEEP_STANCE = (("stance_depth", 0.01),)
 # Legs and wheels on a searched split (one to three legs, often on one side) push the body around: a stronger
 # heading loop (gain 3 /s, up to 1.5 rad/s) keeps it on course (docs/gaits.md).
-SEARCHED_MIX_SETTINGS = (*MIX_SETTINGS, ("yaw_gain", 3.0), ("max_turn", 1.5))
+STRONG_HEADING = (("yaw_gain", 3.0), ("max_turn", 1.5))
 MIDDLE_PORTS = (2, 5)
 VAULT_ANGLE = math.radians(30)  # how far from the y axis a two-foot support line may run and still count as across
 FAMILIES = ("tripod", "legs+wheels", "trot", "pentapod", "drive", "none")
@@ -201,7 +203,9 @@ def _plan(letters: str) -> GaitPlan:
     if len(legs) == 6:
         return _finish(design, "tripod", tripod, {}, "six legs: alternating tripod")
     if wheel_ports:
-        plan = _finish(design, "legs+wheels", tripod, {}, "", MIX_SETTINGS)
+        wheels_carry = len(wheel_ports) >= 3 and support_margin(wheels, com0) >= MIN_MARGIN
+        stance = () if wheels_carry else DEEP_STANCE
+        plan = _finish(design, "legs+wheels", tripod, {}, "", stance)
         if min(plan.phase_margins) >= MIN_MARGIN and plan.standing_margin >= MIN_MARGIN:
             return _with_reason(plan, "legs in the tripod's port groups, wheels driving")
 
@@ -212,7 +216,8 @@ def _plan(letters: str) -> GaitPlan:
             return _with_reason(plan, f"5 legs, radial, the middle pair vaulting: "
                                       f"{' / '.join(_groups_text((g,)) for g in groups)}")
     # The search ranks on the tripod's stroke; the plan's margins are then those of its own settings.
-    settings = PENTAPOD_SETTINGS if len(legs) == 5 and not wheel_ports else SEARCHED_MIX_SETTINGS if wheel_ports else ()
+    settings = PENTAPOD_SETTINGS if len(legs) == 5 and not wheel_ports else (*stance, *STRONG_HEADING) if wheel_ports \
+        else ()
 
     # Search: the two groups and hip turns that make the best gait (see ``_rank``), then the smallest hip turns.
     phase_cache: dict = {}
