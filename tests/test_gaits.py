@@ -111,7 +111,7 @@ def test_shipped_mixed_designs_keep_the_tripod_port_groups():
         assert plan.settings == gait_plan.DEEP_STANCE
         assert TripodController(Design.from_string(letters)).config.stance_depth == 0.01
     assert plan_gait(Design.from_string("llllll")).settings == ()  # the hexapod's tripod: unchanged
-    assert plan_gait(Design.from_string("lwwwwl")).settings == ()  # four wheels hold the centre of mass: they carry
+    assert plan_gait(Design.from_string("lwwwwl")).settings == ()  # two legs, four wheels: the wheels carry it
     searched = plan_gait(Design.from_string("nlwnnw"))
     assert searched.family == "legs+wheels" and dict(searched.settings)["yaw_gain"] == 3.0
 

@@ -63,7 +63,8 @@ PENTAPOD_SETTINGS = (("period", PENTAPOD_PERIOD), ("lift", PENTAPOD_LIFT))
 # contact height in stance, so that the legs, not the wheels, carry the weight: a wheel's drive, on its torque-speed
 # line, has little torque left at the gait's 0.30 m/s (2.9 of 3.1 rad/s), and feet that barely touch slip
 # (six-limb designs with rear wheels: 4.2-4.5 m -> 4.6-4.8 m). Where the wheels hold it, they carry the robot as
-# in differential drive, and pressing the feet lifts them (lwwwwl 4.85 -> 4.5 m): nominal stance there.
+# in differential drive, and so they do in the tripod's groups with fewer legs than wheels, where pressing the feet
+# lifts the wheels (lwwwwl, two legs and four wheels: 4.85 -> 4.5 m): nominal stance there.
 DEEP_STANCE = (("stance_depth", 0.01),)
 # Legs and wheels on a searched split (one to three legs, often on one side) push the body around: a stronger
 # heading loop (gain 3 /s, up to 1.5 rad/s) keeps it on course (docs/gaits.md).
@@ -205,7 +206,9 @@ def _plan(letters: str) -> GaitPlan:
     if wheel_ports:
         wheels_carry = len(wheel_ports) >= 3 and support_margin(wheels, com0) >= MIN_MARGIN
         stance = () if wheels_carry else DEEP_STANCE
-        plan = _finish(design, "legs+wheels", tripod, {}, "", stance)
+        # In the tripod's groups the deeper stance is for legs that carry the robot: as many legs as wheels or more.
+        tripod_stance = stance if len(legs) >= len(wheel_ports) else ()
+        plan = _finish(design, "legs+wheels", tripod, {}, "", tripod_stance)
         if min(plan.phase_margins) >= MIN_MARGIN and plan.standing_margin >= MIN_MARGIN:
             return _with_reason(plan, "legs in the tripod's port groups, wheels driving")
 
