@@ -92,6 +92,7 @@ def test_pentapods_vault_over_the_middle_pair_or_take_a_shorter_stride():
         assert (controller.config.period, controller.config.lift) == (plan.period, plan.lift)
         # A caller's own timing wins over the plan's.
         assert TripodController(design, config=TripodConfig(period=1.0)).config.period == 1.0
+    assert "vaulting over legs 2+5" in check_design(Design.from_string("llllln")).summary()
     # The vaulting test: a pair across the body that the stroke does not carry over the centre of mass fails.
     design = Design.from_string("llllln")
     com = centre_of_mass(design)

@@ -54,8 +54,10 @@ class StabilityReport:
         if not self.accepted:
             return f"cannot walk: {self.reason}"
         worst = min(self.phase_margins, default=self.standing_margin)
+        vaulting = [g for g, v in zip(self.groups, self.phase_vaults) if v]
+        vault = f", vaulting over legs {'+'.join(map(str, vaulting[0]))}" if vaulting else ""
         return (f"walks: standing margin {self.standing_margin * 100:.1f} cm; gait {self.family} "
-                f"({self.balance}ally balanced, worst swing-phase margin {worst * 100:+.1f} cm)")
+                f"({self.balance}ally balanced, worst swing-phase margin {worst * 100:+.1f} cm{vault})")
 
 
 def check_design(design: Design) -> StabilityReport:
