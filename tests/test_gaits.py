@@ -12,9 +12,10 @@ import pytest
 
 from modbot.cli import main
 from modbot.control.registry import make_controller
-from modbot.control.tripod import CannotWalkError, TripodController
+from modbot.control.tripod import CannotWalkError, TripodConfig, TripodController
 from modbot.design.catalog import CATALOG
 from modbot.design.design import Design
+from modbot.design import gait_plan
 from modbot.design.gait_plan import DYNAMIC_TOLERANCE, MIN_MARGIN, plan_gait
 from modbot.design.stability import check_design, format_report
 from modbot.design.support import centre_of_mass, support_margin
@@ -66,7 +67,39 @@ def test_each_design_gets_its_family(letters, family):
     report = check_design(Design.from_string(letters))
     assert report.accepted and report.family == family
     assert report.standing_margin >= MIN_MARGIN
-    assert min(report.phase_margins, default=report.standing_margin) >= -DYNAMIC_TOLERANCE
+    for margin, vaults in zip(report.phase_margins, report.phase_vaults):
+        assert margin >= -DYNAMIC_TOLERANCE or vaults
+
+
+def test_pentapods_vault_over_the_middle_pair_or_take_a_shorter_stride():
+    """Five legs with both middle legs: radial feet, the middle pair against the other three, the pair's line
+    across the body carried over the centre of mass by the stroke; with a middle leg missing: the searched split,
+    on the shorter, higher stride that the controller then walks."""
+    for letters, groups in (("llllln", ((1, 3, 4), (2, 5))), ("nlllll", ((2, 5), (3, 4, 6))),
+                            ("lllnll", ((1, 3, 6), (2, 5))), ("llnlll", ((1, 4, 6), (2, 5)))):
+        plan = plan_gait(Design.from_string(letters))
+        assert plan.family == "pentapod" and plan.groups == groups and not plan.hip_offsets
+        pair = groups.index((2, 5))
+        assert plan.phase_vaults[pair] and plan.phase_margins[pair] < -DYNAMIC_TOLERANCE  # accepted by vaulting
+        assert plan.period is None
+    for letters in ("llllnl", "lnllll"):
+        design = Design.from_string(letters)
+        plan = plan_gait(design)
+        assert plan.family == "pentapod" and not any(plan.phase_vaults)
+        assert (plan.period, plan.lift) == (gait_plan.PENTAPOD_PERIOD, gait_plan.PENTAPOD_LIFT)
+        assert plan.stroke == pytest.approx(gait_plan.SPEED * gait_plan.PENTAPOD_PERIOD / 2)
+        controller = TripodController(design)
+        assert (controller.config.period, controller.config.lift) == (plan.period, plan.lift)
+        # A caller's own timing wins over the plan's.
+        assert TripodController(design, config=TripodConfig(period=1.0)).config.period == 1.0
+    assert "vaulting over legs 2+5" in check_design(Design.from_string("llllln")).summary()
+    # The vaulting test: a pair across the body that the stroke does not carry over the centre of mass fails.
+    design = Design.from_string("llllln")
+    com = centre_of_mass(design)
+    assert gait_plan.vaults([2, 5], {}, np.zeros((0, 2)), com)
+    assert not gait_plan.vaults([2, 5], {}, np.zeros((0, 2)), com - (0.05, 0.0))  # 9 cm behind: past the 7.5
+    assert not gait_plan.vaults([1, 4], {}, np.zeros((0, 2)), com)  # a diagonal, not across
+    assert not gait_plan.vaults([2, 5], {}, np.array([[0.3, 0.1]]), com)  # wheels: not two feet alone
 
 
 def test_shipped_mixed_designs_keep_the_tripod_port_groups():
@@ -75,6 +108,13 @@ def test_shipped_mixed_designs_keep_the_tripod_port_groups():
         plan = plan_gait(Design.from_string(letters))
         assert plan.family == "legs+wheels" and plan.balance == "static" and not plan.hip_offsets
         assert all(p % 2 == 1 for p in plan.groups[0]) and all(p % 2 == 0 for p in plan.groups[1])
+        # Their feet press below the wheels' contact height in stance; the heading loop stays the tripod's.
+        assert plan.settings == gait_plan.DEEP_STANCE
+        assert TripodController(Design.from_string(letters)).config.stance_depth == 0.01
+    assert plan_gait(Design.from_string("llllll")).settings == ()  # the hexapod's tripod: unchanged
+    assert plan_gait(Design.from_string("lwwwwl")).settings == ()  # two legs, four wheels: the wheels carry it
+    searched = plan_gait(Design.from_string("nlwnnw"))
+    assert searched.family == "legs+wheels" and dict(searched.settings)["yaw_gain"] == 3.0
 
 
 @pytest.mark.parametrize("letters, fragment", [
@@ -83,6 +123,7 @@ def test_shipped_mixed_designs_keep_the_tripod_port_groups():
     ("wwwnnn", "cannot stand: the centre of mass is outside"),
     ("lnlnln", "no split of its 3 legs"),
     ("nlllln", "no split of its 4 legs"),
+    ("nlwwwn", "no split of its leg into two alternating groups"),  # 5.9 cm outside: past the 5.7 cm
 ])
 def test_designs_that_cannot_walk_say_why(letters, fragment):
     design = Design.from_string(letters)
@@ -123,11 +164,12 @@ def test_format_report_lists_each_stance_phase():
     assert "port 2 wheel" in text and "port 5 wheel" in text
 
 
-SHORT_STEPS = 96  # 8 s: the protocol's 200-step targets scaled to the episode's length
-# One design or more per family: six legs, four legs (each arrangement of the two empty ports that the check
-# accepts), five legs, legs plus wheels (all six ports filled, and with empty ports), wheels only (with empties).
-WALKERS = ["llllll", "lnllnl", "llllln", "lwllwl", "llwwll", "lwllnl", "llnwnl", "wlnwnl", "wnwnlw", "wwwwww",
-           "wnwnwn", "wwnwwn"]
+PROTOCOL_STEPS = 200  # the evaluation protocol's episode, against the issue's targets (one episode, seed 0)
+# One design or more per family: six legs, four legs, five legs (vaulting over the middle pair, and the shorter
+# stride without a middle leg), legs plus wheels (all six ports filled in the tripod's groups, with rear wheels,
+# carried by four wheels, and searched splits with empty ports), wheels only (with empties).
+WALKERS = ["llllll", "lnllnl", "llllln", "lllnll", "llllnl", "lwllwl", "llwwll", "lllwll", "lwwwwl", "lwllnl", "llnwnl",
+           "nlwnnw", "wlnwnw", "wwwwww", "wnwnwn", "wwnwwn"]
 
 
 @pytest.mark.slow
@@ -137,13 +179,14 @@ def test_baseline_walks_every_family_on_flat_ground(letters):
     report = check_design(design)
     assert report.accepted, report.reason
     six_limbs = all(p is not None for p in design.ports)
-    target = (4.5 if six_limbs else 3.0) * SHORT_STEPS / 200
+    target = 4.5 if six_limbs else 3.0
     with Simulator(design, make_terrain("flat", 10.0)) as sim:
         controller = make_controller("tripod", design, sim.config.control_dt)
         assert isinstance(controller, TripodController) and controller.family == report.family
-        run = run_episode(sim, controller, SHORT_STEPS, seed=0)
+        run = run_episode(sim, controller, PROTOCOL_STEPS, seed=0)
     assert not run.flipped
     assert run.distance >= target, f"{letters} ({report.family}) walked {run.distance:.2f} m < {target:.2f} m"
+    print(f"{letters} {report.family}: {run.distance:.2f} m in {PROTOCOL_STEPS} steps (target {target:.2f} m)")
 
 
 def test_four_leg_arrangements_are_accepted_or_refused_by_the_check():
