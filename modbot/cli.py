@@ -51,27 +51,42 @@ def _cmd_urdf(args: argparse.Namespace) -> int:
 
 def _cmd_eval(args: argparse.Namespace) -> int:
     from modbot.design.library import resolve_all
-    from modbot.evaluate import evaluate, format_table, write_json
+    from modbot.evaluate import (breadth, evaluate, format_breadth, format_table, refuse_designs_that_cannot_walk,
+                                 write_json)
     from modbot.terrain import load_terrain_spec
 
     designs = resolve_all(args.design)
     for terrain in args.terrain:
         load_terrain_spec(terrain)  # fail before any episode runs
     _check_controller(args.controller, designs, "--controller")
+    if args.breadth:
+        if args.breadth == args.controller:
+            raise ValueError(f"--breadth {args.breadth}: the baseline must differ from --controller")
+        _check_controller(args.breadth, designs, "--breadth")
+        if args.breadth == "tripod" or args.breadth.startswith("tripod:"):
+            refuse_designs_that_cannot_walk(designs)  # before the controller's episodes are spent
     if args.out:
         check_output_path(args.out, "--out")
-    rows = evaluate(args.controller, designs, args.terrain, args.height_cm, episodes=args.episodes,
-                    steps=args.steps, seed=args.seed, workers=args.workers, progress=not args.quiet, ray=args.ray,
-                    blind=args.blind)
+    protocol = dict(episodes=args.episodes, steps=args.steps, seed=args.seed, workers=args.workers,
+                    progress=not args.quiet, ray=args.ray, blind=args.blind, terrain_draw=args.terrain_draw)
+    rows = evaluate(args.controller, designs, args.terrain, args.height_cm, **protocol)
+    figures = None
+    if args.breadth:
+        rows += evaluate(args.breadth, designs, args.terrain, args.height_cm, **protocol)
+        figures = breadth(rows, args.controller, args.breadth)
     print(format_table(rows))
+    if figures is not None:
+        print(format_breadth(figures))
     if args.out:
-        write_json(rows, args.out)
+        write_json(rows if figures is None else {"controller": args.controller, "baseline": args.breadth,
+                                                 "terrain_draw": args.terrain_draw, "rows": rows,
+                                                 "breadth": figures}, args.out)
         print(f"wrote {args.out}")
     return 0
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
-    from modbot.compare import compare, format_markdown
+    from modbot.compare import compare, format_markdown, format_notes
     from modbot.design.library import resolve_all
     from modbot.evaluate import write_json
     from modbot.terrain import load_terrain_spec
@@ -87,8 +102,9 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     result = compare(args.controller, args.baseline, seen, unseen,
                      args.seen_terrain, args.unseen_terrain, args.height_cm, episodes=args.episodes,
                      steps=args.steps, seed=args.seed, workers=args.workers, progress=not args.quiet,
-                     baseline_from=args.baseline_from, ray=args.ray)
+                     baseline_from=args.baseline_from, ray=args.ray, terrain_draw=args.terrain_draw)
     print(format_markdown(result))
+    print(format_notes(result))
     if args.out:
         write_json(result, args.out)
         print(f"wrote {args.out}")
@@ -278,6 +294,10 @@ def _protocol_arguments(p: argparse.ArgumentParser, out_help: str) -> None:
     p.add_argument("--episodes", type=positive_int, default=10, help="perturbed starts per cell")
     p.add_argument("--steps", type=positive_int, default=200, help="control steps per episode (12 per second)")
     p.add_argument("--seed", type=int, default=0, help="seed of the perturbations and terrain jitter")
+    p.add_argument("--terrain-draw", choices=["fixed", "episode"], default="fixed",
+                   help="fixed: every episode of a row on the one terrain instance of --seed (the paper's protocol, "
+                   "Table 1 as shipped); episode: each episode its own instance (riser heights and where the "
+                   "features start), drawn from seeds no training, validation or selection uses (default: fixed)")
     p.add_argument("--workers", type=positive_int, default=None, help="worker processes (default: one per core); "
                    "with --ray, actors (default: one per CPU of the cluster)")
     add_ray_argument(p)
@@ -323,7 +343,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--blind", action="store_true",
                    help="blindfold: the controller sees level ground at the height under its body instead of the "
                         "terrain (the paper's ablation; the studio's Blindfold)")
-    _protocol_arguments(p, "write the rows as JSON here")
+    p.add_argument("--breadth", nargs="?", const="tripod", default=None, metavar="BASELINE",
+                   help="also run BASELINE (default: tripod) under the same protocol and print, per terrain and "
+                   "height, the share of the designs on which the controller goes at least as far (zero-shot "
+                   "breadth, e.g. over --design fourleg-unseen)")
+    _protocol_arguments(p, "write the rows as JSON here (with --breadth: an object with rows and breadth)")
     p.set_defaults(func=_cmd_eval)
 
     p = sub.add_parser("compare", help="the paper's Table 1: a controller vs the baseline, seen/unseen designs "

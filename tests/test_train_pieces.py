@@ -14,7 +14,7 @@ from modbot.train.config import ConfigError, CurriculumConfig, TrainConfig, load
 from modbot.train.curriculum import Curriculum
 
 
-@pytest.mark.parametrize("preset", ["smoke", "paper", "finetune"])
+@pytest.mark.parametrize("preset", ["smoke", "paper", "finetune", "wide"])
 def test_presets_load(preset):
     config = load_config(preset)
     assert isinstance(config, TrainConfig) and config.iterations >= 1

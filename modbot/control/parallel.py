@@ -13,6 +13,7 @@ import multiprocessing as mp
 import os
 import threading
 import time
+from collections import OrderedDict
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 
@@ -39,8 +40,11 @@ class EpisodeJob:
     sim: SimConfig = field(default_factory=SimConfig)
 
 
-_SIMULATORS: dict = {}
+_SIMULATORS: OrderedDict = OrderedDict()
 _CONTROLLERS: dict = {}
+# Simulators a worker keeps, least recently used dropped first: fresh terrain draws (a new instance per training
+# iteration or per evaluation episode) would otherwise leave one PyBullet world per draw behind.
+MAX_SIMULATORS = 32
 
 
 def _exit_with_parent(parent: int) -> None:
@@ -66,8 +70,15 @@ def run_job(job: EpisodeJob) -> Trajectory:
     sim_key = (job.design, job.terrain, job.height_cm, job.terrain_seed, job.sim.model_dump_json())
     sim = _SIMULATORS.get(sim_key)
     if sim is None:
+        while len(_SIMULATORS) >= MAX_SIMULATORS:
+            old_key, old = _SIMULATORS.popitem(last=False)
+            old.close()
+            for key in [k for k in _CONTROLLERS if k[4] == old_key]:
+                del _CONTROLLERS[key]
         sim = _SIMULATORS[sim_key] = Simulator(design, make_terrain(job.terrain, job.height_cm, job.terrain_seed),
                                                job.sim)
+    else:
+        _SIMULATORS.move_to_end(sim_key)
     # A checkpoint file may be rewritten between batches of jobs (training iterations): key on its mtime too.
     stamp = os.path.getmtime(job.controller.rsplit(":", 1)[-1]) if job.controller.endswith(".pt") else None
     ctl_key = (job.design, job.controller, stamp, job.sim.control_dt, sim_key, job.steps)

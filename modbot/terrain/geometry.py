@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from modbot.terrain.draws import is_draw
 from modbot.terrain.spec import TerrainError, TerrainSpec, load_terrain_spec
 
 MAX_HEIGHT_CM = 30.0
@@ -86,6 +87,28 @@ class Terrain:
         heights.setflags(write=False)
         return HeightGrid(heights=heights, x0=x0, y0=y0, resolution=res)
 
+    @cached_property
+    def feature_edges(self) -> np.ndarray:
+        """World x a body must pass to have got past each feature, in order: each riser's front (stairs, curb),
+        each block's back edge (curbs: up and down again), each step of both halves (staggered: the later, right
+        half's riser)."""
+        b = self.boxes
+        if len(b) == 0:
+            return np.zeros(0)
+        if self.spec.type == "curbs":
+            edges = b[:, 1]
+        elif self.spec.type == "staggered":
+            edges = b[b[:, 3] <= 0.0, 0]
+        else:
+            edges = b[:, 0]
+        return np.sort(edges)
+
+    def features_passed(self, x_start: float, x_end: float) -> int:
+        """How many features (``feature_edges``) lie between a body's start and end x: the risers or blocks an
+        episode got past."""
+        edges = self.feature_edges
+        return int(np.count_nonzero((edges > x_start) & (edges <= x_end)))
+
     def __repr__(self) -> str:
         return f"Terrain({self.key}, {len(self.boxes)} boxes)"
 
@@ -98,7 +121,10 @@ def _cell_range(lo: float, hi: float, origin: float, res: float, n: int) -> tupl
 
 
 def make_terrain(spec_or_name: TerrainSpec | str | Path, height_cm: float, seed: int = 0) -> Terrain:
-    """Lay out a terrain with features up to ``height_cm`` (the curriculum level), jittered by ``seed``."""
+    """Lay out a terrain with features up to ``height_cm`` (the curriculum level), jittered by ``seed``.
+
+    A drawn instance's seed (``modbot.terrain.draws``) also moves the features ``spec.start_jitter`` or less
+    further ahead, drawn from a stream of its own, so that the riser heights of a seed do not depend on it."""
     spec = spec_or_name if isinstance(spec_or_name, TerrainSpec) else load_terrain_spec(spec_or_name)
     if not 0.0 <= height_cm <= MAX_HEIGHT_CM:
         raise TerrainError(f"height_cm = {height_cm}: must be in [0, {MAX_HEIGHT_CM:g}] cm")
@@ -107,7 +133,11 @@ def make_terrain(spec_or_name: TerrainSpec | str | Path, height_cm: float, seed:
     rng = np.random.default_rng(seed)
     height = height_cm / 100.0
     layout = {"stairs": _stairs, "curbs": _curbs, "staggered": _staggered, "curb": _curb}[spec.type]
-    return Terrain(spec, height_cm, seed, layout(spec, height, rng))
+    placed = spec
+    if spec.start_jitter > 0 and is_draw(seed):
+        offset = float(np.random.default_rng([int(seed), 1]).uniform(0.0, spec.start_jitter))
+        placed = spec.model_copy(update={"start_x": spec.start_x + offset})
+    return Terrain(spec, height_cm, seed, layout(placed, height, rng))
 
 
 def _feature_heights(spec: TerrainSpec, height: float, count: int, rng: np.random.Generator) -> np.ndarray:

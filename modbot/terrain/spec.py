@@ -53,6 +53,10 @@ class TerrainSpec(BaseModel):
     start_x: float = Field(1.0, description="World x where the first feature (riser or curb) begins, m.")
     height_jitter: float = Field(
         0.5, ge=0, le=1, description="Each feature height is uniform in [(1-jitter)*H, H], H the level height; 0-1.")
+    start_jitter: float = Field(
+        0.0, ge=0, description="Drawn instances only (the fresh terrain draws of training and evaluation, "
+        "modbot.terrain.draws): the features start a uniform [0, start_jitter] m further ahead than start_x, so "
+        "the first riser meets the gait at another phase; fixed instances (the paper's protocol) keep start_x, m.")
     tread: float | None = Field(None, gt=0, description="Stairs/staggered: run between risers on one side, m.")
     steps: int | None = Field(None, ge=1, le=10_000,
                               description="Stairs/staggered: number of risers; the last runs to the end.")
@@ -79,6 +83,9 @@ class TerrainSpec(BaseModel):
         if not self.x_min <= self.start_x < self.x_max:
             raise ValueError(f"field 'start_x' = {self.start_x} must lie in [x_min, x_min + length_x) "
                              f"= [{self.x_min}, {self.x_max})")
+        if self.start_x + self.start_jitter >= self.x_max:
+            raise ValueError(f"field 'start_jitter' = {self.start_jitter} moves the first feature past the terrain's "
+                             f"end (start_x {self.start_x} + start_jitter must stay below {self.x_max})")
         if self.period is not None and self.length is not None and self.period <= self.length:
             raise ValueError(f"field 'period' = {self.period} must exceed 'length' = {self.length}, "
                              "or the curbs merge into one block")

@@ -6,9 +6,10 @@ from __future__ import annotations
 
 import typing
 from pathlib import Path
+from typing import Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, NonNegativeFloat, ValidationError, field_validator
+from pydantic import BaseModel, ConfigDict, Field, NonNegativeFloat, ValidationError, field_validator, model_validator
 
 from modbot import files
 from modbot.learn import DynamicsConfig, ModelTrainConfig, PolicyConfig, PolicyOptConfig, RewardConfig
@@ -89,6 +90,18 @@ class TrainConfig(RetiringModel):
                                                                                          "paper's: stairs and curbs; "
                                                                                          "staggered is held out for "
                                                                                          "Table 1)")
+    designs_per_iteration: int | None = Field(
+        None, ge=1, description="broad training: each iteration simulates (evaluation, on-policy data) and optimises "
+        "the policy on this many of the training designs, taken in turn from a fresh permutation of all of them per "
+        "pass, so a group of 54 costs per iteration what three do; the model fits on every design's data and the "
+        "curriculum rises for all designs together when the iteration's draw passes (None: every design every "
+        "iteration, the paper's)")
+    terrain_draw: Literal["fixed", "iteration"] = Field(
+        "fixed", description="fixed: one instance of each terrain × level for the whole run, laid out by the run "
+        "seed (the paper preset); iteration: each iteration's episodes run on fresh instances (riser heights and "
+        "where the features start) drawn from the training block of modbot.terrain.draws, and the final selection "
+        "on draws of its own block, so the policy never meets one stair only and no evaluation draw is ever trained "
+        "or selected on (the wide preset)")
     iterations: int = Field(10, ge=1, description="MBRL iterations (model → policy → data): the shipped run climbed to "
                                                   "the 14 cm ceiling by iteration 21 and gained most of its Table 1 "
                                                   "distance in the last ten of 40")
@@ -126,9 +139,20 @@ class TrainConfig(RetiringModel):
                                                  "iteration's policy is kept in policies/")
     select_episodes: int = Field(10, ge=1, description="episodes per design × terrain of that final re-evaluation (the "
                                                        "same starts for every candidate)")
+    select_design_draw: int | None = Field(
+        None, ge=1, description="the final re-evaluation runs on this many of the training designs, drawn once from "
+        "the run seed (None: all of them; the wide preset's 54 would cost 18 times the paper's three)")
     select_height_cm: NonNegativeFloat | list[NonNegativeFloat] | None = Field(
         None, description="feature height(s) of that re-evaluation, cm; with several, the winner has the best mean "
                           "over all (None: the final curriculum level; Table 1 is at 2 and 10)")
+
+    @model_validator(mode="after")
+    def _draw_fits_curriculum(self) -> TrainConfig:
+        k = self.designs_per_iteration
+        if k is not None and self.curriculum.allowed_lagging >= k:
+            raise ValueError(f"curriculum.allowed_lagging ({self.curriculum.allowed_lagging}) must be below "
+                             f"designs_per_iteration ({k}): otherwise the levels rise with no design passing")
+        return self
 
     @field_validator("terrains")
     @classmethod

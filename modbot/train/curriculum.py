@@ -64,6 +64,23 @@ class Curriculum:
             self.levels[d] += 1
         return rose
 
+    def update_together(self, distances: dict[str, float]) -> list[str]:
+        """Broad training's rule: ``distances`` are of this iteration's draw of the designs only; when all of them
+        but ``allowed_lagging`` pass, every design goes up (the levels stay one for all). Returns the designs that
+        went up."""
+        unknown = sorted(set(distances) - set(self.designs))
+        if not distances or unknown:
+            raise ValueError(f"curriculum update: {'no eval distance' if not distances else 'unknown design'} "
+                             f"{unknown[0] if unknown else ''}".rstrip())
+        passed = [d for d in distances if distances[d] >= self.config.threshold_m]
+        together = len(passed) >= len(distances) - self.config.allowed_lagging
+        rose = [d for d in self.designs if self.levels[d] < self.max_level] if together else []
+        self.history.append({"levels": {d: self.levels[d] for d in distances}, "distances": dict(distances),
+                             "rose": rose})
+        for d in rose:
+            self.levels[d] += 1
+        return rose
+
     def state_dict(self) -> dict:
         return {"levels": dict(self.levels), "history": list(self.history)}
 

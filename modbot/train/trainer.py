@@ -9,7 +9,12 @@ keeps the data and start states, logs, and checkpoints after every iteration so 
 iteration in progress.
 
 Beyond the paper: a final re-evaluation of the best iterations that picks ``policy-best.pt`` (``select_top``, at
-``select_height_cm``): each iteration's own eval is too few episodes to rank policies by.
+``select_height_cm``): each iteration's own eval is too few episodes to rank policies by. Broad training
+(``designs_per_iteration``): each iteration simulates and optimises the policy on a fresh draw of the training
+designs only, so a recipe of 54 designs costs per iteration what one of three does. Fresh terrain
+(``terrain_draw: iteration``): each iteration's episodes run on new instances of every terrain × level, drawn
+from the training block of ``modbot.terrain.draws`` (the selection from the selection block), never from the
+seeds an evaluation draws.
 """
 
 from __future__ import annotations
@@ -46,6 +51,7 @@ from modbot.control.ray_pool import RayPool, make_pool
 from modbot.sim.rollout import Trajectory
 from modbot.learn.height_grid import TorchHeightGrid
 from modbot.terrain import make_terrain
+from modbot.terrain.draws import draw_seed
 from modbot.learn.policy_file import (
     CheckpointError,
     atomic_save,
@@ -72,11 +78,32 @@ SELECTION = "selection.json"
 
 @dataclass(frozen=True)
 class Env:
-    """One terrain at one curriculum level; ``index`` is its place in the heightmap function list."""
+    """One terrain instance at one curriculum level; ``index`` is its place in the run's list of environments
+    (start states name it), ``seed`` lays it out (``make_terrain``)."""
 
     terrain: str
     height_cm: float
     index: int
+    seed: int = 0
+
+
+def drawn_designs(designs: list[Design], per_iteration: int | None, seed: int, iteration: int) -> list[Design]:
+    """The designs iteration ``iteration`` (1, 2, ...) simulates and optimises the policy on: all of them, or
+    ``per_iteration`` taken in turn from a fresh permutation of all per pass, so that every design comes up equally
+    often (once per pass) and the draw of an iteration depends on the seed and the iteration only (a resumed run
+    draws what an uninterrupted one does)."""
+    if per_iteration is None or per_iteration >= len(designs):
+        return list(designs)
+    n, start = len(designs), (iteration - 1) * per_iteration
+    picked: list[int] = []
+    position = start
+    while len(picked) < per_iteration:
+        epoch, offset = divmod(position, n)
+        order = np.random.default_rng([seed, epoch, 7]).permutation(n)
+        take = [int(i) for i in order[offset:offset + per_iteration - len(picked)] if int(i) not in picked]
+        picked += take
+        position = (epoch + 1) * n
+    return [designs[i] for i in picked]
 
 
 class Trainer:
@@ -91,6 +118,10 @@ class Trainer:
         torch.set_num_threads(config.torch_threads)
         torch.manual_seed(config.seed)  # before any network is built: the run is reproducible from its config
         self.designs: list[Design] = resolve_all(config.designs)
+        if config.designs_per_iteration is not None and config.designs_per_iteration > len(self.designs):
+            raise ConfigError(f"config: designs_per_iteration {config.designs_per_iteration} exceeds the "
+                              f"{len(self.designs)} training designs")
+        self.active: list[Design] = list(self.designs)  # this iteration's draw (all designs unless drawing)
         self.curriculum = Curriculum(config.curriculum, [d.to_string() for d in self.designs])
         self.model = ModularDynamics(config.dynamics)
         self.policy = ModularPolicy(config.policy)
@@ -103,8 +134,9 @@ class Trainer:
         self.best: tuple[int, float] | None = None  # (curriculum progress, eval distance) of policy-best.pt
         self.iteration = 0
         self.rng = np.random.default_rng(config.seed)
-        self._envs: dict[tuple[str, float], Env] = {}
-        self._grids: list[TorchHeightGrid] = []
+        self._envs: dict[tuple[str, float, int], Env] = {}
+        self._env_list: list[Env] = []
+        self._grids: dict[int, TorchHeightGrid] = {}  # built when policy optimisation first needs them
         self._pool: WorkerPool | RayPool | None = None
         self.log = RunLog(self.run_dir, config.iterations, progress)
         if resume:
@@ -140,14 +172,33 @@ class Trainer:
         """Simulated transitions held as model data, over all designs."""
         return sum(c.num_trajectories * c.horizon for chunks in self.data.values() for c in chunks)
 
-    def env(self, terrain: str, height_cm: float) -> Env:
-        """Height 0 of every terrain is the same flat ground: one shared environment."""
-        key = ("flat", 0.0) if height_cm == 0 else (terrain, float(height_cm))
+    @property
+    def drawing_terrain(self) -> bool:
+        return self.config.terrain_draw != "fixed"
+
+    def terrain_seed(self) -> int:
+        """The seed of this iteration's training instances: the run seed's fixed instance, or this iteration's draw
+        from the training block."""
+        if not self.drawing_terrain:
+            return self.config.seed
+        return draw_seed("train", self.config.seed, self.iteration)
+
+    def env(self, terrain: str, height_cm: float, seed: int | None = None) -> Env:
+        """The instance of ``terrain`` at ``height_cm`` laid out by ``seed`` (default: this iteration's training
+        instance). Height 0 of every terrain is the same flat ground: one shared environment (laid out, featureless,
+        by the run seed)."""
+        seed = self.terrain_seed() if seed is None else int(seed)
+        key = ("flat", 0.0, 0) if height_cm == 0 else (terrain, float(height_cm), seed)
         if key not in self._envs:
-            t = make_terrain(key[0], key[1], self.config.seed)
-            self._envs[key] = Env(key[0], key[1], len(self._grids))
-            self._grids.append(TorchHeightGrid(t.grid))
+            self._envs[key] = Env(key[0], key[1], len(self._env_list), self.config.seed if height_cm == 0 else seed)
+            self._env_list.append(self._envs[key])
         return self._envs[key]
+
+    def _grid(self, index: int) -> TorchHeightGrid:
+        if index not in self._grids:
+            e = self._env_list[index]
+            self._grids[index] = TorchHeightGrid(make_terrain(e.terrain, e.height_cm, e.seed).grid)
+        return self._grids[index]
 
     def current_envs(self, design: str) -> list[Env]:
         """Every training terrain at every curriculum level ``design`` has reached."""
@@ -164,15 +215,18 @@ class Trainer:
 
     # --- data -----------------------------------------------------------------------------------------------------
     def _jobs(self, controller: str, envs_of: Callable[[str], list[Env]], episodes: int, steps: int,
-              designs: list[Design] | None = None) -> list[EpisodeJob]:
-        """``episodes`` episodes of every design (default: the training designs) on each of its ``envs_of(design)``."""
+              designs: list[Design] | None = None, draws: list[int] | None = None) -> list[EpisodeJob]:
+        """``episodes`` episodes of every design (default: this iteration's designs) on each of its
+        ``envs_of(design)``; with ``draws``, episode k on the instance of seed ``draws[k]`` of each env's terrain
+        and height instead."""
         jobs = []
-        for design in self.designs if designs is None else designs:
+        for design in self.active if designs is None else designs:
             for env in envs_of(design.to_string()):
-                for _ in range(episodes):
-                    jobs.append(EpisodeJob(design=design.to_string(), terrain=env.terrain, height_cm=env.height_cm,
+                for k in range(episodes):
+                    on = env if draws is None else self.env(env.terrain, env.height_cm, draws[k])
+                    jobs.append(EpisodeJob(design=design.to_string(), terrain=on.terrain, height_cm=on.height_cm,
                                            controller=controller, seed=int(self.rng.integers(2**31)), steps=steps,
-                                           terrain_seed=self.config.seed, sim=self.config.sim))
+                                           terrain_seed=on.seed, sim=self.config.sim))
         return jobs
 
     def _simulate(self, jobs: list[EpisodeJob], desc: str) -> list[tuple[EpisodeJob, Trajectory]]:
@@ -229,7 +283,7 @@ class Trainer:
         for job, traj in runs:
             if job.controller.startswith("planned:"):
                 continue  # exploration is model data; the policy starts from where it really goes
-            env = self.env(job.terrain, job.height_cm)
+            env = self.env(job.terrain, job.height_cm, job.terrain_seed)
             # Random spline commands soon tumble the robot into poses no policy should start from: take only
             # their first, near-nominal states; the policy's own runs are sampled along their whole length.
             span = min(len(traj.states), 6) if job.controller.startswith("spline") else len(traj.states)
@@ -240,7 +294,7 @@ class Trainer:
     def collect_initial(self) -> None:
         cfg = self.config.data
         jobs = self._jobs(f"spline:{cfg.spline_scale}", lambda _: [self.env("flat", 0.0)], cfg.initial_episodes,
-                          cfg.initial_steps)
+                          cfg.initial_steps, designs=self.designs)
         self.add_data(self._simulate(jobs, "random data"), "initial")
 
     # --- phases ---------------------------------------------------------------------------------------------------
@@ -263,9 +317,10 @@ class Trainer:
                 "best_step": float(result["best_step"])}
 
     def policy_start_states(self) -> list[StartStates]:
-        """Each design's pool of simulated start states, turned as ``config.data`` asks, for policy optimisation."""
+        """Each of this iteration's designs' pool of simulated start states, turned as ``config.data`` asks, for
+        policy optimisation."""
         starts = []
-        for design in self.designs:
+        for design in self.active:
             pool = self.starts[design.to_string()]
             states = torch.as_tensor(np.stack([s for s, _ in pool]), dtype=torch.float32)
             if self.config.data.face_forward:
@@ -282,7 +337,16 @@ class Trainer:
         """This iteration's policy optimiser: its start states, the model and the Adam state carried over from the
         last iteration."""
         starts = self.policy_start_states()
-        fns = [g.sample for g in self._grids]
+        if self.drawing_terrain:
+            # only the instances the start states lie on, renumbered: the rest of the run's draws are dropped
+            used = sorted({int(i) for s in starts for i in s.env.tolist()})
+            renumber = torch.full((len(self._env_list),), -1, dtype=torch.long)
+            renumber[used] = torch.arange(len(used))
+            starts = [dataclasses.replace(s, env=renumber[s.env]) for s in starts]
+            self._grids = {i: self._grid(i) for i in used}
+            fns = [self._grids[i].sample for i in used]
+        else:
+            fns = [self._grid(i).sample for i in range(len(self._env_list))]
         config = self.config.policy_opt
         opt = PolicyOptimizer(self.policy, self.model, starts, fns, config, self.config.reward,
                               noise=config.obs_noise)
@@ -296,7 +360,7 @@ class Trainer:
         opt = self.policy_optimizer()
         bar = self.log.bar(self.config.policy_steps, f"it {self.iteration} policy")
 
-        names = [d.to_string() for d in self.designs]
+        names = [d.to_string() for d in self.active]
 
         def on_step(stats: dict) -> None:
             stats = {**stats, "lr_after": opt.lr,  # the step's own "lr" is the one it was taken with
@@ -328,7 +392,7 @@ class Trainer:
         design."""
         jobs = self._jobs(str(policy_path), self._top_envs, self.config.eval_episodes, self.config.eval_steps)
         runs = self._simulate(jobs, f"it {self.iteration} eval")
-        return self._distance_per_design(runs), runs
+        return self._distance_per_design(runs, self.active), runs
 
     def _distance_per_design(self, runs: list[tuple[EpisodeJob, Trajectory]],
                              designs: list[Design] | None = None) -> dict[str, float]:
@@ -358,6 +422,8 @@ class Trainer:
 
     def run_iteration(self) -> dict:
         self.iteration += 1
+        self.active = drawn_designs(self.designs, self.config.designs_per_iteration, self.config.seed,
+                                    self.iteration)
         t0 = time.perf_counter()
         self.log.phase(self.iteration, "model")
         model_result = self.fit_model()
@@ -376,12 +442,14 @@ class Trainer:
         heights_before = {d: self.curriculum.top_height(d) for d in distances}
         distance = float(np.mean(list(distances.values())))
         self._keep_if_best(latest, progress_before, distance)
-        rose = self.curriculum.update(distances)
+        rose = (self.curriculum.update(distances) if self.config.designs_per_iteration is None
+                else self.curriculum.update_together(distances))
         t_eval = time.perf_counter()
         self.log.phase(self.iteration, "data")
         new = self.collect_on_policy(latest)
         self.add_data(eval_runs + new, f"iter{self.iteration:03d}")
         t_data = time.perf_counter()
+        self.active = list(self.designs)
         summary = opt.summary()
         recent = opt.history[-20:]
         row = {
@@ -401,6 +469,7 @@ class Trainer:
             "data_transitions": self.data_transitions,
             "seconds_model": t_model - t0, "seconds_policy": t_policy - t_model, "seconds_eval": t_eval - t_policy,
             "seconds_data": t_data - t_eval, "seconds_total": t_data - t0,
+            **({"designs_drawn": " ".join(distances)} if self.config.designs_per_iteration is not None else {}),
             **{f"eval_distance_{d}": v for d, v in distances.items()},
             **{f"curriculum_height_cm_{d}": h for d, h in heights_before.items()},
         }
@@ -462,8 +531,10 @@ class Trainer:
         height = self.config.select_height_cm
         fixed = [height] if isinstance(height, float) else height
         envs_of = self._top_envs if fixed is None else (lambda _: [e for h in fixed for e in self._envs_at(h)])
-        designs = self.designs
-        starts = self._jobs("", envs_of, self.config.select_episodes, self.config.eval_steps, designs)
+        designs = self.selection_designs()
+        draws = ([draw_seed("select", self.config.seed, k) for k in range(self.config.select_episodes)]
+                 if self.drawing_terrain else None)
+        starts = self._jobs("", envs_of, self.config.select_episodes, self.config.eval_steps, designs, draws)
         results = []
         for row in candidates:
             path = self._iteration_policy(int(row["iteration"]))
@@ -481,7 +552,7 @@ class Trainer:
         winner = max(results, key=lambda r: r["distance"])
         files.copy_file(self._iteration_policy(winner["iteration"]), self.run_dir / BEST_POLICY)
         heights = {d.to_string(): self.curriculum.top_height(d.to_string()) if fixed is None else height
-                   for d in self.designs}
+                   for d in designs}
         selection = {"height_cm": heights, "episodes": self.config.select_episodes,
                      "winner": winner["iteration"], "candidates": results}
         files.write_text(self.run_dir / SELECTION, json.dumps(selection, indent=1))
@@ -489,6 +560,16 @@ class Trainer:
                        f"iteration {winner['iteration']}: {winner['distance']:.2f} m over {len(starts)} episodes "
                        f"(its first eval {winner['first_eval']:.2f} m; {len(results)} candidates)")
         return selection
+
+    def selection_designs(self) -> list[Design]:
+        """The designs the final selection re-runs candidates on: all the training designs, or
+        ``select_design_draw`` of them drawn once from the run seed (always training designs: no held-out design
+        enters the selection)."""
+        k = self.config.select_design_draw
+        if k is None or k >= len(self.designs):
+            return list(self.designs)
+        picked = sorted(np.random.default_rng([self.config.seed, 11]).choice(len(self.designs), k, replace=False))
+        return [self.designs[int(i)] for i in picked]
 
     # --- checkpointing --------------------------------------------------------------------------------------------
     def save_state(self) -> None:
@@ -502,7 +583,7 @@ class Trainer:
             "chunks": list(self.chunks),
             "starts": {d: {"states": torch.as_tensor(np.stack([s for s, _ in v])) if v else torch.zeros(0),
                            "env": [e for _, e in v]} for d, v in self.starts.items()},
-            "envs": [[e.terrain, e.height_cm] for e in sorted(self._envs.values(), key=lambda e: e.index)],
+            "envs": [[e.terrain, e.height_cm, e.seed] for e in self._env_list],
             "rng": {"numpy": self.rng.bit_generator.state, "torch": torch.get_rng_state()},
             # the model fits go on from their Adam moments and minibatch draws: without them a resumed run's next
             # fit differs from an uninterrupted one's
@@ -544,8 +625,9 @@ class Trainer:
         self.best = tuple(state["best"]) if state["best"] is not None else None
         if self.best is not None and "levels" not in state["curriculum"]:  # saved as one level for all designs
             self.best = (self.best[0] * len(self.designs), self.best[1])
-        for terrain, height in state["envs"]:
-            self.env(terrain, height)
+        for entry in state["envs"]:  # [terrain, height] in run states written before terrain draws
+            terrain, height = entry[0], entry[1]
+            self.env(terrain, height, entry[2] if len(entry) > 2 else self.config.seed)
         self.chunks = []
         for name in state["chunks"]:
             chunk = load_chunk(self.run_dir / name)
