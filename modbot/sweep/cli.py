@@ -29,6 +29,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--eval-episodes", type=int, default=None, help="episodes per cell of the evaluation (default 10)")
     p.add_argument("--eval-steps", type=int, default=None, help="control steps per episode (default 200)")
     p.add_argument("--eval-seed", type=int, default=None, help="seed of the evaluation starts (default 0)")
+    p.add_argument("--eval-terrain-draw", choices=["fixed", "episode"], default=None,
+                   help="fixed: each row on the instance of the eval seed (the paper's protocol, the default); "
+                   "episode: each episode its own evaluation draw, never used by training or selection")
     p.add_argument("--report-only", metavar="DIR", help="rebuild DIR's report from its finished trials; run nothing")
 
 
@@ -53,7 +56,7 @@ def spec_from_args(args: argparse.Namespace):
     fields.setdefault("seeds", [0, 1])
     protocol = dict(fields.get("eval") or {})
     for key, value in (("episodes", args.eval_episodes), ("steps", args.eval_steps), ("seed", args.eval_seed),
-                       ("extra_designs", args.eval_design)):
+                       ("extra_designs", args.eval_design), ("terrain_draw", args.eval_terrain_draw)):
         if value is not None:
             protocol[key] = value
     fields["eval"] = protocol

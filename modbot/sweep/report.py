@@ -1,6 +1,10 @@
 """A sweep's report: per arm the mean, sd and 95 % interval over seeds of the Table 1 mean and of every row; per
 arm against the first, the seed-paired difference with its interval and a verdict; and a plot of every seed.
 
+Beside the distances, the breadth figures (``breadth GROUP, TERRAIN, H cm``): per design group, terrain and
+height, the share of the group's designs on which a trial's policy went at least as far as the baseline; they are
+summarised and paired over seeds like the distances, as shares (0-1).
+
 ``report.json`` holds it all (the evidence a recipe change cites), ``report.md`` is the same for reading, and
 ``report.png`` shows per arm each seed's Table 1 mean and held-out-design 10 cm rows as points beside the arm's
 mean and 95 % interval.
@@ -19,12 +23,18 @@ MEAN = "Table 1 mean"
 REPORT_JSON, REPORT_MD, REPORT_PNG = "report.json", "report.md", "report.png"
 
 
-def collect(spec: SweepSpec, sweep_dir: Path) -> tuple[dict, list[str], list[str]]:
-    """-> ({arm: {seed: {figure: metres}}}, Table 1's row names in order, the extra rows' names) over the trials
-    that have a table."""
+def breadth_key(figure: dict) -> str:
+    """A breadth figure's name in reports: e.g. ``breadth fourleg-unseen, stairs, 10 cm``."""
+    return f"breadth {figure['group']}, {Path(figure['terrain']).stem}, {figure['height_cm']:g} cm"
+
+
+def collect(spec: SweepSpec, sweep_dir: Path) -> tuple[dict, list[str], list[str], list[str]]:
+    """-> ({arm: {seed: {figure: value}}}, Table 1's row names in order, the extra rows' names, the breadth
+    figures' names) over the trials that have a table."""
     figures: dict[str, dict[int, dict[str, float]]] = {a.name: {} for a in spec.arms}
     rows: list[str] = []
     extra: list[str] = []
+    shares: list[str] = []
     for arm, seed in spec.trials():
         table = read_json(trial_dir(sweep_dir, arm, seed) / TABLE)
         if table is None:
@@ -36,8 +46,13 @@ def collect(spec: SweepSpec, sweep_dir: Path) -> tuple[dict, list[str], list[str
                 values[key] = float(row["controller"])
                 if key not in names:
                     names.append(key)
+        for figure in table.get("breadth", []):  # absent from tables written before breadth was measured
+            key = breadth_key(figure)
+            values[key] = float(figure["share"])
+            if key not in shares:
+                shares.append(key)
         figures[arm][seed] = values
-    return figures, rows, extra
+    return figures, rows, extra, shares
 
 
 def held_out_rows(rows: list[str], height_cm: float = 10.0) -> list[str]:
@@ -48,8 +63,8 @@ def build_report(sweep_dir: str | Path) -> dict:
     """Read every finished trial of the sweep in ``sweep_dir`` and write report.json, report.md and report.png."""
     sweep_dir = Path(sweep_dir)
     spec = load_spec(sweep_dir)
-    figures, rows, extra = collect(spec, sweep_dir)
-    names = [MEAN] + rows + extra
+    figures, rows, extra, shares = collect(spec, sweep_dir)
+    names = [MEAN] + rows + extra + shares
     reference = spec.arms[0].name
     per_arm = {}
     for arm in spec.arms:
@@ -66,7 +81,8 @@ def build_report(sweep_dir: str | Path) -> dict:
     missing = [f"{a}-s{s}" for a, s in spec.trials() if s not in figures[a]]
     report = {"sweep": sweep_dir.name, "config": spec.config, "set": spec.set, "level": LEVEL,
               "arms": [a.name for a in spec.arms], "reference": reference, "seeds": spec.seeds,
-              "eval": spec.eval.model_dump(mode="json"), "rows": names, "held_out_10cm": held_out_rows(rows),
+              "eval": spec.eval.model_dump(mode="json"), "rows": names, "breadth": shares,
+              "held_out_10cm": held_out_rows(rows),
               "missing_trials": missing, "per_arm": per_arm, "against_reference": comparisons}
     write_json_atomic(sweep_dir / REPORT_JSON, report)
     _write_text(sweep_dir / REPORT_MD, markdown(report))
@@ -95,17 +111,21 @@ def markdown(report: dict) -> str:
              f"Base config `{report['config']}`" + (f" with {', '.join(f'`{s}`' for s in report['set'])}"
                                                     if report["set"] else "")
              + f"; seeds {', '.join(map(str, report['seeds']))}; evaluation: {p['episodes']} episode(s) × "
-             f"{p['steps']} steps per cell (eval seed {p['seed']}). Distances in metres; intervals are {level} "
-             "t intervals over seeds.", ""]
+             f"{p['steps']} steps per cell (eval seed {p['seed']}; terrain: "
+             f"{'each episode its own evaluation draw' if p.get('terrain_draw') == 'episode' else 'one instance'}"
+             f"). Distances in metres; breadth figures are shares of a group's designs where the policy goes at least "
+             f"as far as the baseline (0-1); intervals are {level} t intervals over seeds.", ""]
     if report["missing_trials"]:
         lines += [f"Not finished (left out): {', '.join(report['missing_trials'])}.", ""]
     lines += ["## Verdicts against " + f"`{report['reference']}`", ""]
     if not report["against_reference"]:
         lines.append("One arm only: nothing to compare.")
     for arm, figures in report["against_reference"].items():
-        for name in [MEAN, *report["held_out_10cm"]]:
+        at_10cm = [b for b in report.get("breadth", []) if b.endswith(", 10 cm")]
+        for name in [MEAN, *report["held_out_10cm"], *at_10cm]:
             d = figures[name]
-            lines.append(f"- **{arm}** − {report['reference']}, {name}: {_m(d['mean'])} m, {level} interval "
+            unit = "" if name.startswith("breadth ") else " m"
+            lines.append(f"- **{arm}** − {report['reference']}, {name}: {_m(d['mean'])}{unit}, {level} interval "
                          f"{_ci(d['ci'])} over {d['n']} paired seeds: **{d['verdict']}**")
     lines += ["", "## Per arm (mean, sd, interval over seeds)", "",
               "| figure | " + " | ".join(f"{a} (n={report['per_arm'][a]['figures'][MEAN]['n']})"

@@ -10,6 +10,7 @@ import json
 import os
 import re
 from pathlib import Path
+from typing import Literal
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field
@@ -49,6 +50,9 @@ class EvalProtocol(BaseModel):
     seen_terrains: list[str] = Field(default_factory=lambda: ["stairs", "curbs"])
     unseen_terrains: list[str] = Field(default_factory=lambda: ["staggered"])
     extra_designs: list[str] = Field(default_factory=list, description="--eval-design groups, rows of their own")
+    terrain_draw: Literal["fixed", "episode"] = Field(
+        "fixed", description="fixed: every episode of a row on the instance of the eval seed (the paper's protocol); "
+        "episode: each episode its own evaluation draw, which no training, validation or selection uses")
 
 
 class SweepSpec(BaseModel):

@@ -1,7 +1,8 @@
 """One trial of a sweep, as a Ray task runs it: train (fresh, or resumed from its run state), then evaluate the
 trial's best policy with the sweep's protocol. The trial folder is an ordinary run directory (``modbot train``'s
-files) plus ``table1.json`` (the ``modbot compare`` result, and the ``--eval-design`` rows) and ``trial.json``
-(what the trial is doing, where, since when; read by the sweep's progress line).
+files) plus ``table1.json`` (the ``modbot compare`` result, the ``--eval-design`` rows, and the breadth figures
+of every design group: per terrain and height, the share of its designs where the policy goes at least as far as
+the baseline) and ``trial.json`` (what the trial is doing, where, since when; read by the sweep's progress line).
 """
 
 from __future__ import annotations
@@ -70,14 +71,15 @@ def evaluate_baseline(spec_data: dict, path: str, workers: int) -> str:
 
     spec = SweepSpec(**spec_data)
     p = spec.eval
-    seen = resolve_all(p.seen_designs)
-    names = {d.to_string() for d in seen}
-    designs = seen + [d for d in resolve_all(p.unseen_designs) if d.to_string() not in names]
+    # Table 1's designs and every --eval-design group's: the extra groups' breadth compares with these cells
+    designs = list({d.to_string(): d for d in resolve_all(p.seen_designs + p.unseen_designs + p.extra_designs)
+                    }.values())
     terrains = p.seen_terrains + [t for t in p.unseen_terrains if t not in p.seen_terrains]
     cells = evaluate(BASELINE_CONTROLLER, designs, terrains, p.heights_cm, episodes=p.episodes, steps=p.steps,
-                     seed=p.seed, workers=workers, progress=False)
+                     seed=p.seed, workers=workers, progress=False, terrain_draw=p.terrain_draw)
     write_json_atomic(Path(path), {"baseline": BASELINE_CONTROLLER, "episodes": p.episodes, "steps": p.steps,
-                                   "seed": p.seed, "protocol": p.model_dump(mode="json"), "cells": cells})
+                                   "seed": p.seed, "terrain_draw": p.terrain_draw,
+                                   "protocol": p.model_dump(mode="json"), "cells": cells})
     return path
 
 
@@ -117,28 +119,43 @@ def run_trial(spec_data: dict, arm: str, seed: int, run_dir: str, workers: int, 
 
 
 def evaluate_trial(spec: SweepSpec, policy: Path, workers: int, baseline_path: str | None) -> dict:
-    """Table 1 (``modbot compare``) of ``policy`` against the tripod, and each ``--eval-design`` group's rows (the
-    group on the seen and on the unseen terrains at every height)."""
-    from modbot.compare import compare
+    """Table 1 (``modbot compare``) of ``policy`` against the tripod, each ``--eval-design`` group's rows (the
+    group on the seen and on the unseen terrains at every height), and the breadth of Table 1's design groups and
+    of each ``--eval-design`` group against the baseline's cells (``baseline_path``, or run here)."""
+    from modbot.compare import compare, group_breadth
     from modbot.design.library import resolve_all
     from modbot.evaluate import evaluate
 
     p = spec.eval
     table = compare(str(policy), BASELINE_CONTROLLER, resolve_all(p.seen_designs), resolve_all(p.unseen_designs),
                     p.seen_terrains, p.unseen_terrains, p.heights_cm, episodes=p.episodes, steps=p.steps,
-                    seed=p.seed, workers=workers, progress=False, baseline_from=baseline_path)
+                    seed=p.seed, workers=workers, progress=False, baseline_from=baseline_path,
+                    terrain_draw=p.terrain_draw)
+    baseline_cells = (read_json(Path(baseline_path)) or {}).get("cells", []) if baseline_path else []
     extra = []
     for group in p.extra_designs:
         designs = resolve_all([group])
         cells = evaluate(str(policy), designs, p.seen_terrains + p.unseen_terrains, p.heights_cm,
-                         episodes=p.episodes, steps=p.steps, seed=p.seed, workers=workers, progress=False)
+                         episodes=p.episodes, steps=p.steps, seed=p.seed, workers=workers, progress=False,
+                         terrain_draw=p.terrain_draw)
+        names = {d.to_string() for d in designs}
+        have = {(c["design"], c["terrain"], float(c["height_cm"])) for c in baseline_cells}
+        if not all((c["design"], c["terrain"], float(c["height_cm"])) in have for c in cells):
+            # a baseline file from before the extra groups were in it: the tripod runs on the group here
+            baseline_cells += evaluate(BASELINE_CONTROLLER, designs, p.seen_terrains + p.unseen_terrains,
+                                       p.heights_cm, episodes=p.episodes, steps=p.steps, seed=p.seed,
+                                       workers=workers, progress=False, terrain_draw=p.terrain_draw)
+        ours = [c for c in baseline_cells if c["design"] in names and c["controller"] == BASELINE_CONTROLLER]
+        table["breadth"] += group_breadth(cells + ours, str(policy), BASELINE_CONTROLLER, {group: designs})
         for kind, terrains in (("seen", p.seen_terrains), ("unseen", p.unseen_terrains)):
             for h in p.heights_cm:
                 picked = [c for c in cells if c["terrain"] in terrains and c["height_cm"] == h]
                 distances = [x for c in picked for x in c["distances"]]
+                passed = [x for c in picked for x in c["passed"]]
                 extra.append({"designs": group, "terrains": kind, "height_cm": h,
                               "design_names": [d.to_string() for d in designs], "terrain_names": list(terrains),
-                              "controller": float(np.mean(distances)), "controller_std": float(np.std(distances))})
+                              "controller": float(np.mean(distances)), "controller_std": float(np.std(distances)),
+                              "controller_passed": float(np.mean(passed))})
         table["cells"] += cells
     table["extra"] = extra
     return table
