@@ -235,7 +235,7 @@ class ModelTrainer:
         for d, w in zip(designs, train_w):
             if len(w) == 0:
                 raise ValueError(f"ModelTrainer.fit: design {d} has no trajectory with at least {H} steps")
-        val_w = [_Windows(val[d], H) for d in designs]
+        val_w = [_Windows(val.get(d, []), H) for d in designs]  # a twin of a design with no held-out rows has none
         has_val = all(len(w) > 0 for w in val_w)
         val_rows = []
         if has_val:
