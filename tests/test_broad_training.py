@@ -147,3 +147,26 @@ def test_a_draw_run_stopped_after_an_iteration_and_resumed_logs_what_an_unstoppe
     assert any(purpose_of(e[2]) == "train" for e in saved["envs"])  # the instances are part of the run state
     Trainer(resume_config(snapshot), snapshot, resume=True, progress=False).run()
     assert figures(snapshot) == figures(reference)
+
+
+def test_the_sweep_files_wide_arm_is_the_wide_preset():
+    from modbot.paths import home
+    from modbot.sweep.spec import build_spec, read_sweep_file
+
+    spec = build_spec(read_sweep_file(home() / "results" / "broad" / "wide-vs-paper.yaml"))
+    assert [a.name for a in spec.arms] == ["paper", "wide"] and spec.seeds == [0, 1, 2, 3, 4]
+    assert spec.eval.terrain_draw == "episode" and spec.eval.extra_designs == ["fourleg-unseen"]
+    for arm, preset in (("paper", "paper"), ("wide", "wide")):
+        trial = spec.trial_config(arm, 2).model_dump()
+        expected = load_config(preset).model_dump()
+        assert {k: v for k, v in trial.items() if k != "name"} == {k: v for k, v in expected.items() if k != "name"}
+
+
+def test_the_further_arms_of_the_wide_recipe_build():
+    from modbot.paths import home
+    from modbot.sweep.spec import build_spec, read_sweep_file
+
+    spec = build_spec(read_sweep_file(home() / "results" / "broad" / "wide-arms.yaml"))
+    assert spec.arms[0].name == "wide" and len(spec.arms) - 1 <= 6
+    assert spec.trial_config("wide-fixed-terrain", 0).terrain_draw == "fixed"
+    assert spec.trial_config("wide-6-per-iteration", 0).designs_per_iteration == 6
