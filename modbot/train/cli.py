@@ -13,7 +13,8 @@ from modbot import files, paths
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", default="smoke",
-                        help="preset (smoke, paper, finetune) or YAML file; fields not given keep their defaults")
+                        help="preset (smoke, paper, wide, finetune, learn-check) or YAML file; fields not given keep "
+                        "their defaults")
     parser.add_argument("--run-dir", help="where the run writes checkpoints and logs (default: runs/NAME)")
     parser.add_argument("--resume", metavar="RUN_DIR", help="continue the run in RUN_DIR from its last checkpoint")
     parser.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
