@@ -1,13 +1,13 @@
 #!/usr/bin/env bash
 # One MBRL iteration's wall time of the wide preset against the paper preset: two iterations of each (the first
 # fits the model from scratch, model_steps_first; the second is a typical later fit, model.steps), no final
-# selection, alternated paper, wide, paper, wide on an otherwise idle machine (run under the heavy lock). Writes
-# results/broad/iteration-cost.json from the runs' metrics.csv.
+# selection, paper then wide back to back (ROUNDS times, default 1) on an otherwise idle machine (under the heavy
+# lock). Writes results/broad/iteration-cost.json from the runs' metrics.csv.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 PYTHON=${PYTHON:-python}
 OUT=${OUT:-$(mktemp -d)}
-for round in 1 2; do
+for round in $(seq 1 "${ROUNDS:-1}"); do
   for preset in paper wide; do
     start=$(date +%s.%N)
     $PYTHON -m modbot.cli train --config "$preset" --set iterations=2 --set select_top=0 --set workers=2 \
@@ -37,7 +37,7 @@ for preset, rs in runs.items():
     summary[preset]["wall_s"] = round(sum(r["wall_s"] for r in rs) / len(rs), 1)
 ratio = {k: round(summary["wide"][k] / summary["paper"][k], 3) for k in summary["paper"]}
 result = {"what": "wall time of one MBRL iteration, wide preset vs paper preset (iterations=2, select_top=0, "
-          "workers=2), alternated paper, wide, paper, wide", "machine": machine(), "runs": runs,
+          "workers=2), alternated paper, wide", "machine": machine(), "runs": runs,
           "mean": summary, "wide_over_paper": ratio}
 Path("results/broad/iteration-cost.json").write_text(json.dumps(result, indent=1) + "\n")
 print(json.dumps({"mean": summary, "wide_over_paper": ratio}, indent=1))
