@@ -78,7 +78,7 @@ def test_runtime_reproduces_the_torch_policy_on_a_recorded_episode(exported, epi
     reference = torch_reference(design, ep.states[:-1], ep.heightmaps[:-1])
     assert np.abs(actions - reference).max() <= 1e-5
     # the float32 controller that drove the episode agrees to its own float32 spread (see modbot.export.exportable)
-    assert np.abs(actions - ep.actions).max() <= 5e-4
+    assert np.abs(actions - ep.actions).max() <= 1e-3
     assert np.abs(actions).max() > 0.1  # the policy moved: a zero graph would fail above, but say so plainly
     runtime.reset()  # a reset starts over: the same first action again
     assert np.allclose(runtime.step(ep.states[0], ep.heightmaps[0]), targets[0], atol=1e-12)

@@ -21,8 +21,12 @@ def test_presets_load(preset):
 
 
 def test_the_paper_preset_is_the_config_the_shipped_checkpoint_was_trained_with():
-    shipped = load_policy_file(checkpoints_dir() / "modbot-paper.pt")["config"]
-    assert TrainConfig.model_validate(shipped) == load_config("paper")
+    """The same recipe, trained on the earlier physics step (1/120 s x 10 sub-steps; 1/60 s x 5 since, see
+    docs/simulation.md): nothing else differs."""
+    shipped = TrainConfig.model_validate(load_policy_file(checkpoints_dir() / "modbot-paper.pt")["config"])
+    preset = load_config("paper")
+    assert (shipped.sim.substeps, preset.sim.substeps) == (10, 5)
+    assert shipped.model_copy(update={"sim": preset.sim}) == preset
 
 
 def test_a_policy_file_with_a_removed_option_on_is_refused_in_one_line():
