@@ -35,7 +35,12 @@ for i in range(1, n + 1):
     (run / "p.tmp").write_text(json.dumps({"iteration": i, "iterations": n, "phase": "policy", "eta_s": n - i,
                                            "history": hist}))
     (run / "p.tmp").replace(run / "progress.json")
-    time.sleep(1.5)  # long enough for a loaded machine's browser to see the job running
+    time.sleep(1.5)
+# It ends only once the test creates RUN/finish (or after two minutes): on a loaded machine the browser may take
+# longer than any fixed run time to show that the job runs, and the test checks what a running job refuses.
+deadline = time.time() + 120
+while not (run / "finish").exists() and time.time() < deadline:
+    time.sleep(0.1)
 (run / "policy.pt").write_bytes(b"not a real checkpoint")
 '''
 

@@ -1,7 +1,7 @@
 """End-to-end: the studio in headless Chromium, driven by Playwright like a user (3D clicks aimed by projecting
-world points through the tab's camera). Screenshots of the Design, Run and Train views are taken on every run; they
-replace the README's pictures in docs/screenshots/ only when MODBOT_SCREENSHOTS=1, so a test run leaves the tree
-clean."""
+world points through the tab's camera). Screenshots of the Design and Run views are taken on every run (the Train
+view in test_studio_finetune.py, from a real job); they replace the README's pictures in docs/screenshots/ only
+when MODBOT_SCREENSHOTS=1, so a test run leaves the tree clean."""
 
 from __future__ import annotations
 
@@ -149,12 +149,11 @@ def test_train_job_progress_survives_reload_and_checkpoint_is_listed(tab, studio
     finetune.click()
     page_shows(page, "running")
     job = studio.jobs.poll()
-    assert job.state in ("running", "done") and job.name.startswith("finetune-llllll")
+    assert job.state == "running" and job.name.startswith("finetune-llllll")
     config = yaml.safe_load((Path(job.run_dir) / "config.yaml").read_text())
     assert config["designs"] == ["llllll"] and config["terrains"] == ["stairs"]
     assert Path(config["init_checkpoint"]).is_absolute() and config["init_checkpoint"].endswith("modbot-paper.pt")
-    if studio.jobs.poll().state == "running":
-        expect(page.get_by_role("button", name="Cancel training")).to_be_enabled()
+    expect(page.get_by_role("button", name="Cancel training")).to_be_enabled()
     finetune.click()  # one job at a time
     page_shows(page, "already running")
     # A reload is a new tab and session: the job is still there.
@@ -163,11 +162,10 @@ def test_train_job_progress_survives_reload_and_checkpoint_is_listed(tab, studio
              what="the reloaded tab's session")
     page.get_by_role("tab", name="Train").click()
     page_shows(page, job.name)
+    assert studio.jobs.poll().state == "running"  # the fake trainer waits for its finish file
+    (Path(job.run_dir) / "finish").touch()
     wait_for(lambda: studio.jobs.poll().state == "done", timeout=30, what="the job to finish")
     page_shows(page, "is in the controller list")
-    page.wait_for_selector("canvas >> nth=0")
-    time.sleep(1.5)  # let the ticker push the final curve
-    page.screenshot(path=str(SCREENSHOTS / "train.png"))
     new = [s for s in studio.session_list() if s is not session][-1]
     labels = list(new.controller_options())
     assert any(label.endswith("policy.pt") for label in labels), labels
