@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -38,18 +39,27 @@ def slider_input(page, handle):
 
 
 def test_camera_follows_a_fast_run_and_reset_view(tab):
-    """The shipped policy walks the hexapod at about half a metre per second: 30 s at 1× on flat ground."""
+    """30 s of the shipped policy at "max" on flat ground (several metres per second): the camera keeps up."""
     page, session = tab
     page.get_by_role("tab", name="Run").click()
     session.set_terrain("flat", 0.0, 0)
     session.set_controller(options.checkpoint_label(SHIPPED))
     wait_for(lambda: session.worker.call(lambda w: (w.terrain.spec.name, w.main.spec)) == ("flat", str(SHIPPED)),
              timeout=30, what="the shipped policy on flat ground")
+    session.set_speed(math.inf)
     page.get_by_role("button", name="Play", exact=True).click()
-    wait_for(lambda: session.last_readouts.get("time", 0) >= 30.0, timeout=90, what="30 simulated seconds")
+    wait_for(lambda: session.last_readouts.get("playing"), what="the run to start")
+    t0 = time.time()
+    behind = []  # how far the camera's look-at point (as the browser reports it) is from the robot, m
+    while time.time() - t0 < 30.0:
+        time.sleep(2.0)
+        look = np.asarray(session.client.camera.look_at, dtype=float)
+        behind.append(round(float(np.linalg.norm((look - body_position(session))[:2])), 2))
     session.sim_button("Pause")
     body = body_position(session)
-    assert body[0] > 4.0, body  # it went a long way
+    assert body[0] > 10.0, body  # it went a long way
+    # While it runs the camera keeps up (the report lags the robot by the browser's latency, not more and more).
+    assert max(behind) < 2.0, behind
     time.sleep(1.0)  # the browser reports its camera after the last follow move
     assert in_view(session, body, margin=0.1), (body, session.client.camera.position, session.client.camera.look_at)
     # Look elsewhere with following off, then Reset view brings the robot back into the middle of the view.
