@@ -422,12 +422,6 @@ class StudioGui:
         self.train_cancel.on_click(guarded(s, "Cancel training")(lambda e: s.cancel_training()))
         self.train_progress = gui.add_progress_bar(0.0)
         self.train_md = gui.add_markdown("No training job yet.")
-        with gui.add_folder("Job folders", expand_by_default=False):
-            self.runs_md = gui.add_markdown("")
-            self.runs_dd = gui.add_dropdown("Job", ["(none)"], initial_value="(none)")
-            self.runs_delete = gui.add_button("Delete job folder", color="red")
-            self.runs_delete.on_click(guarded(s, "Delete job")(lambda e: s.delete_job(self.runs_dd.value)))
-        self.show_job_runs(s.job_runs())
         from viser import uplot
 
         empty = np.zeros(1)
@@ -440,6 +434,12 @@ class StudioGui:
             # Whole iterations only on the x axis (uPlot would otherwise tick 0.5, 1.5, ...).
             axes=(uplot.Axis(label="iteration", incrs=(1, 2, 5, 10, 20, 50, 100, 200, 500, 1000)), uplot.Axis()),
             title="Training curve", aspect=1.6, visible=False)
+        with gui.add_folder("Job folders", expand_by_default=False):
+            self.runs_md = gui.add_markdown("")
+            self.runs_dd = gui.add_dropdown("Job", ["(none)"], initial_value="(none)")
+            self.runs_delete = gui.add_button("Delete job folder", color="red")
+            self.runs_delete.on_click(guarded(s, "Delete job")(lambda e: s.delete_job(self.runs_dd.value)))
+        self.show_job_runs(s.job_runs())
         self._plot_key = None
 
     def show_job_runs(self, runs: list[dict]) -> None:

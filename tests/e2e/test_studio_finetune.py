@@ -5,7 +5,6 @@ README's Train view (docs/screenshots/train.png) is taken here, from this real j
 from __future__ import annotations
 
 import os
-import sys
 import time
 from pathlib import Path
 
@@ -20,10 +19,12 @@ from test_studio_browser import SCREENSHOTS, page_shows, wait_for
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 SHIPPED = paths.checkpoints_dir() / "modbot-paper.pt"
 DESIGN = "wlllwl"  # a test design: the shipped policy never trained on it
-# The finetune preset's recipe with a budget of seconds (iterations come from the Train tab's field).
-TINY = ["model_steps_first=4", "policy_steps=2", "data.initial_episodes=1", "data.initial_steps=12",
-        "data.policy_episodes=1", "data.noisy_episodes=0", "data.policy_steps=12", "data.start_states_per_design=8",
-        "policy_opt.batch_size=4", "policy_opt.horizon=4", "eval_episodes=1", "eval_steps=24", "workers=1"]
+# The finetune preset's recipe with a budget of seconds (iterations come from the Train tab's field). The studio
+# reads it as its finetune preset, so the Train tab shows the budget the job really runs, and config.yaml has it.
+TINY = {"model_steps_first": 4, "policy_steps": 2, "eval_episodes": 1, "eval_steps": 24, "workers": 1,
+        "data": {"initial_episodes": 1, "initial_steps": 12, "policy_episodes": 1, "noisy_episodes": 0,
+                 "policy_steps": 12, "start_states_per_design": 8},
+        "policy_opt": {"batch_size": 4, "horizon": 4}}
 
 
 @pytest.fixture(scope="module")
@@ -33,18 +34,22 @@ def studio(tmp_path_factory):
     from app.jobs import trainer_command
     from app.server import Studio, StudioConfig
 
-    def command(config_path: Path, run_dir: Path) -> list[str]:
-        cmd = trainer_command(config_path, run_dir)
-        assert cmd[:3] == [sys.executable, "-m", "modbot.cli"]
-        for item in TINY:
-            cmd += ["--set", item]
-        return cmd
+    real = options.finetune_preset
 
+    def tiny_preset() -> dict:
+        preset = real()
+        for key, value in TINY.items():
+            preset[key] = {**preset.get(key, {}), **value} if isinstance(value, dict) else value
+        return preset
+
+    patch = pytest.MonkeyPatch()
+    patch.setattr(options, "finetune_preset", tiny_preset)
     st = Studio(StudioConfig(port=free_port(), lite=True, checkpoint="tripod", design=DESIGN, terrain="stairs",
                              height_cm=10.0, max_sessions=1, runs_dir=str(tmp_path_factory.mktemp("runs"))),
-                job_command=command)
+                job_command=trainer_command)  # the real trainer: python -m modbot.cli train --config ...
     yield st
     st.stop()
+    patch.undo()
 
 
 def number_input(page, handle):
@@ -62,7 +67,7 @@ def test_finetune_this_design_with_the_real_trainer_then_compare_by_a_protocol_r
     box.fill("2")
     box.press("Enter")
     wait_for(lambda: session.gui.finetune_iters.value == 2, what="2 iterations on the server")
-    page_shows(page, "Budget: 2 iterations")
+    page_shows(page, "Budget: 2 iterations; each: 4 model steps (first), 2 policy steps")
     t0 = time.time()
     page.get_by_role("button", name="Fine-tune the shipped policy on this design").click()
     page_shows(page, "running")
@@ -70,6 +75,7 @@ def test_finetune_this_design_with_the_real_trainer_then_compare_by_a_protocol_r
     config = yaml.safe_load((Path(job.run_dir) / "config.yaml").read_text())
     assert config["designs"] == [DESIGN] and config["terrains"] == ["stairs"] and config["iterations"] == 2
     assert config["init_checkpoint"] == str(SHIPPED.resolve())
+    assert config["policy_steps"] == 2 and config["data"]["initial_episodes"] == 1
     # Live progress: the bar and the status line follow the trainer's progress file.
     wait_for(lambda: studio.jobs.poll().state != "running" or studio.jobs.poll().iteration >= 1, timeout=600,
              what="the first iteration")
@@ -80,6 +86,7 @@ def test_finetune_this_design_with_the_real_trainer_then_compare_by_a_protocol_r
     page_shows(page, "is in the controller list", timeout=30000)
     wait_for(lambda: session.gui.train_plot.visible and len(session.gui.train_plot.data[0]) == 2,
              what="the training curve with both iterations")
+    page.get_by_text("Training curve").evaluate("el => el.scrollIntoView({block: 'center'})")
     time.sleep(1.0)  # the browser draws the curve
     page.screenshot(path=str(SCREENSHOTS / "train.png"))
     print(f"fine-tune job in the studio: {time.time() - t0:.0f} s")
