@@ -309,7 +309,8 @@ class StudioGui:
             self.refresh_btn.on_click(guarded(s, "Refresh")(lambda e: s.refresh_controllers()))
         with gui.add_folder("Compare side by side"):
             self.compare = gui.add_checkbox("Show comparison ghost", False,
-                                            hint="a second robot, its own simulator, drawn offset in y")
+                                            hint="a second robot with its own simulator and controller, from the "
+                                            "same start on the same ground, drawn translucent")
             self.ghost_ctl = gui.add_dropdown("Ghost controller", list(opts), initial_value=options.TRIPOD)
             for h in (self.compare, self.ghost_ctl):
                 h.on_update(guarded(s, "Compare")(lambda e: s.set_compare(self.compare.value, self.ghost_ctl.value)))
