@@ -53,8 +53,9 @@ def test_design_lists_keep_shipped_and_saved_designs_apart(tmp_path, monkeypatch
     from modbot.design.design import Design
 
     shutil.copytree(paths.designs_dir(), tmp_path / "designs")
-    Design.from_string("wnllnw").save(tmp_path / "designs" / "my-bot.json")
     monkeypatch.setenv("MODBOT_HOME", str(tmp_path))
+    paths.user_designs_dir().mkdir(parents=True, exist_ok=True)  # the user's own folder, never designs/
+    Design.from_string("wnllnw").save(paths.user_designs_dir() / "my-bot.json")
     entries = options.design_entries()
     shipped = [e for e in entries if e.shipped]
     assert [e.name for e in entries if not e.shipped] == ["my-bot"]
