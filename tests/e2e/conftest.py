@@ -80,7 +80,7 @@ def tab(studio, browser):
     before = {id(s) for s in studio.session_list()}
     page = browser.new_page(viewport=VIEWPORT)
     page.goto(studio.url)
-    deadline = time.time() + 60
+    deadline = time.time() + 120  # a loaded 2-core machine: software WebGL beside the simulations
     session = None
     while time.time() < deadline and session is None:
         new = [s for s in studio.session_list() if id(s) not in before]
@@ -88,7 +88,7 @@ def tab(studio, browser):
             session = new[0]
         time.sleep(0.05)
     assert session is not None, "the browser tab never got a session"
-    page.wait_for_function("document.body.innerText.includes('Robot on screen')", timeout=30000)
+    page.wait_for_function("document.body.innerText.includes('Robot on screen')", timeout=120000)
     yield page, session
     page.close()
 

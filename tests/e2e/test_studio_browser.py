@@ -19,6 +19,8 @@ SCREENSHOTS = (Path(__file__).resolve().parents[2] / "docs" / "screenshots" if R
                else Path(tempfile.mkdtemp(prefix="modbot-screenshots-")))
 
 pytestmark = pytest.mark.browser
+# A page load on a loaded 2-core machine (software WebGL beside the simulations) can take a minute and more.
+LOADED_PAGE_MS = 120000
 
 
 def click_world(page, session, point) -> None:
@@ -180,19 +182,24 @@ def test_session_limit_queue_and_close_on_disconnect(tab, studio, browser):
     page, session = tab
     assert studio.limit.max_sessions == 2
     second = browser.new_page(viewport={"width": 900, "height": 600})
-    second.goto(studio.url)
-    page_shows(second, "Robot on screen", timeout=60000)
     third = browser.new_page(viewport={"width": 900, "height": 600})
-    third.goto(studio.url)
-    page_shows(third, "The studio is full", timeout=60000)
-    assert len(studio.session_list()) == 2
-    workers = [s.worker for s in studio.session_list() if s is not session]
-    second.close()  # its simulation closes, and the waiting tab gets the slot
-    wait_for(lambda: not workers[0].is_alive(), what="the closed tab's simulation thread to end")
-    page_shows(third, "Robot on screen", timeout=60000)
-    assert len(studio.session_list()) == 2
-    third.close()
-    wait_for(lambda: len(studio.session_list()) == 1, what="the third tab's session to close")
+    try:  # (closed in any case: a tab left open would hold a slot of the next test's studio)
+        second.goto(studio.url)
+        page_shows(second, "Robot on screen", timeout=LOADED_PAGE_MS)
+        third.goto(studio.url)
+        page_shows(third, "The studio is full", timeout=LOADED_PAGE_MS)
+        assert len(studio.session_list()) == 2
+        workers = [s.worker for s in studio.session_list() if s is not session]
+        second.close()  # its simulation closes, and the waiting tab gets the slot
+        wait_for(lambda: not workers[0].is_alive(), what="the closed tab's simulation thread to end")
+        page_shows(third, "Robot on screen", timeout=LOADED_PAGE_MS)
+        assert len(studio.session_list()) == 2
+        third.close()
+        wait_for(lambda: len(studio.session_list()) == 1, what="the third tab's session to close")
+    finally:
+        for extra in (second, third):
+            if not extra.is_closed():
+                extra.close()
 
 
 def test_save_checks_names_and_confirms_overwrite(tab, tmp_path, monkeypatch):
