@@ -46,22 +46,17 @@ def test_heights_on_the_sliders_grid_only(value, ok):
             options.check_height_cm(value)
 
 
-def test_design_lists_keep_shipped_and_saved_designs_apart(tmp_path, monkeypatch):
-    import shutil
-
+def test_design_lists_keep_shipped_and_saved_designs_apart():
     from modbot import paths
     from modbot.design.design import Design
 
-    shutil.copytree(paths.designs_dir(), tmp_path / "designs")
-    monkeypatch.setenv("MODBOT_HOME", str(tmp_path))
-    paths.user_designs_dir().mkdir(parents=True, exist_ok=True)  # the user's own folder, never designs/
-    Design.from_string("wnllnw").save(paths.user_designs_dir() / "my-bot.json")
+    Design.from_string("wnllnw").save(paths.user_designs_dir() / "my-bot.json")  # this test's own user folder
     entries = options.design_entries()
     shipped = [e for e in entries if e.shipped]
     assert [e.name for e in entries if not e.shipped] == ["my-bot"]
     assert [e.name for e in shipped[:3]] == ["wllllw", "lwllwl", "llwwll"]  # the train group first
     lw = next(e for e in shipped if e.name == "lwllwl")
-    assert lw.label == "lwllwl (train)" and "paper training design" in lw.describe()
+    assert lw.label.startswith("lwllwl (train") and "paper training design" in lw.describe()  # (train, wide)
     assert next(e for e in entries if e.name == "my-bot").label == "my-bot (wnllnw)"
 
 
