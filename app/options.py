@@ -76,7 +76,9 @@ def design_entries() -> list[DesignEntry]:
     """Every design the user can load: the shipped ones in ``designs/`` first (train, test, val group order, then
     the rest by name), then the user's own (``modbot.design.library.user_designs``) by name."""
     group_map = groups()
-    order = {n: i for i, n in enumerate(n for names in group_map.values() for n in names)}
+    order: dict[str, int] = {}
+    for n in (n for names in group_map.values() for n in names):
+        order.setdefault(n, len(order))  # a design's first group decides its place (train before wide)
     out = []
     for is_shipped, named in ((True, shipped()), (False, user_designs())):
         for name, path in named.items():

@@ -56,7 +56,7 @@ def test_design_lists_keep_shipped_and_saved_designs_apart():
     assert [e.name for e in entries if not e.shipped] == ["my-bot"]
     assert [e.name for e in shipped[:3]] == ["wllllw", "lwllwl", "llwwll"]  # the train group first
     lw = next(e for e in shipped if e.name == "lwllwl")
-    assert lw.label == "lwllwl (train)" and "paper training design" in lw.describe()
+    assert lw.label.startswith("lwllwl (train") and "paper training design" in lw.describe()  # (train, wide)
     assert next(e for e in entries if e.name == "my-bot").label == "my-bot (wnllnw)"
 
 

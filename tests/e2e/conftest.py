@@ -35,7 +35,12 @@ for i in range(1, n + 1):
     (run / "p.tmp").write_text(json.dumps({"iteration": i, "iterations": n, "phase": "policy", "eta_s": n - i,
                                            "history": hist}))
     (run / "p.tmp").replace(run / "progress.json")
-    time.sleep(1.5)  # long enough for a loaded machine's browser to see the job running
+    time.sleep(1.5)
+# It ends only once the test creates RUN/finish (or after two minutes): on a loaded machine the browser may take
+# longer than any fixed run time to show that the job runs, and the test checks what a running job refuses.
+deadline = time.time() + 120
+while not (run / "finish").exists() and time.time() < deadline:
+    time.sleep(0.1)
 (run / "policy.pt").write_bytes(b"not a real checkpoint")
 '''
 
@@ -75,7 +80,7 @@ def tab(studio, browser):
     before = {id(s) for s in studio.session_list()}
     page = browser.new_page(viewport=VIEWPORT)
     page.goto(studio.url)
-    deadline = time.time() + 60
+    deadline = time.time() + 120  # a loaded 2-core machine: software WebGL beside the simulations
     session = None
     while time.time() < deadline and session is None:
         new = [s for s in studio.session_list() if id(s) not in before]
@@ -83,7 +88,7 @@ def tab(studio, browser):
             session = new[0]
         time.sleep(0.05)
     assert session is not None, "the browser tab never got a session"
-    page.wait_for_function("document.body.innerText.includes('Robot on screen')", timeout=30000)
+    page.wait_for_function("document.body.innerText.includes('Robot on screen')", timeout=120000)
     yield page, session
     page.close()
 
