@@ -107,6 +107,24 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     return run(args)
 
 
+def _cmd_table2(args: argparse.Namespace) -> int:
+    from modbot.sweep.spec import parse_seeds
+    from modbot.table2 import REPORT_JSON, REPORT_MD, format_table, run_table2
+
+    report = run_table2(args.config, args.set or [], parse_seeds(args.seeds), Path(args.out), args.episodes,
+                        args.steps, args.height_cm or [2.0, 10.0], workers_per_trial=args.workers_per_trial,
+                        eval_workers=args.workers, address=args.address)
+    print(format_table(report))
+    print(f"wrote {Path(args.out) / REPORT_JSON}, {Path(args.out) / REPORT_MD}")
+    return 0
+
+
+def _cmd_ppo(args: argparse.Namespace) -> int:
+    from modbot.bench.ppo import run_from_args
+
+    return run_from_args(args)
+
+
 def _cmd_model_report(args: argparse.Namespace) -> int:
     from modbot.design.library import resolve_all
     from modbot.evaluate import write_json
@@ -355,6 +373,30 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_sweep_arguments(p)
     p.set_defaults(func=_cmd_sweep)
+
+    p = sub.add_parser("table2", help="the paper's Table 2: designs individual vs joint × environments individual "
+                       "vs joint, trained as a sweep on several seeds, with the joint learning delta")
+    p.add_argument("--config", default="table2", help="base preset or YAML (default: table2, the reduced one)")
+    p.add_argument("--set", action="append", default=None, metavar="FIELD=VALUE",
+                   help="override of the base config for every trial; repeatable")
+    p.add_argument("--seeds", default="0-2", help="seeds: a range or list (default 0-2)")
+    p.add_argument("--out", required=True, metavar="DIR", help="the table's folder (a sweep folder; the same "
+                   "command again resumes it)")
+    p.add_argument("--episodes", type=positive_int, default=10, help="evaluation starts per cell (default 10)")
+    p.add_argument("--steps", type=positive_int, default=200, help="control steps per episode (default 200)")
+    p.add_argument("--height-cm", action="append", type=non_negative_float, default=None,
+                   help="evaluation feature heights, cm; repeatable (default 2 and 10, the paper's)")
+    p.add_argument("--workers-per-trial", type=positive_int, default=1, help="simulation workers per training")
+    p.add_argument("--workers", type=positive_int, default=None, help="evaluation worker processes")
+    p.add_argument("--address", default=None, help="Ray cluster (default: local)")
+    p.set_defaults(func=_cmd_table2)
+
+    p = sub.add_parser("ppo", help="model-free baseline: PPO (stable-baselines3) on the gymnasium env with the MBRL "
+                       "reward terms, evaluated with the paper's protocol at intervals (CSV)")
+    from modbot.bench.ppo import add_arguments as add_ppo_arguments
+
+    add_ppo_arguments(p)
+    p.set_defaults(func=_cmd_ppo)
 
     p = sub.add_parser("model-report", help="one- and multi-step prediction error of a checkpoint's model")
     p.add_argument("checkpoint", help="policy file (.pt) with a model")

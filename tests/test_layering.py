@@ -18,7 +18,8 @@ LAYERS: list[tuple[str, ...]] = [
     ("modbot.learn",),
     ("modbot.control",),
     ("modbot.train",),
-    ("modbot.evaluate", "modbot.compare", "modbot.bench", "modbot.sweep", "modbot.curb_trial", "modbot.export"),
+    ("modbot.evaluate", "modbot.compare", "modbot.bench", "modbot.sweep", "modbot.curb_trial", "modbot.export",
+     "modbot.table2"),
     ("modbot.cli", "app"),
 ]
 """Bottom to top. A module belongs to the layer of its longest matching prefix."""
