@@ -75,6 +75,21 @@ def graph_svg(ports, size: int = 190) -> str:
     return "".join(parts)
 
 
+def torque_readout(modules, simulated, estimated) -> str:
+    """The simulator's joint torques beside the policy file's torque estimate for the newest step, N·m: one line
+    per module (port, type, then simulator / estimate per joint), and the RMS gap over all joints."""
+    sim, est = np.asarray(simulated, dtype=float), np.asarray(estimated, dtype=float)
+    lines = ["**torque** N·m, simulator / estimate"]
+    k = 0
+    for port, kind, joints in modules:
+        pairs = " ".join(f"{sim[k + j]:+.1f}/{est[k + j]:+.1f}" for j in range(joints))
+        lines.append(f"port {port} {kind}: {pairs}")
+        k += joints
+    gap = float(np.sqrt(np.mean((sim - est) ** 2))) if sim.size else 0.0
+    lines.append(f"estimate off by {gap:.2f} N·m RMS")
+    return "<br>".join(lines)
+
+
 def stability_readout(design) -> str:
     """One line of the static stability check (``modbot designs --check``) for the design being simulated."""
     from modbot.design.stability import check_design
@@ -347,6 +362,8 @@ class StudioGui:
             text += (f"<br>**ghost** `{options.controller_label(r['ghost_controller'])}`, "
                      + ("**blindfolded**" if r.get("ghost_blind") else "sighted")
                      + f": forward {r['ghost_distance']:.2f} m" + (" (flipped)" if r["ghost_flipped"] else ""))
+        if r.get("torque_estimate") is not None:
+            text += "<br>" + torque_readout(r["torque_modules"], r["torque_sim"], r["torque_estimate"])
         if self.readouts.content != text:
             self.readouts.content = text
 

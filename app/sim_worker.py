@@ -31,6 +31,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from modbot.design.catalog import CATALOG
 from modbot.design.design import Design
 from modbot.sim.blindfold import flat_heightmap
 from modbot.sim.layout import CONTROL_DT, heading
@@ -134,6 +135,9 @@ class _World:
     heightmap: np.ndarray | None = None
     x0: float = 0.0
     speed_ema: float = 0.0
+    torque: object = None  # the policy file's torque estimator, stepped beside the controller (or None)
+    torque_estimate: np.ndarray | None = None  # its estimate for the newest step, N·m
+    torque_sim: np.ndarray | None = None  # the simulator's torques over the newest step, N·m
 
 
 @dataclass
@@ -182,6 +186,15 @@ def default_controller_factory(spec: str, design: Design):
     return make_controller(spec, design)
 
 
+def default_torque_factory(spec: str, design: Design):
+    """The torque estimator of a policy file (``modbot train-torque``) for the running design, or None."""
+    if not str(spec).endswith(".pt"):
+        return None
+    from modbot.train.torque import TorqueStepper
+
+    return TorqueStepper.from_checkpoint(spec, design)
+
+
 def default_sim_factory(design: Design, terrain):
     from modbot.sim.simulator import Simulator
 
@@ -200,8 +213,10 @@ class SimWorker(threading.Thread):
     def __init__(self, display: Display, design: Design, terrain: tuple[str, float, int] = ("stairs", 10.0, 0),
                  controller: str = TRIPOD, fps: float = 40.0, speed: float = 1.0, name: str = "sim",
                  sim_factory: Callable = default_sim_factory, controller_factory: Callable = default_controller_factory,
-                 terrain_factory: Callable = default_terrain_factory):
+                 terrain_factory: Callable = default_terrain_factory,
+                 torque_factory: Callable = default_torque_factory):
         super().__init__(name=name, daemon=True)
+        self.torque_factory = torque_factory
         self.display = display
         self.commands: queue.Queue = queue.Queue()
         self.fps = fps
@@ -403,6 +418,11 @@ class SimWorker(threading.Thread):
             self.main.controller, self.main.spec = self._make_controller(self.controller_spec, self.main.spec)
             self.controller_spec = self.main.spec
             self.display.controller_changed("main", self.main.spec)
+            try:
+                self.main.torque = self.torque_factory(self.main.spec, self.design)
+            except Exception as err:  # the policy runs without its estimate
+                self.main.torque = None
+                self._notify("Torque estimator unavailable", str(err), "warning")
         if ghost:
             self._rebuild_ghost()
         self._reset_worlds()
@@ -477,6 +497,9 @@ class SimWorker(threading.Thread):
             w.prev = w.cur
             w.x0 = float(w.state[0])
             w.speed_ema = 0.0
+            w.torque_estimate = w.torque_sim = None
+            if w.torque is not None:
+                w.torque.reset()
         self._new_step = True
 
     def _worlds(self) -> list[_World]:
@@ -524,8 +547,12 @@ class SimWorker(threading.Thread):
             else:
                 self._notify("Controller failed", f"{w.spec} on {self.design.to_string()}: {err}")
             return False
+        state, heightmap = w.state, w.heightmap
         try:
             w.state = w.sim.step(action)
+            if w.torque is not None:
+                w.torque_estimate = w.torque.step(state, heightmap, action)
+                w.torque_sim = np.asarray(w.sim.torques, dtype=float).copy()
             w.heightmap = self._feed_heightmap(w)
             w.prev, w.cur = w.cur, w.sim.link_poses()
         except Exception as err:
@@ -659,6 +686,10 @@ class SimWorker(threading.Thread):
                "flipped": bool(w.sim.flipped(w.state)), "controller": w.spec, "blind": self.blind,
                "playing": self.playing, "speed_factor": self.speed,
                "terrain": (self.terrain.spec.name, self.terrain.height_cm, self.terrain.seed)}
+        if w.torque_estimate is not None:
+            out.update(torque_sim=w.torque_sim, torque_estimate=w.torque_estimate,
+                       torque_modules=[(n.port, n.type, len(CATALOG.module(n.type).joints))
+                                       for n in self.design.modules])
         if self.ghost is not None:
             g = self.ghost
             out.update(ghost_controller=g.spec, ghost_distance=float(g.state[0] - g.x0),

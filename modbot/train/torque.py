@@ -201,3 +201,39 @@ def format_report(report: dict) -> str:
                          for n in ("estimator", "zero", "stance_gravity"))
         lines.append(f"{r['design']:<8} {r['module']:<6} {cells}")
     return "\n".join(lines)
+
+
+class TorqueStepper:
+    """The estimator one control step at a time, for a running robot (the studio): ``step(state, heightmap,
+    action)`` with the state and heightmap the controller was handed this step and the action it returned ->
+    the estimated torque of each joint over the coming control period, N·m, in design action order. The
+    estimator sees the reading one step late, as in training (``sequences``)."""
+
+    def __init__(self, estimator: TorqueEstimator, design: Design):
+        self.est, self.design = estimator, design
+        self.graph = compile_batch([design], [1])
+        self.peak = torch.tensor([v for n in compile_design(design).design.modules for v in peak_torques(n.type)])
+        self.reset()
+
+    @classmethod
+    def from_checkpoint(cls, checkpoint: str | Path, design: Design) -> TorqueStepper | None:
+        """None when the policy file has no torque estimator."""
+        data = load_policy_file(Path(checkpoint))
+        if "torque_estimator" not in data:
+            return None
+        return cls(TorqueEstimator.from_checkpoint(data["torque_estimator"]).eval(), design)
+
+    def reset(self) -> None:
+        self.hidden = None
+        self._seen: tuple[np.ndarray, np.ndarray] | None = None
+
+    def step(self, state: np.ndarray, heightmap: np.ndarray, action: np.ndarray) -> np.ndarray:
+        seen = self._seen if self._seen is not None else (state, heightmap)
+        self._seen = (np.asarray(state), np.asarray(heightmap))
+        g = self.graph
+        with torch.no_grad():
+            obs = observe(g, g.pack_state([torch.as_tensor(seen[0], dtype=torch.float32)[None]]),
+                          torch.as_tensor(seen[1], dtype=torch.float32)[None])
+            act = g.pack_action([torch.as_tensor(np.clip(action, -1, 1), dtype=torch.float32)[None]])
+            fraction, self.hidden = self.est(g, obs.nodes, obs.heightmap, act, self.hidden)
+            return (g.unpack_action(fraction)[0][0] * self.peak).numpy().astype(float)
