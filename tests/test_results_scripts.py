@@ -119,3 +119,22 @@ def test_the_page_shows_the_seed_and_summary_tables_that_the_kept_files_give():
     proc = run("table1_seeds.py", *[str(ROOT / name) for name in seeds.group(1).split()])
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip() in page
+
+
+def test_ppo_vs_mbrl_compares_at_equal_steps_and_wall_time_and_plots(tmp_path):
+    ppo = tmp_path / "ppo.csv"
+    ppo.write_text("steps,wall_s,curriculum_cm,check_distance,dist_2cm,dist_10cm\n0,0,0,0,0.1,0.0\n"
+                   "30000,100,0,1.0,1.5,0.5\n60000,200,2,2.0,3.0,1.0\n")
+    mbrl = tmp_path / "metrics.csv"
+    mbrl.write_text("iteration,data_transitions,seconds_total,eval_distance,curriculum_height_cm\n"
+                    "1,10000,60,0.5,0\n2,50000,60,2.5,2\n3,90000,60,4.0,4\n4,130000,60,5.0,6\n")
+    png = tmp_path / "plot.png"
+    proc = run("ppo_vs_mbrl.py", str(ppo), str(mbrl), "--mbrl-final", "2.5", "--png", str(png))
+    assert proc.returncode == 0, proc.stderr
+    rows = {cells(line)[0]: cells(line) for line in proc.stdout.splitlines() if line.startswith("| ")}
+    assert rows["PPO, last evaluation"][1:3] == ["60,000", "200"]
+    assert rows["MBRL at the same steps (iteration 2)"][1] == "50,000"  # the last iteration within 60k steps
+    assert rows["MBRL at the same wall time (iteration 3)"][2] == "180"  # 3 × 60 s <= 200 s
+    assert "PPO reached the MBRL policy's 2.50 m at 2 cm after 60,000 steps" in proc.stdout
+    assert png.stat().st_size > 10_000
+    assert run("ppo_vs_mbrl.py", str(mbrl), str(mbrl)).returncode == 2
