@@ -96,7 +96,7 @@ def trial_cells(arm_designs: list[str], arm_terrains: list[str], spec) -> dict[s
     return out
 
 
-def _evaluate_cells(controller: str, pairs: list[tuple[str, str]], spec, workers: int | None) -> list[dict]:
+def _evaluate_cells(controller: str, pairs: list[tuple[str, str]], spec, pool) -> list[dict]:
     """``evaluate`` rows of ``controller`` on each (design, terrain) of ``pairs`` at every height."""
     from modbot.design.design import Design
     from modbot.evaluate import evaluate
@@ -106,13 +106,20 @@ def _evaluate_cells(controller: str, pairs: list[tuple[str, str]], spec, workers
     for terrain in dict.fromkeys(t for _, t in pairs):
         designs = [Design.from_string(d) for d, t in pairs if t == terrain]
         rows += evaluate(controller, designs, [terrain], p.heights_cm, episodes=p.episodes, steps=p.steps,
-                         seed=p.seed, workers=workers, progress=False)
+                         seed=p.seed, pool=pool, progress=False)
     return rows
 
 
 def evaluate_trials(spec, out: Path, workers: int | None, say=print) -> None:
     """Each trained policy on its cells (``table2-cells.json`` in its trial folder; skipped where present), and the
     tripod on every cell once (``table2-tripod.json``)."""
+    from modbot.control.parallel import WorkerPool
+
+    with WorkerPool(workers) as pool:  # one pool for every evaluation: its processes start once
+        _evaluate_all(spec, out, pool, say)
+
+
+def _evaluate_all(spec, out: Path, pool, say) -> None:
     from modbot.train.trainer import BEST_POLICY
 
     p = spec.eval
@@ -121,7 +128,7 @@ def evaluate_trials(spec, out: Path, workers: int | None, say=print) -> None:
                       for t in p.seen_terrains + p.unseen_terrains]
         say(f"table2: tripod on {len(everything)} design × terrain cells")
         write_json_atomic(out / BASELINE, {"protocol": p.model_dump(mode="json"),
-                                           "cells": _evaluate_cells("tripod", everything, spec, workers)})
+                                           "cells": _evaluate_cells("tripod", everything, spec, pool)})
     arms = {arm.name: (ds, ts) for _, arm, ds, ts in condition_arms(p.seen_designs, p.seen_terrains)}
     for name, seed in spec.trials():
         folder = trial_dir(out, name, seed)
@@ -133,7 +140,7 @@ def evaluate_trials(spec, out: Path, workers: int | None, say=print) -> None:
             continue
         kinds = trial_cells(*arms[name], spec)
         pairs = list(dict.fromkeys(c for cells in kinds.values() for c in cells))
-        rows = _evaluate_cells(str(policy), pairs, spec, workers)
+        rows = _evaluate_cells(str(policy), pairs, spec, pool)
         write_json_atomic(folder / CELLS, {"protocol": p.model_dump(mode="json"), "arm": name, "seed": seed,
                                            "kinds": {k: [list(c) for c in v] for k, v in kinds.items()},
                                            "cells": rows})
