@@ -119,6 +119,7 @@ def main(argv: list[str] | None = None) -> int:
                     label="MBRL final policy, protocol at 2 cm")
         ax.axvline(last["steps"], color="grey", lw=0.8, ls=":")
         ax.set_xscale("symlog", linthresh=1e4)
+        ax.set_xlim(left=0, right=max(mbrl[-1]["steps"], last["steps"]) * 1.3)
         ax.set_xlabel("simulator steps")
         ax.set_ylabel("distance in 200 steps (m)")
         ax.set_title("PPO vs MBRL on the same simulator, designs, terrains and reward")
