@@ -106,8 +106,10 @@ def wheel_slip(controller: str, episodes: int, steps: int, config: SimConfig) ->
             "mean_body_speed_m_s": round(float(np.mean(body_speeds)), 4), "designs": per_design}
 
 
-def contact_figures(terrain: str, height: float, episodes: int, steps: int, config: SimConfig) -> dict:
-    """Foot penetration and body jitter of the tripod on the hexapod (legs only: every contact is a foot's)."""
+def contact_figures(terrain: str, height: float, episodes: int, steps: int, config: SimConfig,
+                    design: str = "llllll") -> dict:
+    """Foot penetration and body jitter of the tripod on ``design`` (the hexapod: legs only, so every contact is a
+    foot's; on a design with wheels the deepest contact may be a tyre's)."""
     depths, accels, flips = [], [], 0
     last_vz = [None]
 
@@ -118,10 +120,10 @@ def contact_figures(terrain: str, height: float, episodes: int, steps: int, conf
             accels.append((state[8] - last_vz[0]) / config.control_dt)
         last_vz[0] = state[8]
 
-    runs, wall = _episodes("llllll", terrain, height, "tripod", episodes, steps, config, record)
+    runs, wall = _episodes(design, terrain, height, "tripod", episodes, steps, config, record)
     flips = sum(f for _, f in runs)
     d = np.array(depths) * 1000
-    return {"terrain": terrain, "height_cm": height, "episodes": episodes, "steps": steps,
+    return {"design": design, "terrain": terrain, "height_cm": height, "episodes": episodes, "steps": steps,
             "penetration_p95_mm": round(float(np.percentile(d, 95)), 3), "penetration_max_mm": round(float(d.max()), 3),
             "vertical_accel_std_m_s2": round(float(np.std(accels)), 3), "flipped": flips,
             "mean_distance_m": round(float(np.mean([r for r, _ in runs])), 3),
@@ -152,6 +154,25 @@ def baseline_table(episodes: int, steps: int, config: SimConfig, workers: int) -
             "wall_s": round(wall, 1), "control_steps_per_s": round(steps_run / wall, 1), "workers": workers}
 
 
+def step_throughput(substeps: list[int], rounds: int = 3, steps: int = 200) -> dict:
+    """Control steps per second of one process at each physics step, in alternating rounds (so that a change in the
+    machine's load hits every setting alike): the tripod on the hexapod on flat ground and on lwllwl on 10 cm stairs,
+    ``sim.step`` alone timed."""
+    cases = (("llllll", "flat", 0.0), ("lwllwl", "stairs", 10.0))
+    walls = {n: {c: 0.0 for c in cases} for n in substeps}
+    for _ in range(rounds):
+        for n in substeps:
+            for case in cases:
+                _, wall = _episodes(*case, "tripod", 1, steps, SimConfig(substeps=n), lambda sim, st: None)
+                walls[n][case] += wall
+    out = {"rounds": rounds, "steps": steps, "cases": {}}
+    for case in cases:
+        name = f"{case[0]} {case[1]}" + (f" {case[2]:g} cm" if case[2] else "")
+        out["cases"][name] = {f"substeps_{n}": round(rounds * steps / walls[n][case], 1) for n in substeps}
+        out["cases"][name]["ratio"] = round(walls[substeps[0]][case] / walls[substeps[-1]][case], 3)
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", required=True)
@@ -161,18 +182,38 @@ def main() -> None:
     parser.add_argument("--skip-policy", action="store_true")
     parser.add_argument("--table", action="store_true", help="also the tripod's baseline table at this step")
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--contact-design", default="llllll", help="design of the contact figures (default: the "
+                                                                       "hexapod)")
+    parser.add_argument("--throughput", default=None, metavar="N,M",
+                        help="only the control steps/s of one process at these sub-step counts, alternating rounds")
+    parser.add_argument("--parts", default="speed,slip,contact",
+                        help="comma-separated figures to measure: speed, slip, contact, table (default: all but "
+                             "table; --table adds it)")
     args = parser.parse_args()
+    if args.throughput:
+        result = step_throughput([int(n) for n in args.throughput.split(",")])
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.out).write_text(json.dumps(result, indent=2) + "\n")
+        print(json.dumps(result, indent=2))
+        return
+    parts = {p.strip() for p in args.parts.split(",") if p.strip()} | ({"table"} if args.table else set())
+    unknown = parts - {"speed", "slip", "contact", "table"}
+    if unknown:
+        parser.exit(2, f"measure_simulation: unknown --parts {', '.join(sorted(unknown))}\n")
     config = SimConfig() if args.substeps is None else SimConfig(substeps=args.substeps)
     controllers = ["tripod"] + ([] if args.skip_policy else [POLICY])
     t0 = time.perf_counter()
-    result = {
-        "physics_dt": config.physics_dt, "substeps": config.substeps,
-        "hexapod_flat_speed": [hexapod_speed(c, args.episodes, args.steps, config) for c in controllers],
-        "wheel_slip_flat": [wheel_slip(c, max(2, args.episodes // 5), args.steps, config) for c in controllers],
-        "contact": [contact_figures(t, h, max(2, args.episodes // 2), args.steps, config)
-                    for t, h in (("flat", 0.0), ("stairs", 10.0), ("curbs", 10.0))],
-    }
-    if args.table:
+    result = {"physics_dt": config.physics_dt, "substeps": config.substeps}
+    if "speed" in parts:
+        result["hexapod_flat_speed"] = [hexapod_speed(c, args.episodes, args.steps, config) for c in controllers]
+    if "slip" in parts:
+        result["wheel_slip_flat"] = [wheel_slip(c, max(2, args.episodes // 5), args.steps, config)
+                                     for c in controllers]
+    if "contact" in parts:
+        result["contact"] = [contact_figures(t, h, max(2, args.episodes // 2), args.steps, config,
+                                             args.contact_design)
+                             for t, h in (("flat", 0.0), ("stairs", 10.0), ("curbs", 10.0))]
+    if "table" in parts:
         result["baseline_table"] = baseline_table(args.episodes, args.steps, config, args.workers)
     result["wall_s"] = round(time.perf_counter() - t0, 1)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)

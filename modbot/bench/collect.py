@@ -7,9 +7,10 @@ mix of controllers: the policy's own episodes and its plan through the model wit
 (``planned:0.3:...``), 100 control steps each, on the training designs and terrains. The checkpoint is a fresh copy
 each round, as after a training iteration, so every worker loads it again.
 
-The raw loop is the physics alone in as many worker processes: the same robot in the same world, reset to the
-same start pose by ``restoreState``, replaying the same actions with one ``setJointMotorControlArray`` per control
-step (peak torque, no torque-speed line) and the sub-steps' ``stepSimulation`` calls. Nothing else: no state, no
+The raw loop is the physics alone in as many worker processes: the same robot in the same world, reset by
+``restoreState`` and put at the collected episode's start pose and joint angles, replaying the same actions with
+one ``setJointMotorControlArray`` per control step (peak torque, no torque-speed line) and the sub-steps'
+``stepSimulation`` calls. Nothing else: no state, no
 heightmap, no controller, no result sent back beyond a count.
 
 ``ratio`` = collection control steps/s ÷ raw loop control steps/s, from alternating rounds of both, so that a
@@ -21,7 +22,6 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
-import shutil
 import tempfile
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from modbot import files
 from modbot.design.design import Design
 from modbot.paths import checkpoints_dir
 from modbot.sim.config import SimConfig
@@ -72,9 +73,25 @@ def _raw_world(design: str, terrain: str, height_cm: float, sim: SimConfig):
     return _RAW_WORLDS[key]
 
 
+def start_joint_angles(design: str, state: np.ndarray) -> np.ndarray:
+    """The actuated joints' angles in a design's state vector, in action order (a wheel's drive angle, which the
+    state does not keep, as 0)."""
+    from modbot.sim.layout import DesignLayout
+
+    d = Design.from_string(design)
+    angles = []
+    for node, sl in zip(d.nodes, DesignLayout.of(d).state_slices):
+        if node.type == "leg":
+            angles += list(state[sl][:3])
+        elif node.type == "wheel":
+            angles += [state[sl][0], 0.0]
+    return np.array(angles)
+
+
 def raw_episode(design: str, terrain: str, height_cm: float, sim: SimConfig, start_pose: np.ndarray,
-                actions: np.ndarray) -> int:
-    """Replay ``actions`` from ``start_pose`` (x, y, z, roll, pitch, yaw) in the bare world; returns the steps."""
+                actions: np.ndarray, joint_angles: np.ndarray | None = None) -> int:
+    """Replay ``actions`` from ``start_pose`` (x, y, z, roll, pitch, yaw) and ``joint_angles`` (action order; default:
+    the URDF's zero pose) in the bare world; returns the steps."""
     from modbot.bullet import pybullet
 
     pb = pybullet()
@@ -82,6 +99,9 @@ def raw_episode(design: str, terrain: str, height_cm: float, sim: SimConfig, sta
     pb.restoreState(saved, physicsClientId=c)
     pb.resetBasePositionAndOrientation(robot, start_pose[:3].tolist(),
                                        pb.getQuaternionFromEuler(start_pose[3:6].tolist()), physicsClientId=c)
+    if joint_angles is not None:
+        for j, q in zip(joints, joint_angles):
+            pb.resetJointState(robot, j, float(q), 0.0, physicsClientId=c)
     for a in actions:
         pb.setJointMotorControlArray(robot, joints, pb.VELOCITY_CONTROL, targetVelocities=(a * max_speed).tolist(),
                                      forces=forces, physicsClientId=c)
@@ -91,14 +111,15 @@ def raw_episode(design: str, terrain: str, height_cm: float, sim: SimConfig, sta
 
 
 def _jobs(checkpoint: str, episodes: int, steps: int, controllers: list[str], seed0: int,
-          cells: int | None = None) -> list[EpisodeJob]:
+          cells: int | None = None, sim: SimConfig | None = None) -> list[EpisodeJob]:
     """``episodes`` of each controller on each design × terrain (the first ``cells`` of them, if given)."""
     jobs, seed = [], seed0
     for design, (terrain, height) in [(d, t) for d in DESIGNS for t in TERRAINS][:cells]:
         for controller in controllers:
             for _ in range(episodes):
                 jobs.append(EpisodeJob(design=design, terrain=terrain, height_cm=height,
-                                       controller=controller.format(ckpt=checkpoint), seed=seed, steps=steps))
+                                       controller=controller.format(ckpt=checkpoint), seed=seed, steps=steps,
+                                       sim=sim or SimConfig()))
                 seed += 1
     return jobs
 
@@ -110,16 +131,18 @@ def _round(pool: WorkerPool, raw: ProcessPoolExecutor, jobs: list[EpisodeJob]) -
     collect_s = time.perf_counter() - t0
     steps = sum(r.steps for r in runs)
     t0 = time.perf_counter()
-    futures = [raw.submit(raw_episode, j.design, j.terrain, j.height_cm, j.sim, r.states[0][:6], r.actions)
-               for j, r in zip(jobs, runs)]
+    futures = [raw.submit(raw_episode, j.design, j.terrain, j.height_cm, j.sim, r.states[0][:6], r.actions,
+                          start_joint_angles(j.design, r.states[0])) for j, r in zip(jobs, runs)]
     raw_steps = sum(f.result() for f in futures)
     raw_s = time.perf_counter() - t0
     assert raw_steps == steps
     return collect_s, raw_s, steps
 
 
-def benchmark_collect(quick: bool = False, workers: int | None = None) -> dict:
+def benchmark_collect(quick: bool = False, workers: int | None = None, sim: SimConfig | None = None) -> dict:
+    """``sim``: the simulator settings of both sides (default: ``SimConfig()``, what training uses)."""
     machine = bench_machine()
+    sim = sim or SimConfig()
     workers = workers or int(machine["cores"])
     # quick: one round on two of the six design × terrain cells (one per worker), one episode per controller
     rounds, episodes, cells = (1, 1, 2) if quick else (3, 2, None)
@@ -130,16 +153,16 @@ def benchmark_collect(quick: bool = False, workers: int | None = None) -> dict:
             ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=_init_worker,
                                 initargs=(os.getpid(),)) as raw:
         # warm both pools: worker start-up and the simulators' construction are paid once per training run
-        warm = _jobs("unused", 1, 2, ["tripod"], 10**6, cells)
+        warm = _jobs("unused", 1, 2, ["tripod"], 10**6, cells, sim)
         _round(pool, raw, warm)
         for name, controllers in mixes.items():
             collect_s = raw_s = 0.0
             steps = 0
             for r in range(rounds):
                 checkpoint = Path(tmp) / f"policy-{name}-{r}.pt"  # a new file, as each iteration writes one
-                shutil.copyfile(checkpoints_dir() / "modbot-paper.pt", checkpoint)
+                files.copy_file(checkpoints_dir() / "modbot-paper.pt", checkpoint)
                 c, w, n = _round(pool, raw, _jobs(str(checkpoint), episodes, STEPS, controllers, 1000 * r,
-                                                    cells))
+                                                    cells, sim))
                 collect_s, raw_s, steps = collect_s + c, raw_s + w, steps + n
             results[name] = {"controllers": [c.format(ckpt="CHECKPOINT") for c in controllers],
                              "control_steps": steps, "collect_steps_per_s": round(steps / collect_s, 1),
@@ -148,6 +171,7 @@ def benchmark_collect(quick: bool = False, workers: int | None = None) -> dict:
             print(f"{name:<9} collection {steps / collect_s:7.1f} steps/s  raw PyBullet {steps / raw_s:7.1f} "
                   f"steps/s  ratio {raw_s / collect_s:.3f}  ({steps} control steps, {workers} processes)")
     return {"benchmark": "collect", "machine": machine, "quick": quick, "workers": workers,
+            "physics_dt": sim.physics_dt, "substeps": sim.substeps,
             "designs": list(DESIGNS), "terrains": [f"{t} {h:g} cm" for t, h in TERRAINS], "episode_steps": STEPS,
             "rounds": rounds, "cells": len(DESIGNS) * len(TERRAINS) if cells is None else cells,
             "episodes_per_cell_and_controller": episodes,
