@@ -54,6 +54,7 @@ def test_trained_policies_beat_zero_and_untrained_policies_over_seeds(tmp_path):
         untrained.append(_distances(str(path), design).mean())
     untrained = np.array(untrained)
     print(f"trained per seed {trained.round(2)}, zero {zero:.2f}, untrained per seed {untrained.round(2)}")
-    assert np.median(trained) >= 0.4, trained
+    # Bars against the references measured here, not an absolute distance: the torque-speed actuators cut what a
+    # gait can reach (the hexapod's fastest flat-ground speed fell from 0.76 to 0.31 m/s, docs/simulation.md).
     assert np.median(trained) >= zero + 0.3, (trained, zero)
     assert np.median(trained - untrained) >= 0.3, (trained, untrained)
