@@ -284,22 +284,24 @@ class JobManager:
             return None
         return JobStatus(**{**st.__dict__, "history": list(st.history)})
 
-    def runs(self) -> list[dict]:
-        """Every job folder under ``runs_dir``, newest first: name, state, disk use (bytes), checkpoint."""
+    def _job_folders(self) -> list[tuple[Path, bool]]:
+        """Every folder under ``runs_dir``, each with whether it is the running job's."""
         if not self.runs_dir.is_dir():
             return []
         with self._lock:
             running = self._status.run_dir if self._status and self._status.state == "running" else None
+        return [(run, str(run) == running) for run in self.runs_dir.iterdir() if run.is_dir()]
+
+    def runs(self) -> list[dict]:
+        """Every job folder under ``runs_dir``, newest first: name, state, disk use (bytes), checkpoint."""
         out = []
-        for run in self.runs_dir.iterdir():
-            if not run.is_dir():
-                continue
+        for run, is_running in self._job_folders():
             try:
                 state = json.loads((run / PROGRESS_FILE).read_text()).get("status", "?")
             except (OSError, ValueError, AttributeError):
                 state = "not started"
             ckpt = find_checkpoint(run)
-            out.append({"name": run.name, "state": "running" if str(run) == running else state,
+            out.append({"name": run.name, "state": "running" if is_running else state,
                         "bytes": disk_use(run), "checkpoint": str(ckpt) if ckpt else None,
                         "mtime": run.stat().st_mtime})
         return sorted(out, key=lambda r: r["mtime"], reverse=True)
@@ -323,17 +325,8 @@ class JobManager:
 
     def finished_checkpoints(self) -> list[Path]:
         """Checkpoints of finished runs under ``runs_dir`` (newest first), earlier server runs included."""
-        if not self.runs_dir.is_dir():
-            return []
-        with self._lock:
-            running = self._status.run_dir if self._status and self._status.state == "running" else None
-        out = []
-        for run in self.runs_dir.iterdir():
-            if run.is_dir() and str(run) != running:
-                ckpt = find_checkpoint(run)
-                if ckpt is not None:
-                    out.append(ckpt)
-        return sorted(out, key=lambda p: p.stat().st_mtime, reverse=True)
+        found = [find_checkpoint(run) for run, is_running in self._job_folders() if not is_running]
+        return sorted((c for c in found if c is not None), key=lambda p: p.stat().st_mtime, reverse=True)
 
 
 # --- processes and progress files of jobs ------------------------------------------------------------------------
