@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from modbot import files
 from modbot.sweep.spec import Arm, SweepError, build_spec, load_spec, reconcile, save_spec, trial_dir
 from modbot.sweep.stats import paired, summarise
 from modbot.sweep.trial import read_json, write_json_atomic
@@ -204,7 +205,7 @@ def build_table(out: Path) -> dict:
               "seeds": spec.seeds, "trials": len(spec.trials()), "missing": missing, "rows": rows,
               "train_seconds_mean": {c: (float(np.mean(v)) if v else None) for c, v in seconds.items()}}
     write_json_atomic(out / REPORT_JSON, report)
-    (out / REPORT_MD).write_text(format_table(report) + "\n")
+    files.write_text(out / REPORT_MD, format_table(report) + "\n")
     return report
 
 

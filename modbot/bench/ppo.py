@@ -25,6 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
+from modbot import files
+
 CSV_FIELDS = ("steps", "wall_s", "curriculum_cm", "check_distance")
 
 
@@ -170,7 +172,10 @@ def train_ppo(config_name: str, out: Path, total_steps: int, wall_seconds: float
               say=print) -> list[dict]:
     """Train PPO and write ``out`` (CSV, one row per evaluation) and ``out``.json (the settings)."""
     import torch
-    from stable_baselines3 import PPO
+    try:
+        from stable_baselines3 import PPO
+    except ImportError:
+        raise ValueError('modbot ppo needs stable-baselines3: pip install -e ".[ppo]"') from None
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
 
@@ -219,7 +224,7 @@ def train_ppo(config_name: str, out: Path, total_steps: int, wall_seconds: float
         rows.append(row)
         eval_seconds[0] += time.time() - t0
         fields = list(rows[0])
-        with out.open("w", newline="") as f:
+        with files.atomic_open(out, "w", newline="") as f:  # rewritten whole after each evaluation
             w = csv.DictWriter(f, fieldnames=fields)
             w.writeheader()
             w.writerows(rows)
@@ -240,7 +245,7 @@ def train_ppo(config_name: str, out: Path, total_steps: int, wall_seconds: float
                 return False
             return self.num_timesteps < total_steps
 
-    (out.with_suffix(".json")).write_text(json.dumps({
+    files.write_text(out.with_suffix(".json"), json.dumps({
         "config": config_name, "designs": designs, "terrains": terrains, "reward": reward, "noise": noise,
         "episode_steps": cfg.data.policy_steps, "curriculum": cfg.curriculum.model_dump(), "steps": total_steps,
         "wall_seconds": wall_seconds, "eval_every": eval_every, "heights_cm": heights_cm, "episodes": episodes,

@@ -83,7 +83,7 @@ def test_click_port_attaches_wheel(tab):
 def test_load_shipped_design(tab):
     page, session = tab
     page.get_by_label("Shipped design").click()
-    page.get_by_role("option", name="wlllwl (test)", exact=True).click()
+    page.get_by_role("option", name="wlllwl (test, fourleg-unseen)", exact=True).click()
     page_shows(page, "Four legs")  # the selected design's description
     page.get_by_role("button", name="Load design").click()
     wait_for(lambda: session.onscreen == "wlllwl", what="loaded design on screen")
