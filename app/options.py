@@ -137,8 +137,15 @@ def controller_options(extra: list[Path] | tuple[Path, ...] = ()) -> dict[str, s
     return out
 
 
+SHIPPED_POLICY = "modbot-paper.pt"
+
+
 def default_controller(extra: list[Path] | tuple[Path, ...] = ()) -> str:
-    """The newest checkpoint in ``checkpoints/``, else the tripod baseline."""
+    """The shipped policy (``checkpoints/modbot-paper.pt``), else the newest checkpoint there, else the tripod
+    baseline. Named rather than newest: a fresh clone gives every file about the same modification time."""
+    shipped = paths.checkpoints_dir() / SHIPPED_POLICY
+    if shipped.is_file():
+        return str(shipped)
     found = checkpoints(extra)
     return str(found[0]) if found else TRIPOD
 

@@ -2,8 +2,8 @@
 
 ``modbot-serve [--host 127.0.0.1] [--port 8080] [--design NAME|STRING] [--terrain NAME] [--height-cm H]
 [--checkpoint PATH] [--max-sessions N] [--lite | --full]`` starts the studio and prints its URL. Defaults: loopback
-only, the hexapod, stairs at 10 cm, the newest checkpoint in ``checkpoints/`` (else the tripod baseline), 4 live
-simulations, and per tab the render its browser can draw quickly (``app.page``); ``--lite`` always turns shadows
+only, the hexapod, stairs at 10 cm, the shipped ``checkpoints/modbot-paper.pt`` (else the newest checkpoint
+there, else the tripod baseline), 4 live simulations, and per tab the render its browser can draw quickly (``app.page``); ``--lite`` always turns shadows
 and the environment map off, ``--full`` always on.
 
 Everything is per client (``client.scene`` / ``client.gui`` from ``server.on_client_connect``); only the
@@ -36,7 +36,7 @@ class StudioConfig:
     terrain: str = options.DEFAULT_TERRAIN
     height_cm: float = options.DEFAULT_HEIGHT_CM
     seed: int = 0
-    checkpoint: str | None = None  # None: newest in checkpoints/, else tripod
+    checkpoint: str | None = None  # None: checkpoints/modbot-paper.pt, else the newest there, else tripod
     max_sessions: int = 4
     lite: bool = False  # always the light render (no probe)
     full: bool = False  # always the full render (no probe)
@@ -244,7 +244,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="feature height, 0-20 cm (default 10)")
     parser.add_argument("--seed", type=int, default=0, help="terrain and start seed")
     parser.add_argument("--checkpoint", default=None,
-                        help="policy checkpoint (.pt) or 'tripod' (default: newest in checkpoints/, else tripod)")
+                        help="policy checkpoint (.pt) or 'tripod' (default: checkpoints/modbot-paper.pt, else the "
+                        "newest in checkpoints/, else tripod)")
     parser.add_argument("--max-sessions", type=int, default=4, help="live simulations at once (default 4)")
     render = parser.add_mutually_exclusive_group()
     render.add_argument("--lite", action="store_true", help="always the light render: no shadows, no environment "

@@ -67,3 +67,19 @@ def test_controller_labels_are_short():
     assert options.controller_label(str(paths.checkpoints_dir() / "modbot-paper.pt")) == \
         "checkpoints/modbot-paper.pt"
     assert options.controller_label("/tmp/some/where/run7/policy.pt") == "run7/policy.pt"
+
+
+def test_the_studio_starts_with_the_shipped_policy_whatever_the_file_times(tmp_path, monkeypatch):
+    import os
+    import shutil
+
+    from modbot import paths
+
+    (tmp_path / "checkpoints").mkdir()
+    for name in ("modbot-paper.pt", "modbot-paper-torque.pt"):
+        shutil.copyfile(paths.checkpoints_dir() / "modbot-paper.pt", tmp_path / "checkpoints" / name)
+    os.utime(tmp_path / "checkpoints" / "modbot-paper.pt", (1, 1))  # the older of the two
+    monkeypatch.setenv("MODBOT_HOME", str(tmp_path))
+    assert options.default_controller() == str(tmp_path / "checkpoints" / "modbot-paper.pt")
+    (tmp_path / "checkpoints" / "modbot-paper.pt").unlink()
+    assert options.default_controller().endswith("modbot-paper-torque.pt")  # else the newest
