@@ -3,8 +3,8 @@
 ``modbot-serve [--host 127.0.0.1] [--port 8080] [--design NAME|STRING] [--terrain NAME] [--height-cm H]
 [--checkpoint PATH] [--max-sessions N] [--lite | --full]`` starts the studio and prints its URL. Defaults: loopback
 only, the hexapod, stairs at 10 cm, the shipped ``checkpoints/modbot-paper.pt`` (else the newest checkpoint
-there, else the tripod baseline), 4 live simulations, and per tab the render its browser can draw quickly (``app.page``); ``--lite`` always turns shadows
-and the environment map off, ``--full`` always on.
+there, else the tripod baseline), 4 live simulations, and per tab the render its browser can draw quickly
+(``app.page``); ``--lite`` always turns shadows and the environment map off, ``--full`` always on.
 
 Everything is per client (``client.scene`` / ``client.gui`` from ``server.on_client_connect``); only the
 training job is shared, so every tab shows it and a reload finds it again. viser silently moves to the next
