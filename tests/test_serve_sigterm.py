@@ -93,6 +93,9 @@ def test_a_job_left_by_a_killed_server_is_stopped_by_the_next(tmp_path):
     try:
         (run_dir / JOB_FILE).write_text(json.dumps({"pid": orphan.pid}))
         (run_dir / PROGRESS_FILE).write_text(json.dumps({"status": "running", "iteration": 3}))
+        # the orphan must be the trainer the job file names (its command line read from /proc) before a server
+        # can tell it from a stranger that got the same pid
+        assert _wait(lambda: str(run_dir).encode() in Path(f"/proc/{orphan.pid}/cmdline").read_bytes(), 10)
         manager = JobManager(tmp_path / "runs", grace_s=5)
         assert manager.stopped_orphans == ["job-1"]
         assert orphan.wait(10) is not None
