@@ -50,16 +50,23 @@ def test_camera_follows_a_fast_run_and_reset_view(tab):
     page.get_by_role("button", name="Play", exact=True).click()
     wait_for(lambda: session.last_readouts.get("playing"), what="the run to start")
     t0 = time.time()
-    behind = []  # how far the camera's look-at point (as the browser reports it) is from the robot, m
+    last_t, last_body = t0, body_position(session)
+    lag_s = []  # how far the look-at point (as the browser reports it) trails the robot, in seconds of its travel
     while time.time() - t0 < 30.0:
         time.sleep(2.0)
         look = np.asarray(session.client.camera.look_at, dtype=float)
-        behind.append(round(float(np.linalg.norm((look - body_position(session))[:2])), 2))
+        now, body = time.time(), body_position(session)
+        speed = float(np.linalg.norm((body - last_body)[:2])) / (now - last_t)  # m/s of wall time
+        behind = float(np.linalg.norm((look - body)[:2]))
+        lag_s.append(round(behind / max(speed, 0.5), 2))
+        last_t, last_body = now, body
     session.sim_button("Pause")
     body = body_position(session)
     assert body[0] > 10.0, body  # it went a long way
-    # While it runs the camera keeps up (the report lags the robot by the browser's latency, not more and more).
-    assert max(behind) < 2.0, behind
+    # While it runs the camera keeps up: the report trails the robot by the browser's round trip and a frame or two
+    # of software rendering (a few hundred ms on a loaded CPU), never by seconds of travel as a camera that fell
+    # further and further behind would.
+    assert max(lag_s) < 1.0, lag_s
     time.sleep(1.0)  # the browser reports its camera after the last follow move
     assert in_view(session, body, margin=0.1), (body, session.client.camera.position, session.client.camera.look_at)
     # Look elsewhere with following off, then Reset view brings the robot back into the middle of the view.
