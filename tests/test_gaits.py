@@ -169,7 +169,7 @@ PROTOCOL_STEPS = 200  # the evaluation protocol's episode, against the issue's t
 # stride without a middle leg), legs plus wheels (all six ports filled in the tripod's groups, with rear wheels,
 # carried by four wheels, and searched splits with empty ports), wheels only (with empties).
 WALKERS = ["llllll", "lnllnl", "llllln", "lllnll", "llllnl", "lwllwl", "llwwll", "lllwll", "lwwwwl", "lwllnl", "llnwnl",
-           "nlwnnw", "wlnwnw", "wwwwww", "wnwnwn", "wwnwwn"]
+           "nlwnnw", "wlnwnw", "llnwwn", "wwnlln", "wwwwww", "wnwnwn", "wwnwwn"]
 
 
 @pytest.mark.slow
@@ -239,3 +239,41 @@ def test_the_plan_checks_the_stroke_the_controller_walks():
     from modbot.design import gait_plan
 
     assert (TripodConfig().speed, TripodConfig().period) == (gait_plan.SPEED, gait_plan.PERIOD)
+
+
+def _feet_down(controller: TripodController, port: int, times: np.ndarray) -> np.ndarray:
+    """Whether ``port``'s foot is in stance at each time: its target at the stance height."""
+    home_z = controller._feet[port][2] - controller.config.stance_depth
+    return np.array([abs(controller._foot_target(port, t, 0.0)[2] - home_z) < 1e-12 for t in times])
+
+
+def test_overlapping_stances_swing_one_group_at_a_time_over_the_same_ground_speed():
+    design = Design.from_string("llnwwn")  # two legs beside two wheels: the plan overlaps the legs' stances
+    plan = plan_gait(design)
+    assert dict(plan.settings)["duty"] == pytest.approx(0.8) and plan.groups == ((1,), (2,))
+    controller = TripodController(design, plan=plan)
+    period, speed = controller.config.period, controller.config.speed
+    times = (np.arange(400) + 0.5) / 400 * period  # off the phase boundaries, where a foot is at stance height
+    down = {port: _feet_down(controller, port, times) for port in (1, 2)}
+    assert down[1].mean() == pytest.approx(0.8, abs=0.01) and down[2].mean() == pytest.approx(0.8, abs=0.01)
+    assert (down[1] | down[2]).all()  # never both in the air
+    # A stance foot moves back at the ground speed: over its stance it covers speed × duty × period.
+    start, end = controller._foot_target(1, 1e-9, 0.0), controller._foot_target(1, 0.8 * period - 1e-9, 0.0)
+    assert start[0] - end[0] == pytest.approx(speed * 0.8 * period, abs=1e-6)
+    assert plan.stroke == pytest.approx(speed * 0.8 * period)
+    assert plan.solo_stroke == pytest.approx(speed * 0.2 * period)
+
+
+def test_half_and_half_gaits_keep_alternating_groups():
+    controller = TripodController(Design.from_string("llllll"))
+    assert controller.config.duty == 0.5 and plan_gait(controller.design).settings == ()
+    times = (np.arange(400) + 0.5) / 400
+    down1, down2 = _feet_down(controller, 1, times), _feet_down(controller, 2, times)
+    assert (down1 != down2).all()  # exactly one tripod in stance at any time
+
+
+def test_overlap_is_only_for_designs_a_swing_leaves_on_three_contacts():
+    for letters, overlaps in [("llnwwn", True), ("wlnwnn", True), ("nlwnnw", True), ("wwnwll", False),
+                              ("lnwlln", False), ("lwllwl", False)]:
+        settings = dict(plan_gait(Design.from_string(letters)).settings)
+        assert ("duty" in settings) == overlaps, (letters, settings)

@@ -58,6 +58,9 @@ class TripodConfig(BaseModel):
     speed: float = Field(0.30, gt=0, description="commanded forward ground speed, m/s (wheels top out at 0.33)")
     period: float = Field(1.0, gt=0, description="gait cycle (one stance + one swing), s")
     lift: float = Field(0.06, ge=0, description="foot lift at mid-swing, m")
+    duty: float = Field(0.5, ge=0.5, lt=1.0, description="share of the cycle a foot is in stance: 0.5 alternates "
+                        "the two groups; more overlaps their stances, so that only one group swings at a time "
+                        "and for a shorter while")
     stance_depth: float = Field(0.0, description="extra foot depth below nominal during stance, m")
     yaw_gain: float = Field(1.0, ge=0, description="turn rate per radian of heading error, 1/s")
     max_turn: float = Field(0.4, ge=0, description="turn rate limit, rad/s")
@@ -98,15 +101,16 @@ class TripodController:
         cfg = self.config
         phase = (t / cfg.period + self._phase[port]) % 1.0
         home = self._feet[port]
-        half = cfg.period / 2
-        # Stroke: displacement of a stance foot relative to the body over half a cycle (moves back, counter-turns).
-        stroke = -half * (np.array([cfg.speed, 0.0]) + turn * np.array([-home[1], home[0]]))
-        if phase < 0.5:  # stance: the foot starts ahead of home and ends behind it
-            s = phase / 0.5
+        duty = cfg.duty
+        stance_time = cfg.period * duty
+        # Stroke: displacement of a stance foot relative to the body over its stance (moves back, counter-turns).
+        stroke = -stance_time * (np.array([cfg.speed, 0.0]) + turn * np.array([-home[1], home[0]]))
+        if phase < duty:  # stance: the foot starts ahead of home and ends behind it
+            s = phase / duty
             xy = home[:2] - stroke / 2 + stroke * s
             z = home[2] - cfg.stance_depth
         else:  # swing: back to the front along a half-sine
-            s = (phase - 0.5) / 0.5
+            s = (phase - duty) / (1.0 - duty)
             xy = home[:2] + stroke / 2 - stroke * s
             z = home[2] + cfg.lift * math.sin(math.pi * s)
         return np.array([xy[0], xy[1], z])

@@ -69,6 +69,13 @@ DEEP_STANCE = (("stance_depth", 0.01),)
 # Legs and wheels on a searched split (one to three legs, often on one side) push the body around: a stronger
 # heading loop (gain 3 /s, up to 1.5 rad/s) keeps it on course (docs/gaits.md).
 STRONG_HEADING = (("yaw_gain", 3.0), ("max_turn", 1.5))
+# ... and with one or two legs, a group that swings for half the cycle leaves the robot on one or two legs and wheels
+# that, on their torque-speed line, cannot push at the gait's speed: it stalls or tips. Overlapping stances
+# (each foot down 80 % of the cycle, so one group swings for a fifth of it while the other stands in the middle of
+# its stroke) at 0.27 m/s with an 8 cm lift and feet at the wheels' height walked all twelve designs that missed
+# 3 m with the half-and-half gait (all with two wheels). Where more legs or wheels stay down it walked less far
+# (llllwn 4.3 -> 2.6 m, wwnwll 4.5 -> 2.2 m): there the half-and-half gait stays (docs/gaits.md).
+OVERLAPPING_STANCE = (("duty", 0.8), ("speed", 0.27), ("lift", 0.08))
 MIDDLE_PORTS = (2, 5)
 VAULT_ANGLE = math.radians(30)  # how far from the y axis a two-foot support line may run and still count as across
 FAMILIES = ("tripod", "legs+wheels", "trot", "pentapod", "drive", "none")
@@ -106,7 +113,13 @@ class GaitPlan:
     @property
     def stroke(self) -> float:
         """How far a stance foot travels back relative to the body over a stance (m)."""
-        return SPEED * (self.period or PERIOD) / 2
+        return _stroke(self.settings)
+
+    @property
+    def solo_stroke(self) -> float:
+        """How far a stance foot travels while the other group swings (m): the whole stroke when the two groups
+        alternate (duty ½), a piece of its middle when their stances overlap."""
+        return _solo_stroke(self.settings)
 
     @property
     def walks(self) -> bool:
@@ -125,6 +138,27 @@ class GaitPlan:
     def phase_offset(self, port: int) -> float:
         """Where in the cycle a leg's stance starts: 0 for the first group, ½ for the second."""
         return 0.0 if port in self.groups[0] else 0.5
+
+
+def _stroke(settings: tuple[tuple[str, float], ...]) -> float:
+    """The stance stroke (m) of a gait with these ``TripodConfig`` settings: ground speed × the time in stance."""
+    given = dict(settings)
+    return given.get("speed", SPEED) * given.get("period", PERIOD) * given.get("duty", 0.5)
+
+
+def _solo_stroke(settings: tuple[tuple[str, float], ...]) -> float:
+    """The part of the stroke (m) a group's feet travel while the other group swings: ground speed × the swing's
+    time, ``(1 - duty) × period``, around the middle of the stance (the two groups are half a cycle apart)."""
+    given = dict(settings)
+    return given.get("speed", SPEED) * given.get("period", PERIOD) * (1.0 - given.get("duty", 0.5))
+
+
+def _judged_stroke(settings: tuple[tuple[str, float], ...]) -> float:
+    """The stroke (m) the check holds a gait to: that of the same gait with half-and-half stances, whatever its
+    duty. With overlapping stances a group stands alone over less (``_solo_stroke``), but the dynamic tolerance
+    was measured on half-and-half gaits: a design is accepted on that evidence, not on a gentler figure."""
+    given = dict(settings)
+    return given.get("speed", SPEED) * given.get("period", PERIOD) * 0.5
 
 
 def _stance_points(legs: list[int], offsets: dict[int, float], wheels: np.ndarray, shift: float) -> np.ndarray:
@@ -180,7 +214,7 @@ def _finish(design: Design, family: str, groups, offsets: dict[int, float], reas
     wheels = np.array([wheel_contact(n.port) for n in design.modules if n.type == "wheel"]).reshape(-1, 2)
     com = centre_of_mass(design, offsets)
     standing = _standing(legs, offsets, wheels, com)
-    stroke = SPEED * dict(settings).get("period", PERIOD) / 2
+    stroke = _judged_stroke(settings)
     margins = tuple(phase_margin(list(g), offsets, wheels, com, stroke) for g in groups) if legs else ()
     vaulted = tuple(vaulting and vaults(list(g), offsets, wheels, com, stroke) for g in groups) if legs else ()
     return GaitPlan(design.to_string(), family, groups, offsets, standing, margins, reason, vaulted, settings)
@@ -219,8 +253,11 @@ def _plan(letters: str) -> GaitPlan:
             return _with_reason(plan, f"5 legs, radial, the middle pair vaulting: "
                                       f"{' / '.join(_groups_text((g,)) for g in groups)}")
     # The search ranks on the tripod's stroke; the plan's margins are then those of its own settings.
-    settings = PENTAPOD_SETTINGS if len(legs) == 5 and not wheel_ports else (*stance, *STRONG_HEADING) if wheel_ports \
-        else ()
+    if not wheel_ports:
+        settings = PENTAPOD_SETTINGS if len(legs) == 5 else ()
+    else:
+        overlap = len(legs) <= 2 and len(wheel_ports) <= 2  # a swing leaves it on three contacts or fewer
+        settings = (*(OVERLAPPING_STANCE if overlap else stance), *STRONG_HEADING)
 
     # Search: the two groups and hip turns that make the best gait (see ``_rank``), then the smallest hip turns.
     phase_cache: dict = {}
