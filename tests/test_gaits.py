@@ -261,7 +261,7 @@ def test_overlapping_stances_swing_one_group_at_a_time_over_the_same_ground_spee
     start, end = controller._foot_target(1, 1e-9, 0.0), controller._foot_target(1, 0.8 * period - 1e-9, 0.0)
     assert start[0] - end[0] == pytest.approx(speed * 0.8 * period, abs=1e-6)
     assert plan.stroke == pytest.approx(speed * 0.8 * period)
-    assert plan.solo_stroke == pytest.approx(speed * 0.2 * period)
+    assert plan.judged_stroke == pytest.approx(speed * 0.5 * period)  # the check's stroke: as if half-and-half
 
 
 def test_half_and_half_gaits_keep_alternating_groups():

@@ -116,10 +116,9 @@ class GaitPlan:
         return _stroke(self.settings)
 
     @property
-    def solo_stroke(self) -> float:
-        """How far a stance foot travels while the other group swings (m): the whole stroke when the two groups
-        alternate (duty ½), a piece of its middle when their stances overlap."""
-        return _solo_stroke(self.settings)
+    def judged_stroke(self) -> float:
+        """The stroke (m) the check holds the gait's support to (``_judged_stroke``)."""
+        return _judged_stroke(self.settings)
 
     @property
     def walks(self) -> bool:
@@ -146,17 +145,11 @@ def _stroke(settings: tuple[tuple[str, float], ...]) -> float:
     return given.get("speed", SPEED) * given.get("period", PERIOD) * given.get("duty", 0.5)
 
 
-def _solo_stroke(settings: tuple[tuple[str, float], ...]) -> float:
-    """The part of the stroke (m) a group's feet travel while the other group swings: ground speed × the swing's
-    time, ``(1 - duty) × period``, around the middle of the stance (the two groups are half a cycle apart)."""
-    given = dict(settings)
-    return given.get("speed", SPEED) * given.get("period", PERIOD) * (1.0 - given.get("duty", 0.5))
-
-
 def _judged_stroke(settings: tuple[tuple[str, float], ...]) -> float:
     """The stroke (m) the check holds a gait to: that of the same gait with half-and-half stances, whatever its
-    duty. With overlapping stances a group stands alone over less (``_solo_stroke``), but the dynamic tolerance
-    was measured on half-and-half gaits: a design is accepted on that evidence, not on a gentler figure."""
+    duty. With overlapping stances a group stands alone only while the other swings, over ``(1 - duty) × period``
+    of ground travel, but the dynamic tolerance was measured on half-and-half gaits: a design is accepted on that
+    evidence, not on a gentler figure."""
     given = dict(settings)
     return given.get("speed", SPEED) * given.get("period", PERIOD) * 0.5
 
@@ -311,7 +304,10 @@ def _plan(letters: str) -> GaitPlan:
                              f"{-worst * 100:.1f} cm outside the support while a group swings "
                              f"({DYNAMIC_TOLERANCE * 100:.1f} cm allowed)")
     swing = " / ".join(_groups_text((g,)) for g in groups)
-    return _with_reason(plan, f"{len(legs)} legs alternating {swing}" + (", wheels driving" if wheel_ports else ""))
+    duty = dict(plan.settings).get("duty")
+    overlap = f", stances overlapping ({duty:.0%} of the cycle down)" if duty else ""
+    return _with_reason(plan, f"{len(legs)} legs alternating {swing}{overlap}" + (", wheels driving" if wheel_ports
+                                                                                    else ""))
 
 
 def _acceptable(plan: GaitPlan) -> bool:

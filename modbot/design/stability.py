@@ -34,7 +34,7 @@ class StabilityReport:
     hip_offsets: dict[int, float]
     reason: str
     phase_vaults: tuple[bool, ...] = ()  # per group: a two-foot line across the body the stroke carries over the CoM
-    solo_stroke_m: float = 0.15  # how far a stance foot travels while the other group swings
+    stroke_m: float = 0.15  # the stance stroke the swing-phase margins are judged over
 
     def to_dict(self) -> dict:
         return {"design": self.design, "family": self.family, "balance": self.balance, "accepted": self.accepted,
@@ -46,7 +46,7 @@ class StabilityReport:
                              for c in self.contacts],
                 "groups": [list(g) for g in self.groups],
                 "hip_offsets_deg": {str(p): round(math.degrees(a)) for p, a in self.hip_offsets.items()},
-                "phase_vaults": list(self.phase_vaults), "solo_stroke_m": self.solo_stroke_m,
+                "phase_vaults": list(self.phase_vaults), "stroke_m": self.stroke_m,
                 "reason": self.reason}
 
     def summary(self) -> str:
@@ -68,7 +68,7 @@ def check_design(design: Design) -> StabilityReport:
         accepted=plan.walks, standing_margin=plan.standing_margin, phase_margins=plan.phase_margins,
         centre_of_mass=(float(com[0]), float(com[1])), contacts=tuple(contacts(design, plan.hip_offsets)),
         groups=plan.groups, hip_offsets=dict(plan.hip_offsets), reason=plan.reason,
-        phase_vaults=plan.phase_vaults, solo_stroke_m=plan.solo_stroke)
+        phase_vaults=plan.phase_vaults, stroke_m=plan.judged_stroke)
 
 
 def format_report(report: StabilityReport) -> str:
@@ -84,13 +84,13 @@ def format_report(report: StabilityReport) -> str:
         extra = f", hip turned {math.degrees(turn):+.0f}°" if turn else ""
         lines.append(f"    port {c.port} {c.kind:<5} at x {c.xy[0]:+.3f} m, y {c.xy[1]:+.3f} m{extra}")
     if report.phase_margins:
-        stroke = report.solo_stroke_m
+        stroke = report.stroke_m
         for i, (group, margin) in enumerate(zip(report.groups, report.phase_margins)):
             stance = "+".join(map(str, group)) or "none"
             vault = (", a line across the body that the stroke carries over the centre of mass (vaulting)"
                      if i < len(report.phase_vaults) and report.phase_vaults[i] else "")
             lines.append(f"  legs {stance} in stance (others swinging): worst margin {margin * 100:+.1f} cm "
-                         f"over the {stroke * 100:.1f} cm its feet travel while the others swing{vault}")
+                         f"over the {stroke * 100:.1f} cm stroke{vault}")
         lines.append(f"  swing phases need ≥ {MIN_MARGIN * 100:.0f} cm (static) or ≥ "
                      f"{-DYNAMIC_TOLERANCE * 100:.0f} cm (dynamic, e.g. a trot's diagonal support line), or a "
                      f"five-legged gait's vaulting pair")
