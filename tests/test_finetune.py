@@ -69,3 +69,19 @@ def test_finetune_a_design_from_the_shipped_checkpoint_end_to_end(tmp_path):
 
     controller = load_policy_controller(run_dir / "policy.pt", Design.from_string("wlwlll"))
     assert controller is not None
+
+
+def test_init_curriculum_starts_at_the_checkpoints_level_capped_at_the_runs_top(tmp_path):
+    from modbot.train.trainer import Trainer
+
+    shipped_levels = load_policy_file(SHIPPED)["curriculum"]["levels"]
+    assert min(shipped_levels.values()) == 7  # the shipped run ended at 14 cm
+    config = load_config("finetune", overrides={"designs": ["wlllwl"], "init_curriculum": True})
+    trainer = Trainer(config, tmp_path / "capped", progress=False)
+    assert trainer.curriculum.levels == {"wlllwl": 6}  # the preset's curriculum tops out at 12 cm
+    assert trainer.curriculum.heights("wlllwl") == [0.0, 2.0, 4.0, 6.0, 8.0, 10.0, 12.0]
+    config = load_config("finetune", overrides={"designs": ["wlllwl"], "init_curriculum": True,
+                                                "curriculum": {"max_cm": 20.0}})
+    assert Trainer(config, tmp_path / "uncapped", progress=False).curriculum.levels == {"wlllwl": 7}
+    plain = Trainer(load_config("finetune", overrides={"designs": ["wlllwl"]}), tmp_path / "plain", progress=False)
+    assert plain.curriculum.levels == {"wlllwl": 0}  # without it: flat ground first, as from scratch

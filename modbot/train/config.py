@@ -111,6 +111,9 @@ class TrainConfig(RetiringModel):
                                                     "phases never overlap, so the paper preset uses both cores)")
     init_checkpoint: str | None = Field(None, description="start from this policy/model checkpoint: fine-tuning a new "
                                                           "design (preset finetune)")
+    init_curriculum: bool = Field(False, description="with init_checkpoint: start every design at the curriculum "
+                                  "level the checkpoint reached (capped at curriculum.max_cm) instead of flat ground, "
+                                  "so that a short fine-tune trains on the features the checkpoint already walks")
     model_steps_first: int = Field(1000, ge=0, description="model gradient steps in iteration 1, where the model "
                                                            "starts from scratch (later fits go on from the last model: "
                                                            "model.steps)")

@@ -162,10 +162,21 @@ class Trainer:
         self.config.dump(self.run_dir / "config.yaml")
         write_environment(self.run_dir, self.config.seed)
         if data is not None:
+            if self.config.init_curriculum:
+                self._start_curriculum_at(data.get("curriculum"))
             self.policy = build_policy(data["policy"], self.config.init_checkpoint)
             if data.get("model") is not None:
                 self.model = build_model(data["model"], self.config.init_checkpoint)
                 self.model_trainer = ModelTrainer(self.model, self.config.model)
+
+    def _start_curriculum_at(self, recorded: dict | None) -> None:
+        """Every design at the lowest level the checkpoint's own designs reached (a new design has no level of its
+        own there), capped at this run's top level."""
+        levels = (recorded or {}).get("levels") or {}
+        if not levels:
+            raise ValueError(f"init_curriculum: {self.config.init_checkpoint} records no curriculum levels")
+        start = min(min(int(v) for v in levels.values()), self.curriculum.max_level)
+        self.curriculum.levels = {d: start for d in self.curriculum.designs}
 
     @property
     def data_transitions(self) -> int:

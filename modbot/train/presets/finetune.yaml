@@ -4,6 +4,10 @@ name: finetune
 designs: [wlllwl]
 terrains: [stairs, curbs]
 init_checkpoint: checkpoints/modbot-paper.pt
+# Start at the checkpoint's curriculum level (capped at the default 12 cm top): in three iterations a curriculum
+# from flat ground reaches 4 cm and never trains on the 10 cm features (wlllwl: 10 cm tied with zero-shot; from the
+# checkpoint's level 1.08 against 0.92 m, docs/results.md).
+init_curriculum: true
 iterations: 3
 model_steps_first: 300
 policy_steps: 150
