@@ -83,5 +83,7 @@ def test_init_curriculum_starts_at_the_checkpoints_level_capped_at_the_runs_top(
     config = load_config("finetune", overrides={"designs": ["wlllwl"], "init_curriculum": True,
                                                 "curriculum": {"max_cm": 20.0}})
     assert Trainer(config, tmp_path / "uncapped", progress=False).curriculum.levels == {"wlllwl": 7}
-    plain = Trainer(load_config("finetune", overrides={"designs": ["wlllwl"]}), tmp_path / "plain", progress=False)
+    assert load_config("finetune").init_curriculum  # the preset's default
+    plain = Trainer(load_config("finetune", overrides={"designs": ["wlllwl"], "init_curriculum": False}),
+                    tmp_path / "plain", progress=False)
     assert plain.curriculum.levels == {"wlllwl": 0}  # without it: flat ground first, as from scratch
