@@ -76,6 +76,7 @@ STRONG_HEADING = (("yaw_gain", 3.0), ("max_turn", 1.5))
 # 3 m with the half-and-half gait (all with two wheels). Where more legs or wheels stay down it walked less far
 # (llllwn 4.3 -> 2.6 m, wwnwll 4.5 -> 2.2 m): there the half-and-half gait stays (docs/gaits.md).
 OVERLAPPING_STANCE = (("duty", 0.8), ("speed", 0.27), ("lift", 0.08))
+SLIGHT_OVERLAP = (("duty", 0.6),)
 MIDDLE_PORTS = (2, 5)
 VAULT_ANGLE = math.radians(30)  # how far from the y axis a two-foot support line may run and still count as across
 FAMILIES = ("tripod", "legs+wheels", "trot", "pentapod", "drive", "none")
@@ -250,7 +251,11 @@ def _plan(letters: str) -> GaitPlan:
         settings = PENTAPOD_SETTINGS if len(legs) == 5 else ()
     else:
         overlap = len(legs) <= 2 and len(wheel_ports) <= 2  # a swing leaves it on three contacts or fewer
-        settings = (*(OVERLAPPING_STANCE if overlap else stance), *STRONG_HEADING)
+        # The other searched splits with pressed feet, a slight overlap (duty 0.6): over all 728 designs it lifted
+        # lnwlln past 3 m (2.93 -> 3.29 m) and moved the others by +0.06 m on average, none below target
+        # (docs/gaits.md).
+        settings = (*(OVERLAPPING_STANCE if overlap else (*stance, *SLIGHT_OVERLAP) if stance else stance),
+                    *STRONG_HEADING)
 
     # Search: the two groups and hip turns that make the best gait (see ``_rank``), then the smallest hip turns.
     phase_cache: dict = {}
