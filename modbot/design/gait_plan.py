@@ -140,10 +140,11 @@ class GaitPlan:
         return 0.0 if port in self.groups[0] else 0.5
 
 
-def _stroke(settings: tuple[tuple[str, float], ...]) -> float:
-    """The stance stroke (m) of a gait with these ``TripodConfig`` settings: ground speed × the time in stance."""
+def _stroke(settings: tuple[tuple[str, float], ...], duty: float | None = None) -> float:
+    """The stance stroke (m) of a gait with these ``TripodConfig`` settings: ground speed × the time in stance
+    (``duty`` × period; ``duty`` given here replaces the settings' own)."""
     given = dict(settings)
-    return given.get("speed", SPEED) * given.get("period", PERIOD) * given.get("duty", 0.5)
+    return given.get("speed", SPEED) * given.get("period", PERIOD) * (duty or given.get("duty", 0.5))
 
 
 def _judged_stroke(settings: tuple[tuple[str, float], ...]) -> float:
@@ -151,8 +152,7 @@ def _judged_stroke(settings: tuple[tuple[str, float], ...]) -> float:
     duty. With overlapping stances a group stands alone only while the other swings, over ``(1 - duty) × period``
     of ground travel, but the dynamic tolerance was measured on half-and-half gaits: a design is accepted on that
     evidence, not on a gentler figure."""
-    given = dict(settings)
-    return given.get("speed", SPEED) * given.get("period", PERIOD) * 0.5
+    return _stroke(settings, duty=0.5)
 
 
 def _stance_points(legs: list[int], offsets: dict[int, float], wheels: np.ndarray, shift: float) -> np.ndarray:
@@ -250,12 +250,16 @@ def _plan(letters: str) -> GaitPlan:
     if not wheel_ports:
         settings = PENTAPOD_SETTINGS if len(legs) == 5 else ()
     else:
-        overlap = len(legs) <= 2 and len(wheel_ports) <= 2  # a swing leaves it on three contacts or fewer
-        # The other searched splits with pressed feet, a slight overlap (duty 0.6): over all 728 designs it lifted
-        # lnwlln past 3 m (2.93 -> 3.29 m) and moved the others by +0.06 m on average, none below target
-        # (docs/gaits.md).
-        settings = (*(OVERLAPPING_STANCE if overlap else (*stance, *SLIGHT_OVERLAP) if stance else stance),
-                    *STRONG_HEADING)
+        if len(legs) <= 2 and len(wheel_ports) <= 2:  # a swing leaves it on three contacts or fewer
+            timing = OVERLAPPING_STANCE
+        elif stance:
+            # The other searched splits with pressed feet, a slight overlap (duty 0.6): over all 728 designs it
+            # lifted lnwlln past 3 m (2.93 -> 3.29 m) and moved the others by +0.06 m on average, none below
+            # target (docs/gaits.md).
+            timing = (*stance, *SLIGHT_OVERLAP)
+        else:
+            timing = ()
+        settings = (*timing, *STRONG_HEADING)
 
     # Search: the two groups and hip turns that make the best gait (see ``_rank``), then the smallest hip turns.
     phase_cache: dict = {}
