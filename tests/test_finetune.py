@@ -87,3 +87,18 @@ def test_init_curriculum_starts_at_the_checkpoints_level_capped_at_the_runs_top(
     plain = Trainer(load_config("finetune", overrides={"designs": ["wlllwl"], "init_curriculum": False}),
                     tmp_path / "plain", progress=False)
     assert plain.curriculum.levels == {"wlllwl": 0}  # without it: flat ground first, as from scratch
+
+
+def test_init_curriculum_from_a_checkpoint_without_levels_is_refused_before_anything_is_written(tmp_path):
+    import torch
+
+    from modbot.train.trainer import Trainer
+
+    data = torch.load(SHIPPED, weights_only=True, map_location="cpu")
+    del data["curriculum"]
+    bare = tmp_path / "no-curriculum.pt"
+    torch.save(data, bare)
+    config = load_config("finetune", overrides={"designs": ["wlllwl"], "init_checkpoint": str(bare)})
+    with pytest.raises(ValueError, match="records no curriculum levels"):
+        Trainer(config, tmp_path / "run", progress=False)
+    assert not (tmp_path / "run").exists()

@@ -158,12 +158,12 @@ class Trainer:
             if data.get("model") is not None:
                 update["dynamics"] = DynamicsConfig.model_validate(data["model"]["config"])
             self.config = self.config.model_copy(update=update)
+            if self.config.init_curriculum:
+                self._start_curriculum_at(data.get("curriculum"))
         self.run_dir.mkdir(parents=True, exist_ok=True)
         self.config.dump(self.run_dir / "config.yaml")
         write_environment(self.run_dir, self.config.seed)
         if data is not None:
-            if self.config.init_curriculum:
-                self._start_curriculum_at(data.get("curriculum"))
             self.policy = build_policy(data["policy"], self.config.init_checkpoint)
             if data.get("model") is not None:
                 self.model = build_model(data["model"], self.config.init_checkpoint)
