@@ -1,10 +1,12 @@
 """Which hand-made gait a design gets, and why: the plan the baseline controller follows and the stability check
 reports.
 
-Every gait here alternates two groups of legs, each in stance for half of a cycle and in swing for the other half,
-as the paper's tripod does; wheels never lift, so they are support in both halves, and they drive. A plan fixes
-the groups and where each foot stands (its hip turned from radial); the support each half leaves must hold the
-centre of mass through the whole stance stroke (feet from ``stroke/2`` ahead to ``stroke/2`` behind home).
+Every gait here alternates two groups of legs half a cycle apart, each in stance for half of a cycle and in swing
+for the other half as the paper's tripod does, or, on some legs+wheels designs, in stance for longer (``duty``) so
+that the groups' stances overlap; wheels never lift, so they are support throughout, and they drive. A plan fixes
+the groups and where each foot stands (its hip turned from radial); the support each group leaves while the other
+swings must hold the centre of mass through a half-and-half stance stroke (feet from ``stroke/2`` ahead to
+``stroke/2`` behind home, ``_judged_stroke``).
 
 Families, chosen from the design:
 
