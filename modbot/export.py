@@ -21,7 +21,6 @@ onnxruntime only.
 
 from __future__ import annotations
 
-import copy
 import hashlib
 import io
 import json
@@ -36,6 +35,7 @@ from modbot import __version__
 from modbot.design.catalog import CATALOG
 from modbot.design.design import Design
 from modbot.learn import ModularPolicy, Observation
+from modbot.learn.export_form import export_form
 from modbot.learn.graph import LIMB_TYPES, compile_batch, compile_design
 from modbot.sim.layout import ACTION_FIELDS, BODY_OBS, BODY_OBS_INDEX, BODY_STATE, CONTROL_DT, STATE_FIELDS
 from modbot.terrain import HEIGHTMAP_EXTENT, HEIGHTMAP_POINTS
@@ -46,56 +46,6 @@ EXPORT_FORMAT = "modbot-export/1"
 FORMATS = {".onnx": "onnx", ".ts": "torchscript"}
 ONNX_OPSET = 17
 HEIGHTMAP_SHAPE = (1, HEIGHTMAP_POINTS, HEIGHTMAP_POINTS)
-
-
-class GatherConv2d(nn.Module):
-    """A ``Conv2d`` without padding, groups or dilation on a fixed input size, as one gather and one matmul.
-
-    The same sums as the convolution; exported as ``Gather`` + ``MatMul``, which onnxruntime runs in float64,
-    unlike its ``Conv`` (float32 only)."""
-
-    def __init__(self, conv: nn.Conv2d, side: int):
-        super().__init__()
-        if conv.groups != 1 or conv.padding != (0, 0) or conv.dilation != (1, 1):
-            raise NotImplementedError(f"export: no gather form for {conv}")
-        (kh, kw), (sh, sw), c_in = conv.kernel_size, conv.stride, conv.in_channels
-        oh, ow = (side - kh) // sh + 1, (side - kw) // sw + 1
-        oi, oj, c, a, e = torch.meshgrid(*(torch.arange(v) for v in (oh, ow, c_in, kh, kw)), indexing="ij")
-        # input (C_in, side, side) flattened; rows are output positions, columns the weight's (C_in, kh, kw)
-        self.register_buffer("index", (c * side * side + (oi * sh + a) * side + (oj * sw + e)).reshape(-1))
-        self.weight = nn.Parameter(conv.weight.detach().reshape(conv.out_channels, -1).clone())
-        self.bias = nn.Parameter(conv.bias.detach().clone() if conv.bias is not None
-                                 else torch.zeros(conv.out_channels))
-        self.out_shape = (conv.out_channels, oh, ow)
-        self.patch = c_in * kh * kw
-
-    def forward(self, x: Tensor) -> Tensor:
-        b = x.shape[0]
-        cols = x.reshape(b, -1).index_select(1, self.index).reshape(b, -1, self.patch)
-        y = torch.matmul(cols, self.weight.t()) + self.bias
-        return y.transpose(1, 2).reshape(b, *self.out_shape)
-
-
-def exportable(policy: nn.Module) -> nn.Module:
-    """A float64 copy of ``policy``, its heightmap encoder's later convolutions as :class:`GatherConv2d`.
-
-    Why float64: the shipped policy's heightmap features pass a batch norm whose running variances are ~1e-7, so
-    float32 rounding inside the convolutions (~1e-7) comes out of it ~300 times larger, and two float32
-    implementations of the same policy (modbot's own fast and plain paths included) disagree by up to ~2e-4 in
-    the action. With the encoder alone in float64, the float32 rest still drifts by ~1e-5 over an episode through
-    the recurrent state; in float64 throughout, the exported graph is the policy's function to ~1e-7."""
-    policy = copy.deepcopy(policy).eval()  # the policy, or the torque estimator (the same network)
-    enc = policy.net.heightmap_encoder
-    if enc is not None:
-        side, layers = enc.side, []
-        for mod in enc.rest:
-            if isinstance(mod, nn.Conv2d):
-                layers.append(GatherConv2d(mod, side))
-                side = layers[-1].out_shape[1]
-            else:
-                layers.append(mod)
-        enc.rest = nn.Sequential(*layers)
-    return policy.double().requires_grad_(False)
 
 
 def _observation_columns(design: Design) -> dict[str, Tensor]:
@@ -128,9 +78,11 @@ class DesignPolicy(nn.Module):
 
     @property
     def hidden_shapes(self) -> dict[str, tuple[int, int]]:
-        """The recurrent inputs: ``{name: (rows, size)}`` for the body and each module type present."""
+        """The recurrent inputs: ``{name: (rows, size)}`` for the body and each module type present (a mirror
+        policy's as its network runs them: the rows, then their mirror's)."""
         rows = {"body": 1, **{t: self.graph.rows[t] for t in self.limbs}}
-        out = {f"hidden_{t}": (n, self.policy.hidden_size) for t, n in rows.items()}
+        copies = 2 if self.policy.config.mirror else 1
+        out = {f"hidden_{t}": (copies * n, self.policy.net.hidden_size) for t, n in rows.items()}
         if self.torque is not None:
             out |= {f"torque_hidden_{t}": (n, self.torque.net.hidden_size) for t, n in rows.items()}
         return out
@@ -154,8 +106,9 @@ class DesignPolicy(nn.Module):
             else:
                 nodes[t] = observation.new_zeros((0, self.widths[t]))
         n = 1 + len(self.limbs)
-        h_in = self._hidden(hidden[:n], self.policy.hidden_size, observation)
-        mean, _, h_out = self.policy.distribution(Observation(self.graph, nodes, heightmap), h_in)
+        h_in = self._hidden(hidden[:n], self.policy.net.hidden_size, observation)
+        mean, _, h_out = self.policy.distribution(Observation(self.graph, nodes, heightmap), h_in,
+                                                  stacked_hidden=True)
         outputs = [self.graph.unpack_action(mean)[0], h_out["body"], *(h_out[t] for t in self.limbs)]
         if self.torque is not None:
             th_in = self._hidden(hidden[n:], self.torque.net.hidden_size, observation)
@@ -259,7 +212,7 @@ def load_design_policy(checkpoint: str | Path, design: Design) -> tuple[DesignPo
               "trained_designs": list(data.get("designs", [])), "trained_terrains": list(data.get("terrains", [])),
               "control_dt": data.get("config", {}).get("sim", {}).get("control_dt", CONTROL_DT)}
     source["torque_estimator"] = torque is not None
-    return DesignPolicy(exportable(policy), design, exportable(torque) if torque is not None else None), source
+    return DesignPolicy(export_form(policy), design, export_form(torque) if torque is not None else None), source
 
 
 def export_policy(checkpoint: str | Path, design: Design, output: str | Path, fmt: str | None = None) -> dict:

@@ -77,7 +77,7 @@ def test_runtime_reproduces_the_torch_policy_on_a_recorded_episode(exported, epi
     actions = targets / runtime.scale
     reference = torch_reference(design, ep.states[:-1], ep.heightmaps[:-1])
     assert np.abs(actions - reference).max() <= 1e-5
-    # the float32 controller that drove the episode agrees to its own float32 spread (see modbot.export.exportable)
+    # the float32 controller that drove the episode agrees to its own float32 spread (see modbot.learn.export_form)
     assert np.abs(actions - ep.actions).max() <= 1e-3
     assert np.abs(actions).max() > 0.1  # the policy moved: a zero graph would fail above, but say so plainly
     runtime.reset()  # a reset starts over: the same first action again
@@ -100,7 +100,8 @@ def test_metadata_records_the_layouts_and_the_action_scale(exported):
     assert act["scale_rad_s"] == [v for n in design.modules for v in speeds[n.type]]
     assert act["fields"][3:5] == ["port2.wheel.steer", "port2.wheel.drive"]
     hidden = json.loads(meta["modbot.recurrent_state"])["inputs"]
-    assert hidden == {"hidden_body": [1, 64], "hidden_leg": [4, 64], "hidden_wheel": [2, 64]}
+    # the mirror policy's state as its network runs it: the design's rows, then their mirror image's
+    assert hidden == {"hidden_body": [2, 32], "hidden_leg": [8, 32], "hidden_wheel": [4, 32]}
     assert json.loads(meta["modbot.control"])["latency_steps"] == 1
     graph_inputs = {i.name for i in model.graph.input}
     assert graph_inputs == {"observation", "heightmap", *hidden}
@@ -205,3 +206,39 @@ def test_export_benchmark_figures(tmp_path):
                                                            rel=1e-2)
         assert d["dtype"] == "float64"
     assert r["goal"]["met_wall"] == (r["designs"][0]["runtime_ms_per_step"] <= 0.2)
+
+
+def test_export_form_is_the_policy_in_fewer_operators():
+    """Each rewrite (normalisers and batch norm folded, gather-form encoder, fused GRU) is exact algebra: the
+    rewritten float64 policy gives the original's actions and recurrent state to float64 rounding."""
+    from modbot.learn import Observation
+    from modbot.learn.export_form import FusedGRUCell, GatherHeightmapEncoder, export_form
+
+    policy = ModularPolicy.from_checkpoint(load_policy_file(SHIPPED)["policy"]).eval().double()
+    rewritten = export_form(policy)
+    assert isinstance(rewritten.net.heightmap_encoder, GatherHeightmapEncoder)
+    assert all(isinstance(u, FusedGRUCell) for u in rewritten.net.updates.values())
+    graph = compile_batch(["lwllwl", "llllll"], 1)
+    gen = torch.Generator().manual_seed(0)
+    nodes = {t: torch.randn(graph.rows[t], n, generator=gen, dtype=torch.float64)
+             for t, n in {"body": 5, "leg": 6, "wheel": 3}.items()}
+    heightmap = 0.1 * torch.randn(2, 21, 21, generator=gen, dtype=torch.float64)
+    hidden = {t: torch.randn(graph.rows[t], policy.hidden_size, generator=gen, dtype=torch.float64)
+              for t in graph.rows}
+    with torch.no_grad():
+        mean, _, h = policy.distribution(Observation(graph, nodes, heightmap), hidden)
+        mean2, _, h2 = rewritten.distribution(Observation(graph, nodes, heightmap), hidden)
+    for t in ("leg", "wheel"):
+        assert torch.allclose(mean[t], mean2[t], rtol=0, atol=1e-11)
+        assert mean[t].abs().max() > 0.05  # the inputs drive the policy: equal zeros would prove nothing
+    for t in h:
+        assert torch.allclose(h[t], h2[t], rtol=0, atol=1e-11)
+
+
+def test_fused_gru_cell_is_the_gru_cell():
+    from modbot.learn.export_form import FusedGRUCell
+
+    cell = torch.nn.GRUCell(7, 5).double()
+    x, h = torch.randn(4, 7, dtype=torch.float64), torch.randn(4, 5, dtype=torch.float64)
+    with torch.no_grad():
+        assert torch.allclose(FusedGRUCell(cell)(x, h), cell(x, h), rtol=0, atol=1e-14)

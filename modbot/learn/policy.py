@@ -159,11 +159,15 @@ class ModularPolicy(nn.Module):
         p = next(self.parameters())
         return {t: p.new_zeros((g.rows[t], self.hidden_size)) for t in g.rows}
 
-    def distribution(self, obs: Observation, hidden: NodeTensors | None) -> tuple[NodeTensors, NodeTensors,
-                                                                                  NodeTensors]:
-        """-> (mean ``{limb type: (rows, A)}``, std, new hidden)."""
+    def distribution(self, obs: Observation, hidden: NodeTensors | None, stacked_hidden: bool = False
+                     ) -> tuple[NodeTensors, NodeTensors, NodeTensors]:
+        """-> (mean ``{limb type: (rows, A)}``, std, new hidden).
+
+        ``stacked_hidden``: a mirror policy's hidden state in and out as the network runs it, ``(2 rows, H)`` (the
+        batch's rows, then its mirror's) instead of side by side; an exported graph carries it so, which saves
+        the reshuffle at every step."""
         if self.config.mirror:
-            return self._mirrored_distribution(obs, hidden)
+            return self._mirrored_distribution(obs, hidden, stacked_hidden)
         out, h = self.net(obs.graph, self.input_norm.normalize(obs.nodes), obs.heightmap, hidden)
         mean, std = self._heads(out)
         return mean, std, h
@@ -177,13 +181,13 @@ class ModularPolicy(nn.Module):
             std[t] = torch.exp((out[t][:, a:] + self._log_std_offset).clamp(lo, hi))
         return mean, std
 
-    def _mirrored_distribution(self, obs: Observation, hidden: NodeTensors | None
+    def _mirrored_distribution(self, obs: Observation, hidden: NodeTensors | None, stacked_hidden: bool = False
                                ) -> tuple[NodeTensors, NodeTensors, NodeTensors]:
         graph = obs.graph
         nodes = {t: torch.cat([x, mirror_values(x, t, "observation")]) for t, x in obs.nodes.items()}
         hm = obs.heightmap.reshape(-1, HEIGHTMAP_POINTS, HEIGHTMAP_POINTS)
         hm = torch.cat([hm, mirror_heightmap(hm)])
-        h_in = None if hidden is None else {t: stack_halves(h) for t, h in hidden.items()}
+        h_in = hidden if hidden is None or stacked_hidden else {t: stack_halves(h) for t, h in hidden.items()}
         doubled = mirror_doubled(graph)
         out, h = self.net(doubled, self.input_norm.normalize(nodes), hm, h_in)
         mean2, std2 = self._heads(out)
@@ -192,7 +196,7 @@ class ModularPolicy(nn.Module):
             n = graph.rows[t]
             mean[t] = 0.5 * (mean2[t][:n] + mirror_values(mean2[t][n:], t, "action"))
             std[t] = 0.5 * (std2[t][:n] + std2[t][n:])
-        return mean, std, {t: side_by_side(v) for t, v in h.items()}
+        return mean, std, (h if stacked_hidden else {t: side_by_side(v) for t, v in h.items()})
 
     def act(self, obs: Observation, hidden: NodeTensors | None, deterministic: bool = False,
             generator: torch.Generator | None = None) -> tuple[NodeTensors, NodeTensors, tuple[NodeTensors,
