@@ -68,15 +68,39 @@ class OnnxPolicy:
         hidden = self.metadata["modbot.recurrent_state"]["inputs"]
         self._hidden_shapes = {name: tuple(shape) for name, shape in hidden.items()}
         self.has_torque = "modbot.torque_layout" in self.metadata
-        self._outputs = ["action", *(["torque"] if self.has_torque else []),
-                         *(f"{name}_out" for name in self._hidden_shapes)]
         self._heightmap_shape = tuple(self.metadata["modbot.heightmap"]["shape"])
+        self._heightmap_size = int(np.prod(self._heightmap_shape))
+        outputs = {o.name: o.type for o in self.session.get_outputs()}
+        self._output_dtype = np.float64 if outputs.get("action") == "tensor(double)" else np.float32
         self.reset()
 
     def reset(self) -> None:
         """Zero the recurrent state and forget the previous reading (at the start of each run)."""
-        self._feeds = {name: np.zeros(shape, dtype=self._dtypes[name]) for name, shape in self._hidden_shapes.items()}
-        self._previous: tuple[np.ndarray, np.ndarray] | None = None
+        # Every array the graph reads or writes is allocated once and bound to it (onnxruntime's IOBinding over
+        # the arrays' own memory): a step copies the reading in and runs, with no per-call conversion of inputs
+        # and outputs. The recurrent state alternates between two sets of arrays: each step's outputs are the
+        # next step's inputs.
+        dtype = self._dtypes
+        self._observation = np.zeros((1, len(self.observation_fields)), dtype=dtype["observation"])
+        self._heightmap = np.zeros(self._heightmap_shape, dtype=dtype["heightmap"])
+        self._seen = (np.zeros_like(self._observation), np.zeros_like(self._heightmap))
+        self._has_previous = False
+        hidden = [{name: np.zeros(shape, dtype=dtype[name]) for name, shape in self._hidden_shapes.items()}
+                  for _ in range(2)]
+        self._action = np.zeros((1, len(self.action_fields)), dtype=self._output_dtype)
+        self._torque = np.zeros_like(self._action) if self.has_torque else None
+        self._bindings = []
+        for now, then in ((0, 1), (1, 0)):
+            binding = self.session.io_binding()
+            for name, value in (("observation", self._seen[0]), ("heightmap", self._seen[1]), *hidden[now].items()):
+                binding.bind_ortvalue_input(name, ort.OrtValue.ortvalue_from_numpy(value))
+            outputs = [("action", self._action), *([("torque", self._torque)] if self.has_torque else []),
+                       *((f"{name}_out", value) for name, value in hidden[then].items())]
+            for name, value in outputs:
+                binding.bind_ortvalue_output(name, ort.OrtValue.ortvalue_from_numpy(value))
+            self._bindings.append(binding)
+        self._hidden = hidden  # the arrays stay referenced as long as the bindings use them
+        self._turn = 0
         self.last_action = np.zeros(len(self.action_fields))
         self.last_torque = np.zeros(len(self.action_fields)) if self.has_torque else None
 
@@ -99,19 +123,20 @@ class OnnxPolicy:
             raise ExportedPolicyError(f"observation: expected {len(self.observation_fields)} values for design "
                                 f"{self.design} ({', '.join(self.observation_fields[:3])}, ...), got {obs.shape[1]}")
         hm = np.asarray(heightmap, dtype=self._dtypes["heightmap"])
-        if hm.size != int(np.prod(self._heightmap_shape)):
+        if hm.size != self._heightmap_size:
             raise ExportedPolicyError(f"heightmap: expected {self._heightmap_shape[1]} x {self._heightmap_shape[2]} "
                                 f"heights, got shape {hm.shape}")
         hm = hm.reshape(self._heightmap_shape)
-        seen = self._previous if (self.latency and self._previous is not None) else (obs, hm)
-        self._previous = (obs, hm)
-        feeds = self._feeds
-        feeds["observation"], feeds["heightmap"] = seen
-        out = self.session.run(self._outputs, feeds)
-        first_hidden = 2 if self.has_torque else 1
-        for name, value in zip(self._hidden_shapes, out[first_hidden:]):
-            feeds[name] = value
-        self.last_action = out[0][0].astype(np.float64)
+        seen_obs, seen_hm = self._seen
+        if self.latency and self._has_previous:  # act on the previous reading, keep this one for the next step
+            seen_obs[...], seen_hm[...] = self._observation, self._heightmap
+        else:
+            seen_obs[...], seen_hm[...] = obs, hm
+        self._observation[...], self._heightmap[...] = obs, hm
+        self._has_previous = True
+        self.session.run_with_iobinding(self._bindings[self._turn])
+        self._turn ^= 1
+        self.last_action = self._action[0].astype(np.float64)
         if self.has_torque:
-            self.last_torque = out[1][0].astype(np.float64)
+            self.last_torque = self._torque[0].astype(np.float64)
         return self.last_action * self.scale

@@ -120,6 +120,23 @@ def test_runtime_reads_the_observed_entries_and_scales_actions_to_velocity_targe
     assert np.allclose(runtime.step_observation(obs, heightmap), targets, atol=1e-12)
 
 
+def test_runtime_keeps_its_own_copy_of_the_delayed_reading(exported):
+    """With the one-step latency the runtime acts on the previous reading; a caller reusing its arrays in place
+    (as a robot's driver loop does) must not change what the next step sees."""
+    rng = np.random.default_rng(1)
+    states = rng.normal(0, 0.2, size=(3, 48))
+    heightmaps = rng.normal(-0.19, 0.02, size=(3, 21, 21))
+    fresh = OnnxPolicy(str(exported["llllll"]))
+    expected = [fresh.step(s.copy(), h.copy()) for s, h in zip(states, heightmaps)]
+    reused = OnnxPolicy(str(exported["llllll"]))
+    state, heightmap = np.empty(48), np.empty((21, 21))
+    for s, h, want in zip(states, heightmaps, expected):
+        state[:], heightmap[:] = s, h
+        assert np.array_equal(reused.step(state, heightmap), want)
+        state[:], heightmap[:] = 0.0, 0.0  # the caller overwrites its buffers before the next reading
+    assert not np.allclose(expected[1], expected[2])  # the steps differ, so a stale reading would show
+
+
 def test_runtime_refuses_wrong_inputs_and_files(exported, tmp_path):
     runtime = OnnxPolicy(str(exported["llllll"]))
     with pytest.raises(ExportedPolicyError, match="state: expected 48 values for design llllll"):

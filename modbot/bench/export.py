@@ -5,8 +5,8 @@ For the shipped checkpoint, on the hexapod and on lwllwl: ``modbot export`` to O
 
 - ``runtime``: ``modbot.runtime.OnnxPolicy.step`` (observation gather, latency, the graph, the hidden state
   carried, actions scaled to velocity targets) with onnxruntime on one thread;
-- ``graph``: the bare ``InferenceSession.run`` on prepared inputs, i.e. what the runtime's own Python adds is
-  the difference;
+- ``graph``: the graph alone, as the runtime runs it (``run_with_iobinding`` on arrays bound once), so what the
+  runtime's own Python adds is the difference;
 - ``torch``: the same policy through modbot's ``PolicyController`` fast path (float32, one torch thread), the
   baseline timed in the same rounds, interleaved, so load from other processes hits every path alike.
 
@@ -49,12 +49,10 @@ def bench_design(checkpoint: Path, design: str, folder: Path, calls: int, repeat
     torch_ctrl = PolicyController(policy, design)
     states, heightmaps = inference_inputs(design)
     session = runtime.session
-    feeds = {i.name: runtime._feeds.get(i.name) for i in session.get_inputs()}
-    feeds["observation"] = runtime.observation(states[0])[None]
-    feeds["heightmap"] = heightmaps[0][None]
-    outputs = [o.name for o in session.get_outputs()]
+    runtime.step(states[0], heightmaps[0])  # the bound arrays now hold a real reading
+    binding = runtime._bindings[0]
     t = timed_rounds({"runtime": controller_step(runtime.step, states, heightmaps),
-                      "graph": lambda: session.run(outputs, feeds),
+                      "graph": lambda: session.run_with_iobinding(binding),
                       "torch": controller_step(torch_ctrl, states, heightmaps)}, calls, repeats)
     r, g, b = t["runtime"], t["graph"], t["torch"]
     return {"design": design, "onnx_bytes": onnx_path.stat().st_size, "onnxruntime": onnxruntime.__version__,
