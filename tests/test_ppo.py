@@ -66,3 +66,25 @@ def test_bad_input_exits_2(tmp_path, capsys):
     assert main(["ppo", "--steps", "0", "--out", str(tmp_path / "x.csv")]) == 2
     assert "--steps" in capsys.readouterr().err
     assert not (tmp_path / "x.csv").exists()
+
+
+def test_an_interrupted_run_resumes_from_its_last_evaluation(tmp_path):
+    from modbot.bench.ppo import train_ppo
+
+    out = tmp_path / "ppo.csv"
+    args = dict(config_name="paper", out=out, total_steps=240, wall_seconds=None, eval_every=120, heights_cm=[2.0],
+                episodes=1, n_steps=20, subprocess=False)
+
+    def stop_after_the_second_evaluation(message: str) -> None:
+        if message.startswith("ppo: 120 steps"):
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        train_ppo(**args, say=stop_after_the_second_evaluation)
+    assert [int(r["steps"]) for r in csv.DictReader(out.open())] == [0, 120]
+    said = []
+    rows = train_ppo(**args, say=said.append)
+    assert said[0].startswith("ppo: resuming") and "at 120 steps" in said[0]
+    assert [r["steps"] for r in rows] == [0, 120, 240]  # the saved rows, then the rest: not 360 steps in all
+    with pytest.raises(ValueError, match="other settings"):
+        train_ppo(**(args | {"eval_every": 60}), say=said.append)

@@ -12,13 +12,15 @@ At intervals of simulator steps the policy (deterministic, no noise, one step of
 ``modbot eval`` gives a policy file) is evaluated with the paper's protocol on the training designs × terrains at
 each ``--height-cm`` (``--episodes`` perturbed starts, 200 steps, starts ``seed * 1000 + k`` as ``evaluate``); one row
 per evaluation goes to the CSV with the simulator steps spent on training so far and the wall time. Training stops
-at ``--steps`` simulator steps or ``--wall-seconds``, whichever comes first.
+at ``--steps`` simulator steps or ``--wall-seconds``, whichever comes first. The same command again resumes an
+interrupted run from its last evaluation (``FILE.state.pt``).
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import io
 import json
 import time
 from pathlib import Path
@@ -28,6 +30,7 @@ import numpy as np
 from modbot import files
 
 CSV_FIELDS = ("steps", "wall_s", "curriculum_cm", "check_distance")
+PPO_STATE_FORMAT = "modbot-ppo-state/1"
 
 
 def make_env_class():
@@ -167,10 +170,47 @@ class ProtocolEvaluator:
                 for d in self.designs}
 
 
+def _save_state(path: Path, model, venv, curriculum, rows: list[dict], train_wall: float, next_eval: int,
+                settings: dict) -> None:
+    """What a resumed run needs, as tensors and plain values (loaded with ``weights_only=True``, no pickles)."""
+    import torch
+
+    def rms(r) -> dict:
+        return {"mean": torch.as_tensor(r.mean), "var": torch.as_tensor(r.var), "count": float(r.count)}
+
+    state = {"format": PPO_STATE_FORMAT, "settings": settings, "num_timesteps": int(model.num_timesteps),
+             "policy": model.policy.state_dict(), "optimizer": model.policy.optimizer.state_dict(),
+             "obs_rms": rms(venv.obs_rms), "ret_rms": rms(venv.ret_rms), "curriculum": curriculum.state_dict(),
+             "rows": rows, "train_wall_s": float(train_wall), "next_eval": int(next_eval),
+             "torch_rng": torch.get_rng_state()}
+    buffer = io.BytesIO()
+    torch.save(state, buffer)
+    files.write_bytes(path, buffer.getvalue())
+
+
+def _load_state(path: Path, settings: dict) -> dict:
+    import torch
+
+    state = torch.load(path, map_location="cpu", weights_only=True)
+    if state.get("format") != PPO_STATE_FORMAT:
+        raise ValueError(f"{path}: not a modbot ppo state file (format {state.get('format')!r})")
+    if state["settings"] != settings:
+        changed = sorted(k for k in set(settings) | set(state["settings"])
+                         if settings.get(k) != state["settings"].get(k))
+        raise ValueError(f"{path}: written by a run with other settings ({', '.join(changed)}); resume with the "
+                         "same command, or remove the file to start over")
+    return state
+
+
 def train_ppo(config_name: str, out: Path, total_steps: int, wall_seconds: float | None, eval_every: int,
               heights_cm: list[float], episodes: int, n_steps: int = 256, seed: int = 0, subprocess: bool = True,
               say=print) -> list[dict]:
-    """Train PPO and write ``out`` (CSV, one row per evaluation) and ``out``.json (the settings)."""
+    """Train PPO and write ``out`` (CSV, one row per evaluation) and ``out``.json (the settings).
+
+    After every evaluation the run's state goes to ``out``.state.pt: the policy, the optimiser, the observation and
+    return normalisation, the curriculum, the step and training-time counters and the rows so far. The same command
+    again resumes from there (the environments start new episodes, so a resumed run continues the same training
+    but does not repeat the interrupted one's episodes bit for bit)."""
     import torch
     try:
         from stable_baselines3 import PPO
@@ -206,12 +246,35 @@ def train_ppo(config_name: str, out: Path, total_steps: int, wall_seconds: float
     rows: list[dict] = []
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
+    state_path = out.with_suffix(".state.pt")
+    settings = {"config": config_name, "steps": total_steps, "wall_seconds": wall_seconds, "eval_every": eval_every,
+                "heights_cm": list(heights_cm), "episodes": episodes, "n_steps": n_steps, "seed": seed}
+    resumed = _load_state(state_path, settings) if state_path.exists() else None
+    done_wall = 0.0  # training time of the run before this process (resumed)
+    next_eval = eval_every
+    if resumed is not None:
+        model.policy.load_state_dict(resumed["policy"])
+        model.policy.optimizer.load_state_dict(resumed["optimizer"])
+        for name in ("obs_rms", "ret_rms"):
+            r = getattr(venv, name)
+            r.mean, r.var = resumed[name]["mean"].numpy(), resumed[name]["var"].numpy()
+            r.count = resumed[name]["count"]
+        curriculum.load_state_dict(resumed["curriculum"])
+        if curriculum.level:
+            venv.env_method("set_level", curriculum.level)
+        model.num_timesteps = resumed["num_timesteps"]
+        rows, done_wall, next_eval = list(resumed["rows"]), resumed["train_wall_s"], resumed["next_eval"]
+        torch.set_rng_state(resumed["torch_rng"])
+        say(f"ppo: resuming {state_path} at {model.num_timesteps} steps, {done_wall:.0f} s of training")
     started = time.time()
     eval_seconds = [0.0]
 
+    def training_wall() -> float:
+        return done_wall + time.time() - started - eval_seconds[0]
+
     def evaluate(steps: int) -> None:
         t0 = time.time()
-        train_wall = t0 - started - eval_seconds[0]
+        train_wall = training_wall()
         model.policy.set_training_mode(False)
         top = curriculum.top_height(designs[0])
         checked = evaluator.check(model, venv.obs_rms, top)
@@ -228,6 +291,7 @@ def train_ppo(config_name: str, out: Path, total_steps: int, wall_seconds: float
             w = csv.DictWriter(f, fieldnames=fields)
             w.writeheader()
             w.writerows(rows)
+        _save_state(state_path, model, venv, curriculum, rows, train_wall, callback.next, settings)
         shown = ", ".join(f"{h:g} cm {row[f'dist_{h:g}cm']:.2f} m" for h in heights_cm)
         say(f"ppo: {steps} steps, {train_wall:.0f} s training: {shown}; curriculum {top:g} cm"
             + (f", rises to {curriculum.top_height(designs[0]):g} cm" if rose else ""))
@@ -235,15 +299,17 @@ def train_ppo(config_name: str, out: Path, total_steps: int, wall_seconds: float
     class Every(BaseCallback):
         def __init__(self):
             super().__init__()
-            self.next = eval_every
+            self.next = next_eval
 
         def _on_step(self) -> bool:
             if self.num_timesteps >= self.next:
                 self.next += eval_every
                 evaluate(self.num_timesteps)
-            if wall_seconds is not None and time.time() - started - eval_seconds[0] >= wall_seconds:
+            if wall_seconds is not None and training_wall() >= wall_seconds:
                 return False
             return self.num_timesteps < total_steps
+
+    callback = Every()
 
     files.write_text(out.with_suffix(".json"), json.dumps({
         "config": config_name, "designs": designs, "terrains": terrains, "reward": reward, "noise": noise,
@@ -252,9 +318,14 @@ def train_ppo(config_name: str, out: Path, total_steps: int, wall_seconds: float
         "ppo": {"n_envs": len(pairs), "n_steps": n_steps, "batch_size": batch, "n_epochs": 5, "learning_rate": 3e-4,
                 "gamma": 0.99, "gae_lambda": 0.95, "policy": "MlpPolicy (64, 64)", "vec_normalize": True},
         "seed": seed}, indent=1) + "\n")
-    evaluate(0)
+    if resumed is None:
+        evaluate(0)
     try:
-        model.learn(total_timesteps=total_steps, callback=Every(), progress_bar=False)
+        left = total_steps - model.num_timesteps
+        over = wall_seconds is not None and training_wall() >= wall_seconds
+        if left > 0 and not over:
+            model.learn(total_timesteps=left, callback=callback, progress_bar=False,
+                        reset_num_timesteps=resumed is None)
         if rows[-1]["steps"] != model.num_timesteps:
             evaluate(model.num_timesteps)
     finally:
