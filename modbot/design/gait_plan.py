@@ -238,7 +238,13 @@ def _plan(letters: str) -> GaitPlan:
         stance = () if wheels_carry else DEEP_STANCE
         # In the tripod's groups the deeper stance is for legs that carry the robot: as many legs as wheels or more.
         tripod_stance = stance if len(legs) >= len(wheel_ports) else ()
-        plan = _finish(design, "legs+wheels", tripod, {}, "", tripod_stance)
+        # Three legs on one side, three wheels on the other: in each group one side's leg swings beside the far
+        # side's wheels, so a slight stance overlap keeps the other legs down while it does. It lifted lllwww past
+        # the target (lowest of 10 episodes 4.44 -> 4.52 m) and wwwlll (-> 4.56 m); on the other three-leg,
+        # three-wheel designs it lowered some (lwlwwl to 4.50 m), so it stays with these two (docs/gaits.md).
+        one_side = len(legs) == 3 and len(wheel_ports) == 3 and (set(legs) <= {1, 2, 3} or set(legs) <= {4, 5, 6})
+        timing = SLIGHT_OVERLAP if one_side else ()
+        plan = _finish(design, "legs+wheels", tripod, {}, "", (*tripod_stance, *timing))
         if min(plan.phase_margins) >= MIN_MARGIN and plan.standing_margin >= MIN_MARGIN:
             return _with_reason(plan, "legs in the tripod's port groups, wheels driving")
 
