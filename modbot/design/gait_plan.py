@@ -241,7 +241,8 @@ def _plan(letters: str) -> GaitPlan:
         # Three legs on one side, three wheels on the other: in each group one side's leg swings beside the far
         # side's wheels, so a slight stance overlap keeps the other legs down while it does. It lifted lllwww past
         # the target (lowest of 10 episodes 4.44 -> 4.52 m) and wwwlll (-> 4.56 m); on the other three-leg,
-        # three-wheel designs it lowered some (lwlwwl to 4.495 m in one of 10 episodes), so it stays with these two (docs/gaits.md).
+        # three-wheel designs it lowered some (lwlwwl to 4.495 m in one of 10 episodes), so it stays with these
+        # two (docs/gaits.md).
         one_side = len(legs) == 3 and len(wheel_ports) == 3 and (set(legs) <= {1, 2, 3} or set(legs) <= {4, 5, 6})
         timing = SLIGHT_OVERLAP if one_side else ()
         plan = _finish(design, "legs+wheels", tripod, {}, "", (*tripod_stance, *timing))
