@@ -292,8 +292,9 @@ def ground_extent(terrain) -> tuple[float, float, float, float]:
     return x_min - back, x_max + ahead, y_min - side, y_max + side
 
 
-def draw_terrain(scene, terrain, name: str = "/terrain") -> None:
-    """The terrain as meshes: the ground quad and the feature boxes in a darker colour."""
+def draw_terrain(scene, terrain, name: str = "/terrain", grid: bool = True) -> None:
+    """The terrain as meshes: the ground quad and the feature boxes in a darker colour, and the ground grid
+    (``grid``; see :func:`draw_grid`)."""
     from modbot.terrain import terrain_mesh
 
     vertices, faces = terrain_mesh(terrain)
@@ -306,7 +307,17 @@ def draw_terrain(scene, terrain, name: str = "/terrain") -> None:
                               flat_shading=True)
     else:
         scene.remove_by_name(f"{name}/features")
-    x_min, x_max, y_min, y_max = gx0, gx1, gy0, gy1
+    draw_grid(scene, terrain, name, grid)
+
+
+def draw_grid(scene, terrain, name: str = "/terrain", visible: bool = True) -> None:
+    """The 0.5 m ground grid over the drawn ground, or none. The light render goes without it: viser draws it as a
+    shader over the whole ground, and under software WebGL that costs about a fifth of every frame
+    (docs/studio.md)."""
+    if not visible:
+        scene.remove_by_name(f"{name}/grid")
+        return
+    x_min, x_max, y_min, y_max = ground_extent(terrain)
     scene.add_grid(f"{name}/grid", width=x_max - x_min, height=y_max - y_min, cell_size=0.5,
                    section_size=1.0, position=((x_min + x_max) / 2, (y_min + y_max) / 2, 0.001),
                    cell_color=(170, 160, 145), section_color=(130, 120, 105))

@@ -22,7 +22,7 @@ import numpy as np
 
 from app import options, page
 from app.gui import StudioGui
-from app.scene import HeightmapView, PortMarkers, RobotView, draw_terrain
+from app.scene import HeightmapView, PortMarkers, RobotView, draw_grid, draw_terrain
 from app.sim_worker import Frame, SimWorker
 from app.state import DesignEditor, check_save_name, save_design
 from modbot.design.design import Design, DesignError
@@ -165,6 +165,7 @@ class Session:
         # browser has a GPU and draws quickly (app.page). --lite and --full fix the choice.
         self.lite = not cfg.full
         self._render_decided = cfg.lite or cfg.full
+        self._terrain_drawn = None  # the terrain last drawn, for the grid that follows the render
         self._render_by_user = False
         self.browser: page.PageReport | None = None
         page.configure(scene, self.lite)
@@ -414,6 +415,8 @@ class Session:
         if lite != self.lite:
             self.lite = lite
             page.configure(self.client.scene, lite)
+            if self._terrain_drawn is not None:
+                draw_grid(self.client.scene, self._terrain_drawn, visible=not lite)
         self.gui.show_lite(lite)
 
     def page_report(self, text: str) -> None:
@@ -631,7 +634,8 @@ class Session:
         (self.robot_view if slot == "main" else self.ghost_view).clear()
 
     def terrain_built(self, terrain) -> None:
-        draw_terrain(self.client.scene, terrain)
+        self._terrain_drawn = terrain
+        draw_terrain(self.client.scene, terrain, grid=not self.lite)
 
     def frame(self, f: Frame) -> None:
         now = time.perf_counter()

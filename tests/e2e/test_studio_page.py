@@ -39,9 +39,13 @@ def test_software_webgl_keeps_the_light_render_and_says_so(tab):
     page_shows(page, "software WebGL")
     assert session.lite and session.gui.lite.value
     wait_for(lambda: "software" in session.gui.browser_txt.value, what="the Browser field's summary")
+    nodes = session.client.scene._handle_from_node_name
+    wait_for(lambda: "/terrain/ground" in nodes, what="the terrain drawn")
+    assert "/terrain/grid" not in nodes  # the light render goes without the ground grid
     # The user may still ask for the full render; the choice sticks.
     page.get_by_label("Light render").uncheck()
     wait_for(lambda: not session.lite, what="full render on request")
+    wait_for(lambda: "/terrain/grid" in nodes, what="the ground grid with the full render")
 
 
 def test_link_opens_a_design_on_a_terrain_and_a_bad_link_says_why(tab, studio):
