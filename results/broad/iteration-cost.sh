@@ -7,6 +7,7 @@ set -euo pipefail
 cd "$(dirname "$0")/../.."
 PYTHON=${PYTHON:-python}
 OUT=${OUT:-$(mktemp -d)}
+mkdir -p "$OUT"
 for round in $(seq 1 "${ROUNDS:-1}"); do
   for preset in paper wide; do
     start=$(date +%s.%N)
