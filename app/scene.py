@@ -134,20 +134,35 @@ def set_pose(handle, position, wxyz) -> None:
         handle.wxyz = wxyz
 
 
+def mesh_material(lite: bool) -> str:
+    """The meshes' material in the light or the full render. Under software WebGL three.js's toon material costs
+    far less per pixel than its physically based standard one: with it the studio's bench played at 11.5 instead
+    of 6.5 frames per second and showed a rebuilt robot 340 instead of 500 ms after a click (docs/studio.md)."""
+    return "toon3" if lite else "standard"
+
+
 class RobotView:
     """Frames per link under ``root``, posed in world coordinates straight from PyBullet."""
 
     def __init__(self, scene, root: str = "/robot", opacity: float | None = None,
-                 tint: tuple[int, int, int] | None = None):
+                 tint: tuple[int, int, int] | None = None, material: str = "standard"):
         self.scene = scene
         self.root = root
         self.opacity = opacity
         self.tint = tint
+        self.material = material
         self.frames: list = []
         self.link_names: list[str] = []
         self.design: Design | None = None
         self._root_handle = None
         self._drawn: dict[str, object] = {}  # every link frame made so far, shown or hidden
+        self._meshes: list = []  # every mesh handle made, for a change of material
+
+    def set_material(self, material: str) -> None:
+        """Redraw every mesh made so far (and later ones) with ``material``."""
+        self.material = material
+        for mesh in self._meshes:
+            mesh.material = material
 
     def build(self, design: Design, link_names: list[str], positions=None, wxyz=None) -> None:
         """Show the frames and meshes for ``design``; ``link_names`` in ``link_poses()`` order.
@@ -198,8 +213,9 @@ class RobotView:
         frame = self.scene.add_frame(f"{self.root}/{name}", show_axes=False, visible=visible, **extra)
         for k, (colour, vertices, faces) in enumerate(meshes.parts):
             colour = self.tint if self.tint is not None else colour
-            self.scene.add_mesh_simple(f"{self.root}/{name}/visual{k}", vertices, faces, color=colour,
-                                       opacity=self.opacity, flat_shading=False, cast_shadow=self.opacity is None)
+            self._meshes.append(self.scene.add_mesh_simple(
+                f"{self.root}/{name}/visual{k}", vertices, faces, color=colour, opacity=self.opacity,
+                flat_shading=False, cast_shadow=self.opacity is None, material=self.material))
         self._drawn[name] = frame
         return frame
 
@@ -221,6 +237,7 @@ class RobotView:
         self.link_names = []
         self.design = None
         self._drawn = {}
+        self._meshes = []
 
 
 def port_local_position(port: int) -> np.ndarray:
@@ -292,7 +309,7 @@ def ground_extent(terrain) -> tuple[float, float, float, float]:
     return x_min - back, x_max + ahead, y_min - side, y_max + side
 
 
-def draw_terrain(scene, terrain, name: str = "/terrain", grid: bool = True) -> None:
+def draw_terrain(scene, terrain, name: str = "/terrain", grid: bool = True, material: str = "standard") -> None:
     """The terrain as meshes: the ground quad and the feature boxes in a darker colour, and the ground grid
     (``grid``; see :func:`draw_grid`)."""
     from modbot.terrain import terrain_mesh
@@ -301,10 +318,10 @@ def draw_terrain(scene, terrain, name: str = "/terrain", grid: bool = True) -> N
     gx0, gx1, gy0, gy1 = ground_extent(terrain)
     ground = np.array([[gx0, gy0, 0.0], [gx1, gy0, 0.0], [gx1, gy1, 0.0], [gx0, gy1, 0.0]], np.float32)
     scene.add_mesh_simple(f"{name}/ground", ground, faces[:2], color=GROUND_COLOUR, flat_shading=True,
-                          side="double", cast_shadow=False)
+                          side="double", cast_shadow=False, material=material)
     if len(faces) > 2:
         scene.add_mesh_simple(f"{name}/features", vertices[4:], faces[2:] - 4, color=FEATURE_COLOUR,
-                              flat_shading=True)
+                              flat_shading=True, material=material)
     else:
         scene.remove_by_name(f"{name}/features")
     draw_grid(scene, terrain, name, grid)

@@ -22,7 +22,7 @@ import numpy as np
 
 from app import options, page
 from app.gui import StudioGui
-from app.scene import HeightmapView, PortMarkers, RobotView, draw_grid, draw_terrain
+from app.scene import HeightmapView, PortMarkers, RobotView, draw_terrain, mesh_material
 from app.sim_worker import Frame, SimWorker
 from app.state import DesignEditor, check_save_name, save_design
 from modbot.design.design import Design, DesignError
@@ -169,10 +169,10 @@ class Session:
         self._render_by_user = False
         self.browser: page.PageReport | None = None
         page.configure(scene, self.lite)
-        self.robot_view = RobotView(scene, "/robot")
+        self.robot_view = RobotView(scene, "/robot", material=mesh_material(self.lite))
         # The comparison robot is drawn where it is simulated, translucent over the same ground: drawing it
         # beside the robot would show it on ground it does not walk on (staggered terrain differs across y).
-        self.ghost_view = RobotView(scene, "/ghost", opacity=0.45)
+        self.ghost_view = RobotView(scene, "/ghost", opacity=0.45, material=mesh_material(self.lite))
         self.markers = PortMarkers(scene, self.on_port_click)
         self.heightmap_view = HeightmapView(scene)
         client.gui.configure_theme(control_width="large", show_share_button=False)
@@ -415,8 +415,10 @@ class Session:
         if lite != self.lite:
             self.lite = lite
             page.configure(self.client.scene, lite)
+            for view in (self.robot_view, self.ghost_view):
+                view.set_material(mesh_material(lite))
             if self._terrain_drawn is not None:
-                draw_grid(self.client.scene, self._terrain_drawn, visible=not lite)
+                self.terrain_built(self._terrain_drawn)
         self.gui.show_lite(lite)
 
     def page_report(self, text: str) -> None:
@@ -635,7 +637,7 @@ class Session:
 
     def terrain_built(self, terrain) -> None:
         self._terrain_drawn = terrain
-        draw_terrain(self.client.scene, terrain, grid=not self.lite)
+        draw_terrain(self.client.scene, terrain, grid=not self.lite, material=mesh_material(self.lite))
 
     def frame(self, f: Frame) -> None:
         now = time.perf_counter()

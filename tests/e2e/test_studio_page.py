@@ -42,10 +42,17 @@ def test_software_webgl_keeps_the_light_render_and_says_so(tab):
     nodes = session.client.scene._handle_from_node_name
     wait_for(lambda: "/terrain/ground" in nodes, what="the terrain drawn")
     assert "/terrain/grid" not in nodes  # the light render goes without the ground grid
+    wait_for(lambda: session.robot_view._meshes, what="the robot drawn")
+
+    def materials() -> set[str]:
+        return {m.material for m in session.robot_view._meshes} | {nodes["/terrain/ground"].material}
+
+    assert materials() == {"toon3"}  # and with the cheaper material
     # The user may still ask for the full render; the choice sticks.
     page.get_by_label("Light render").uncheck()
     wait_for(lambda: not session.lite, what="full render on request")
     wait_for(lambda: "/terrain/grid" in nodes, what="the ground grid with the full render")
+    wait_for(lambda: materials() == {"standard"}, what="the standard material with the full render")
 
 
 def test_link_opens_a_design_on_a_terrain_and_a_bad_link_says_why(tab, studio):
