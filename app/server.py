@@ -4,7 +4,8 @@
 [--checkpoint PATH] [--max-sessions N] [--lite | --full]`` starts the studio and prints its URL. Defaults: loopback
 only, the hexapod, stairs at 10 cm, the shipped ``checkpoints/modbot-paper.pt`` (else the newest checkpoint
 there, else the tripod baseline), 4 live simulations, and per tab the render its browser can draw quickly
-(``app.page``); ``--lite`` always turns shadows and the environment map off, ``--full`` always on.
+(``app.page``); ``--lite`` always turns shadows, the environment map and the ground grid off (and draws with the
+toon material), ``--full`` always on.
 
 Everything is per client (``client.scene`` / ``client.gui`` from ``server.on_client_connect``); only the
 training job is shared, so every tab shows it and a reload finds it again. viser silently moves to the next
@@ -248,7 +249,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "newest in checkpoints/, else tripod)")
     parser.add_argument("--max-sessions", type=int, default=4, help="live simulations at once (default 4)")
     render = parser.add_mutually_exclusive_group()
-    render.add_argument("--lite", action="store_true", help="always the light render: no shadows, no environment "
+    render.add_argument("--lite", action="store_true", help="always the light render: no shadows, grid or environment "
                         "map (default: chosen per tab from the browser's WebGL renderer and frame rate)")
     render.add_argument("--full", action="store_true", help="always the full render, even under software WebGL")
     parser.add_argument("--fps", type=float, default=40.0, help="pose stream rate, Hz (default 40)")
