@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import io
 import json
 import time
 from pathlib import Path
@@ -183,9 +182,7 @@ def _save_state(path: Path, model, venv, curriculum, rows: list[dict], train_wal
              "obs_rms": rms(venv.obs_rms), "ret_rms": rms(venv.ret_rms), "curriculum": curriculum.state_dict(),
              "rows": rows, "train_wall_s": float(train_wall), "next_eval": int(next_eval),
              "torch_rng": torch.get_rng_state()}
-    buffer = io.BytesIO()
-    torch.save(state, buffer)
-    files.write_bytes(path, buffer.getvalue())
+    files.torch_save(state, path)
 
 
 def _load_state(path: Path, settings: dict) -> dict:
