@@ -90,14 +90,11 @@ def test_keyboard_shortcuts_and_clickable_diagram_ports(tab):
 
     press("z", lambda: session.onscreen == "llllll", "z: undo")
     press("y", lambda: session.onscreen == "lwllll", "y: redo")
-    page.keyboard.press("Space")
-    wait_for(lambda: session.worker.call(lambda w: w.playing), what="space: play")
+    press("Space", lambda: session.worker.call(lambda w: w.playing), "space: play")
     assert session.markers.frame.visible is False  # the port markers are hidden while it runs
-    page.keyboard.press("Space")
-    wait_for(lambda: not session.worker.call(lambda w: w.playing), what="space: pause")
+    press("Space", lambda: not session.worker.call(lambda w: w.playing), "space: pause")
     assert session.markers.frame.visible is True
-    page.keyboard.press("r")
-    wait_for(lambda: session.worker.call(lambda w: w.t) == 0.0, what="r: reset")
+    press("r", lambda: session.worker.call(lambda w: w.t) == 0.0, "r: reset")
     page.get_by_text("Help").first.click()
     page_shows(page, "Space")
 
