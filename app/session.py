@@ -165,7 +165,7 @@ class Session:
         # browser has a GPU and draws quickly (app.page). --lite and --full fix the choice.
         self.lite = not cfg.full
         self._render_decided = cfg.lite or cfg.full
-        self._terrain_drawn = None  # the terrain last drawn, for the grid that follows the render
+        self._terrain_drawn = None  # the terrain last drawn, redrawn when the render changes
         self._render_by_user = False
         self.browser: page.PageReport | None = None
         page.configure(scene, self.lite)

@@ -72,34 +72,40 @@ class OnnxPolicy:
         self._heightmap_size = int(np.prod(self._heightmap_shape))
         outputs = {o.name: o.type for o in self.session.get_outputs()}
         self._output_dtype = np.float64 if outputs.get("action") == "tensor(double)" else np.float32
+        self._bind()
         self.reset()
 
-    def reset(self) -> None:
-        """Zero the recurrent state and forget the previous reading (at the start of each run)."""
-        # Every array the graph reads or writes is allocated once and bound to it (onnxruntime's IOBinding over
-        # the arrays' own memory): a step copies the reading in and runs, with no per-call conversion of inputs
-        # and outputs. The recurrent state alternates between two sets of arrays: each step's outputs are the
-        # next step's inputs.
+    def _bind(self) -> None:
+        """Every array the graph reads or writes, allocated once and bound to it (onnxruntime's IOBinding over the
+        arrays' own memory): a step copies the reading in and runs, with no per-call conversion of inputs and
+        outputs. The recurrent state alternates between two sets of arrays: each step's outputs are the next
+        step's inputs."""
         dtype = self._dtypes
         self._observation = np.zeros((1, len(self.observation_fields)), dtype=dtype["observation"])
         self._heightmap = np.zeros(self._heightmap_shape, dtype=dtype["heightmap"])
         self._seen = (np.zeros_like(self._observation), np.zeros_like(self._heightmap))
-        self._has_previous = False
-        hidden = [{name: np.zeros(shape, dtype=dtype[name]) for name, shape in self._hidden_shapes.items()}
-                  for _ in range(2)]
+        self._hidden = [{name: np.zeros(shape, dtype=dtype[name]) for name, shape in self._hidden_shapes.items()}
+                        for _ in range(2)]  # referenced here for as long as the bindings use them
         self._action = np.zeros((1, len(self.action_fields)), dtype=self._output_dtype)
         self._torque = np.zeros_like(self._action) if self.has_torque else None
         self._bindings = []
         for now, then in ((0, 1), (1, 0)):
             binding = self.session.io_binding()
-            for name, value in (("observation", self._seen[0]), ("heightmap", self._seen[1]), *hidden[now].items()):
-                binding.bind_ortvalue_input(name, ort.OrtValue.ortvalue_from_numpy(value))
+            inputs = [("observation", self._seen[0]), ("heightmap", self._seen[1]), *self._hidden[now].items()]
             outputs = [("action", self._action), *([("torque", self._torque)] if self.has_torque else []),
-                       *((f"{name}_out", value) for name, value in hidden[then].items())]
+                       *((f"{name}_out", value) for name, value in self._hidden[then].items())]
+            for name, value in inputs:
+                binding.bind_ortvalue_input(name, ort.OrtValue.ortvalue_from_numpy(value))
             for name, value in outputs:
                 binding.bind_ortvalue_output(name, ort.OrtValue.ortvalue_from_numpy(value))
             self._bindings.append(binding)
-        self._hidden = hidden  # the arrays stay referenced as long as the bindings use them
+
+    def reset(self) -> None:
+        """Zero the recurrent state and forget the previous reading (at the start of each run)."""
+        for hidden in self._hidden:
+            for value in hidden.values():
+                value[...] = 0.0
+        self._has_previous = False
         self._turn = 0
         self.last_action = np.zeros(len(self.action_fields))
         self.last_torque = np.zeros(len(self.action_fields)) if self.has_torque else None
