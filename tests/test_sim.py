@@ -141,7 +141,8 @@ def test_jobs_run_in_this_process_use_one_torch_thread_and_restore_the_callers(m
     from modbot.control import parallel
 
     seen = []
-    monkeypatch.setattr(parallel, "run_job", lambda job: seen.append(torch.get_num_threads()) or job.seed)
+    monkeypatch.setattr(parallel, "run_batch",
+                        lambda jobs: seen.append(torch.get_num_threads()) or [j.seed for j in jobs])
     before = torch.get_num_threads()
     torch.set_num_threads(2)
     try:

@@ -4,7 +4,8 @@ The collection path is what a training iteration runs for its on-policy data: ``
 ``WorkerPool`` (spawned worker processes, one simulator per design and terrain kept in each, the controller
 rebuilt when the checkpoint file changes, the trajectory with its heightmaps sent back), with the paper preset's
 mix of controllers: the policy's own episodes and its plan through the model with correlated noise
-(``planned:0.3:...``), 100 control steps each, on the training designs and terrains. The checkpoint is a fresh copy
+(``planned:0.3:...``), 100 control steps each, four of each per design × terrain (so they run side by side in
+batches of four, as a training iteration's do), on the training designs and terrains. The checkpoint is a fresh copy
 each round, as after a training iteration, so every worker loads it again.
 
 The raw loop is the physics alone in as many worker processes: the same robot in the same world, reset by
@@ -40,6 +41,7 @@ DESIGNS = ("wllllw", "lwllwl", "llwwll")  # the paper preset's training designs
 TERRAINS = (("stairs", 10.0), ("curbs", 10.0))
 STEPS = 100  # the paper preset's data.policy_steps
 ACTION_NOISE = 0.3  # the paper preset's data.action_noise
+EPISODES = 4  # the paper preset's data.policy_episodes and data.noisy_episodes per design × terrain
 
 _RAW_WORLDS: dict = {}
 
@@ -144,17 +146,21 @@ def benchmark_collect(quick: bool = False, workers: int | None = None, sim: SimC
     machine = bench_machine()
     sim = sim or SimConfig()
     workers = workers or int(machine["cores"])
-    # quick: one round on two of the six design × terrain cells (one per worker), one episode per controller
-    rounds, episodes, cells = (1, 1, 2) if quick else (3, 2, None)
+    # quick: one round on two of the six design × terrain cells (one per worker)
+    rounds, cells = (1, 2) if quick else (3, None)
+    episodes = EPISODES
     mixes = {"training": ["{ckpt}", f"planned:{ACTION_NOISE}:{{ckpt}}"], "tripod": ["tripod"]}
     load_before = os.getloadavg()
     results = {}
     with tempfile.TemporaryDirectory(prefix="modbot-bench-collect-") as tmp, WorkerPool(workers) as pool, \
             ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=_init_worker,
                                 initargs=(os.getpid(),)) as raw:
-        # warm both pools: worker start-up and the simulators' construction are paid once per training run
-        warm = _jobs("unused", 1, 2, ["tripod"], 10**6, cells, sim)
-        _round(pool, raw, warm)
+        # warm both pools: worker start-up and the simulators' construction (one per episode of a batch) are paid
+        # once per training run
+        warm_checkpoint = Path(tmp) / "policy-warm.pt"
+        files.copy_file(checkpoints_dir() / "modbot-paper.pt", warm_checkpoint)
+        _round(pool, raw, _jobs(str(warm_checkpoint), episodes, 2, [c.format(ckpt=warm_checkpoint)
+                                                                    for c in mixes["training"]], 10**6, cells, sim))
         for name, controllers in mixes.items():
             collect_s = raw_s = 0.0
             steps = 0

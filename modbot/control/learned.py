@@ -14,20 +14,24 @@ from modbot.sim.layout import CONTROL_DT
 
 
 class LearnedController:
-    """The policy as a ``modbot.sim.controller.Controller``: mean action, no training noise, one-step latency."""
+    """The policy as a ``modbot.sim.controller.Controller``: mean action, no training noise, one-step latency.
+    With ``batch``, a ``BatchController`` of that many episodes, run through the policy in one call per step."""
 
-    def __init__(self, policy: ModularPolicy, design: Design, name: str):
+    def __init__(self, policy: ModularPolicy, design: Design, name: str, batch: int | None = None):
         self.name = name
-        self._inner = PolicyController(policy, design, deterministic=True, noise=0.0, latency=True)
+        self.batch = batch or 1
+        self._inner = PolicyController(policy, design, batch=self.batch, deterministic=True, noise=0.0,
+                                       latency=True)
 
-    def reset(self, seed: int | None = None) -> None:
-        self._inner.reset()
+    def reset(self, seed: int | list[int] | None = None) -> None:
+        self._inner.reset()  # a deterministic policy: the seeds change nothing
 
     def act(self, state: np.ndarray, heightmap: np.ndarray) -> np.ndarray:
         return self._inner(state, heightmap).numpy().astype(float)
 
 
-def load_policy_controller(path: str | Path, design: Design, control_dt: float = CONTROL_DT) -> LearnedController:
+def load_policy_controller(path: str | Path, design: Design, control_dt: float = CONTROL_DT,
+                           batch: int | None = None) -> LearnedController:
     path = Path(path)
     data = load_policy_file(path)
     check_design(data, design, path)
@@ -37,4 +41,4 @@ def load_policy_controller(path: str | Path, design: Design, control_dt: float =
         raise CheckpointError(f"checkpoint {path}: trained at control_dt={trained_dt:g} s, asked for {control_dt:g} s")
     policy = build_policy(data["policy"], path)
     policy.eval()
-    return LearnedController(policy, design, name=path.name)
+    return LearnedController(policy, design, name=path.name, batch=batch)

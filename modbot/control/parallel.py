@@ -5,6 +5,12 @@ workers pin torch to one thread so that learned controllers don't fight each oth
 whose parent dies (``kill -9`` of a training run included) exits within a second instead of lingering. A reused
 simulator rebuilds its world at every reset, so which worker runs which job, and after which others, does not change
 any trajectory: results are the same for any number of workers.
+
+Jobs that differ only in their seed and run a learned controller go to a worker together, up to ``EPISODE_BATCH``
+of them, and run side by side (``modbot.sim.rollout.run_episodes``): the policy computes their actions in one
+batched call per control step, and a planning controller makes their plans in one batched model rollout, which
+is most of what a learned controller costs at batch 1. The groups follow from the job list alone (``group_jobs``),
+so they too are the same for any number of workers; a batch changes an episode only by float rounding.
 """
 
 from __future__ import annotations
@@ -19,11 +25,11 @@ from dataclasses import dataclass, field
 
 from tqdm import tqdm
 
-from modbot.control.registry import make_controller
+from modbot.control.registry import is_learned, make_batch_controller
 from modbot.cores import usable_cores
 from modbot.design.design import Design
 from modbot.sim.config import SimConfig
-from modbot.sim.rollout import Trajectory, run_episode
+from modbot.sim.rollout import Trajectory, run_episodes
 
 
 @dataclass(frozen=True)
@@ -43,8 +49,11 @@ class EpisodeJob:
 _SIMULATORS: OrderedDict = OrderedDict()
 _CONTROLLERS: dict = {}
 # Simulators a worker keeps, least recently used dropped first: fresh terrain draws (a new instance per training
-# iteration or per evaluation episode) would otherwise leave one PyBullet world per draw behind.
-MAX_SIMULATORS = 32
+# iteration or per evaluation episode) would otherwise leave one PyBullet world per draw behind. A batch of
+# episodes needs one each; a training iteration of the paper preset touches 21 design × terrain levels with
+# batches of 4, which should not have to rebuild their worlds every iteration.
+MAX_SIMULATORS = 128
+EPISODE_BATCH = 8  # learned-controller episodes run side by side in one worker call, at most
 
 
 def _exit_with_parent(parent: int) -> None:
@@ -61,34 +70,69 @@ def _init_worker(parent: int) -> None:
     threading.Thread(target=_exit_with_parent, args=(parent,), daemon=True).start()
 
 
-def run_job(job: EpisodeJob) -> Trajectory:
-    """Run one episode in this process, reusing its simulator and controller across jobs."""
+def _batch_key(job: EpisodeJob) -> tuple:
+    return (job.design, job.terrain, job.height_cm, job.terrain_seed, job.controller, job.steps, job.perturb,
+            job.blind, job.sim.model_dump_json())
+
+
+def group_jobs(jobs: list[EpisodeJob], size: int = EPISODE_BATCH) -> list[list[int]]:
+    """Indices of ``jobs`` in the groups that run side by side: jobs equal but for their seed, in job order, at
+    most ``size`` per group; a job of a controller without a network runs alone (nothing to batch)."""
+    open_group: dict[tuple, list[int]] = {}
+    groups: list[list[int]] = []
+    for i, job in enumerate(jobs):
+        key = _batch_key(job)
+        group = open_group.get(key)
+        if group is None or len(group) >= (size if is_learned(job.controller) else 1):
+            group = open_group[key] = []
+            groups.append(group)
+        group.append(i)
+    return groups
+
+
+def _simulator(key: tuple, job: EpisodeJob, design: Design):
     from modbot.sim.simulator import Simulator
     from modbot.terrain import make_terrain
 
-    design = Design.from_string(job.design)
-    sim_key = (job.design, job.terrain, job.height_cm, job.terrain_seed, job.sim.model_dump_json())
-    sim = _SIMULATORS.get(sim_key)
+    sim = _SIMULATORS.get(key)
     if sim is None:
         while len(_SIMULATORS) >= MAX_SIMULATORS:
             old_key, old = _SIMULATORS.popitem(last=False)
             old.close()
-            for key in [k for k in _CONTROLLERS if k[4] == old_key]:
-                del _CONTROLLERS[key]
-        sim = _SIMULATORS[sim_key] = Simulator(design, make_terrain(job.terrain, job.height_cm, job.terrain_seed),
-                                               job.sim)
+            for ctl in [k for k in _CONTROLLERS if k[4] == old_key[0]]:
+                del _CONTROLLERS[ctl]
+        sim = _SIMULATORS[key] = Simulator(design, make_terrain(job.terrain, job.height_cm, job.terrain_seed),
+                                           job.sim)
     else:
-        _SIMULATORS.move_to_end(sim_key)
+        _SIMULATORS.move_to_end(key)
+    return sim
+
+
+def run_batch(jobs: list[EpisodeJob]) -> list[Trajectory]:
+    """Run jobs that differ only in their seed side by side in this process (one simulator each, reused across
+    calls; one controller for all of them, reused while its checkpoint file is unchanged)."""
+    job = jobs[0]
+    if any(_batch_key(j) != _batch_key(job) for j in jobs):
+        raise ValueError("run_batch: the jobs of a batch may differ only in their seed")
+    design = Design.from_string(job.design)
+    sim_key = (job.design, job.terrain, job.height_cm, job.terrain_seed, job.sim.model_dump_json())
+    sims = [_simulator((sim_key, slot), job, design) for slot in range(len(jobs))]
     # A checkpoint file may be rewritten between batches of jobs (training iterations): key on its mtime too.
     stamp = os.path.getmtime(job.controller.rsplit(":", 1)[-1]) if job.controller.endswith(".pt") else None
-    ctl_key = (job.design, job.controller, stamp, job.sim.control_dt, sim_key, job.steps)
+    ctl_key = (job.design, job.controller, stamp, job.sim.control_dt, sim_key, job.steps, len(jobs))
     controller = _CONTROLLERS.get(ctl_key)
     if controller is None:
         if len(_CONTROLLERS) > 64:
             _CONTROLLERS.clear()
-        controller = _CONTROLLERS[ctl_key] = make_controller(job.controller, design, job.sim.control_dt,
-                                                             terrain=sim.terrain, steps=job.steps)
-    return run_episode(sim, controller, job.steps, job.seed, perturb=job.perturb, blind=job.blind)
+        controller = _CONTROLLERS[ctl_key] = make_batch_controller(job.controller, design, len(jobs),
+                                                                   job.sim.control_dt, terrain=sims[0].terrain,
+                                                                   steps=job.steps)
+    return run_episodes(sims, controller, job.steps, [j.seed for j in jobs], perturb=job.perturb, blind=job.blind)
+
+
+def run_job(job: EpisodeJob) -> Trajectory:
+    """Run one episode in this process, reusing its simulator and controller across jobs."""
+    return run_batch([job])[0]
 
 
 class WorkerPool:
@@ -103,21 +147,23 @@ class WorkerPool:
 
     def run(self, jobs: list[EpisodeJob], progress: bool = True, desc: str = "episodes") -> list[Trajectory]:
         bar = tqdm(total=len(jobs), desc=desc, disable=not progress, unit="ep", dynamic_ncols=True, leave=False)
+        groups = group_jobs(jobs)
         try:
             if self._executor is None:
-                return self._run_here(jobs, bar)
+                return self._run_here(jobs, groups, bar)
             results: list[Trajectory | None] = [None] * len(jobs)
-            futures = {self._executor.submit(run_job, job): i for i, job in enumerate(jobs)}
+            futures = {self._executor.submit(run_batch, [jobs[i] for i in g]): g for g in groups}
             for future in as_completed(futures):
-                results[futures[future]] = future.result()
-                bar.update()
+                for i, trajectory in zip(futures[future], future.result()):
+                    results[i] = trajectory
+                bar.update(len(futures[future]))
             return results  # type: ignore[return-value]
         finally:
             bar.close()
 
     @staticmethod
-    def _run_here(jobs: list[EpisodeJob], bar: tqdm) -> list[Trajectory]:
-        """Jobs in this process on one torch thread, as in a worker: a batch-1 policy gains nothing from a
+    def _run_here(jobs: list[EpisodeJob], groups: list[list[int]], bar: tqdm) -> list[Trajectory]:
+        """Jobs in this process on one torch thread, as in a worker: a small policy batch gains nothing from a
         second thread, and on a machine busy with other work two threads fighting for a core are several times
         slower. The caller's thread count is restored afterwards."""
         import torch
@@ -125,11 +171,12 @@ class WorkerPool:
         threads = torch.get_num_threads()
         torch.set_num_threads(1)
         try:
-            out = []
-            for job in jobs:
-                out.append(run_job(job))
-                bar.update()
-            return out
+            results: list[Trajectory | None] = [None] * len(jobs)
+            for g in groups:
+                for i, trajectory in zip(g, run_batch([jobs[i] for i in g])):
+                    results[i] = trajectory
+                bar.update(len(g))
+            return results  # type: ignore[return-value]
         finally:
             torch.set_num_threads(threads)
 

@@ -8,7 +8,9 @@ The plan is the deterministic rollout of ``modbot.learn.model_env.rollout`` (the
 state, the model steps from the current one), written as a loop of the policy's compiled fast path
 (:class:`~modbot.learn.controller.PolicyController`) and the model's prediction through its network's compiled
 step (:meth:`~modbot.learn.networks.ModularGNN.compile_step`): it computes no rewards and no entropies, which nobody
-reads here. The plan had been the most expensive part of a worker's episode.
+reads here. The plan had been the most expensive part of a worker's episode; with ``batch`` episodes side by side
+(``modbot.sim.rollout.run_episodes``) their plans are one batched rollout, each episode's noise still drawn from its
+own seed.
 """
 
 from __future__ import annotations
@@ -30,23 +32,32 @@ from modbot.terrain import Terrain
 
 
 class PlannedNoiseController:
+    """A ``Controller`` (``batch=1``: ``reset(seed)``, ``act(state, heightmap)``), or with ``batch`` > 1 a
+    ``BatchController`` (``reset(seeds)``, ``act(states, heightmaps)`` on ``(batch, ...)`` rows)."""
+
     name = "planned-noise"
 
     def __init__(self, policy: ModularPolicy, model: ModularDynamics, design: Design, terrain: Terrain,
-                 steps: int, noise: float, knots: int = 10):
+                 steps: int, noise: float, knots: int = 10, batch: int | None = None):
         self.policy, self.model, self.design = policy, model, design
-        self.graph = compile_batch([design], 1)
-        self._policy_step = PolicyController(policy, design, deterministic=True, noise=0.0, latency=True)
+        self.batch = batch or 1
+        self._single = batch is None
+        self.graph = compile_batch([design], self.batch)
+        self._policy_step = PolicyController(policy, design, batch=self.batch, deterministic=True, noise=0.0,
+                                             latency=True)
         self._predict = self._model_step()
         self.heightmap = TorchHeightGrid(terrain.grid)
         self.steps, self.noise, self.knots = steps, noise, knots
-        self._rng = np.random.default_rng()
+        self._rngs = [np.random.default_rng() for _ in range(self.batch)]
         self._plan: np.ndarray | None = None
         self._t = 0
 
-    def reset(self, seed: int | None = None) -> None:
-        self._rng = np.random.default_rng(seed)
-        torch.manual_seed(0 if seed is None else seed)
+    def reset(self, seed: int | list[int] | None = None) -> None:
+        seeds = [seed] if self._single else list(seed or [None] * self.batch)
+        if len(seeds) != self.batch:
+            raise ValueError(f"{self.name}: {len(seeds)} seeds for a batch of {self.batch}")
+        self._rngs = [np.random.default_rng(s) for s in seeds]
+        torch.manual_seed(0 if seeds[0] is None else seeds[0])
         self._plan = None
         self._t = 0
 
@@ -65,39 +76,41 @@ class PlannedNoiseController:
         return lambda state, action, heightmap: m.predict(graph, state, action, heightmap)
 
     @torch.inference_mode()
-    def _make_plan(self, state: np.ndarray) -> np.ndarray:
+    def _make_plan(self, states: np.ndarray) -> np.ndarray:
+        """Start states ``(batch, S)`` -> the noisy plans ``(batch, steps, A)``."""
         act = self._policy_step
         act.reset()  # zero hidden vectors; its one-step latency: step t's action comes from imagined state t-1
-        flat = torch.as_tensor(state, dtype=torch.float32)[None]
+        flat = torch.as_tensor(np.asarray(states), dtype=torch.float32).reshape(self.batch, -1)
         s = self.graph.pack_state([flat])
         hm = sample_heightmap(self.heightmap.sample, s["body"])
         planned = []
         for t in range(self.steps):
             a = act(flat, hm)
-            planned.append(a[0].numpy())
+            planned.append(a.numpy())
             if t == self.steps - 1:
                 break
             s = self._predict(s, self.graph.pack_action([a]), hm)
             flat = self.graph.unpack_state(s)[0]
             hm = sample_heightmap(self.heightmap.sample, s["body"])
-        planned = np.stack(planned).astype(float)
-        noise = spline_noise(self._rng, self.steps, planned.shape[1], self.knots, self.steps, self.noise)
+        planned = np.stack(planned, axis=1).astype(float)
+        noise = np.stack([spline_noise(rng, self.steps, planned.shape[2], self.knots, self.steps, self.noise)
+                          for rng in self._rngs])
         return np.clip(planned + noise, -1.0, 1.0)
 
     def act(self, state: np.ndarray, heightmap: np.ndarray | None = None) -> np.ndarray:
         if self._plan is None:
             self._plan = self._make_plan(state)
-        action = self._plan[min(self._t, len(self._plan) - 1)]
+        action = self._plan[:, min(self._t, self._plan.shape[1] - 1)]
         self._t += 1
-        return action
+        return action[0] if self._single else action
 
 
-def load_planned_noise_controller(path, design: Design, terrain: Terrain, steps: int,
-                                  noise: float) -> PlannedNoiseController:
+def load_planned_noise_controller(path, design: Design, terrain: Terrain, steps: int, noise: float,
+                                  batch: int | None = None) -> PlannedNoiseController:
     data = load_policy_file(path)
     check_design(data, design, path)
     if data.get("model") is None:
         raise ValueError(f"checkpoint {path}: has no dynamics model, cannot plan actions")
     policy = build_policy(data["policy"], path).eval()
     model = build_model(data["model"], path).eval()
-    return PlannedNoiseController(policy, model, design, terrain, steps, noise)
+    return PlannedNoiseController(policy, model, design, terrain, steps, noise, batch=batch)

@@ -1,17 +1,17 @@
 """Episodes on Ray: one simulator-holding actor per CPU of the cluster, a drop-in for ``WorkerPool``.
 
-Each actor is a long-lived process that runs ``run_job`` exactly as a pool worker does (one simulator per design ×
-terrain, reused; torch on one thread), so a trajectory does not depend on which actor ran it, nor on whether Ray
-or the process pool ran it: ``RayPool(...).run(jobs)`` returns what ``WorkerPool(...).run(jobs)`` returns. The
-actors may live on other machines of a cluster; a learned controller's ``.pt`` path must then be readable there
-too (a shared file system).
+Each actor is a long-lived process that runs ``run_batch`` exactly as a pool worker does (the same groups of jobs,
+one simulator per design × terrain and batch slot, reused; torch on one thread), so a trajectory does not depend
+on which actor ran it, nor on whether Ray or the process pool ran it: ``RayPool(...).run(jobs)`` returns what
+``WorkerPool(...).run(jobs)`` returns. The actors may live on other machines of a cluster; a learned controller's
+``.pt`` path must then be readable there too (a shared file system).
 """
 
 from __future__ import annotations
 
 from tqdm import tqdm
 
-from modbot.control.parallel import EpisodeJob, run_job
+from modbot.control.parallel import EpisodeJob, group_jobs, run_batch
 from modbot.control.ray_cluster import cluster_cpus, connect
 from modbot.sim.rollout import Trajectory
 
@@ -25,8 +25,8 @@ class SimulatorActor:
 
         torch.set_num_threads(1)
 
-    def run(self, index: int, job: EpisodeJob) -> tuple[int, Trajectory]:
-        return index, run_job(job)
+    def run(self, indices: list[int], jobs: list[EpisodeJob]) -> tuple[list[int], list[Trajectory]]:
+        return indices, run_batch(jobs)
 
 
 class RayPool:
@@ -45,10 +45,11 @@ class RayPool:
         results: list[Trajectory | None] = [None] * len(jobs)
         with tqdm(total=len(jobs), desc=f"{desc} (ray)", disable=not progress, unit="ep", dynamic_ncols=True,
                   leave=False) as bar:
-            for index, trajectory in self._pool.map_unordered(lambda a, item: a.run.remote(*item),
-                                                              list(enumerate(jobs))):
-                results[index] = trajectory
-                bar.update()
+            groups = [(g, [jobs[i] for i in g]) for g in group_jobs(jobs)]
+            for indices, trajectories in self._pool.map_unordered(lambda a, item: a.run.remote(*item), groups):
+                for i, trajectory in zip(indices, trajectories):
+                    results[i] = trajectory
+                bar.update(len(indices))
         return results  # type: ignore[return-value]
 
     def close(self) -> None:

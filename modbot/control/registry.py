@@ -10,7 +10,7 @@ from modbot.control.spline import SplineController, ZeroController
 from modbot.control.tripod import CannotWalkController, TripodConfig, TripodController
 from modbot.design.design import Design
 from modbot.design.gait_plan import plan_gait
-from modbot.sim.controller import Controller
+from modbot.sim.controller import BatchController, Controller, OneAtATime
 from modbot.sim.layout import CONTROL_DT
 
 BUILTIN = ("tripod", "zero", "spline")
@@ -36,22 +36,40 @@ def make_controller(spec: str, design: Design, control_dt: float = CONTROL_DT, t
         return SplineController(design.num_joints)
     if spec.startswith("spline:"):
         return SplineController(design.num_joints, scale=_positive(spec, spec.split(":", 1)[1]))
+    if is_learned(spec):
+        return _learned(spec, design, control_dt, terrain, steps, None)
+    raise ValueError(f"controller {spec!r}: expected one of {', '.join(BUILTIN)}, "
+                     "tripod:FIELD=VALUE,... or a checkpoint path ending in .pt")
+
+
+def make_batch_controller(spec: str, design: Design, batch: int, control_dt: float = CONTROL_DT, terrain=None,
+                          steps: int = 200) -> BatchController:
+    """``make_controller``'s controller for ``batch`` episodes side by side: a policy checkpoint (plain or
+    ``planned:``) runs them through the network in one call per step; any other controller is one per episode."""
+    if is_learned(spec):
+        return _learned(spec, design, control_dt, terrain, steps, batch)
+    return OneAtATime([make_controller(spec, design, control_dt, terrain, steps) for _ in range(batch)])
+
+
+def is_learned(spec: str) -> bool:
+    """Whether ``spec`` names a policy checkpoint (plain or ``planned:``): a controller with a network."""
+    return spec.startswith("planned:") or Path(spec).suffix == ".pt"
+
+
+def _learned(spec: str, design: Design, control_dt: float, terrain, steps: int, batch: int | None):
+    """A checkpoint's controller (``batch``: ``None`` for one episode, else a ``BatchController`` of that many)."""
     if spec.startswith("planned:"):
         _, noise, checkpoint = spec.split(":", 2)
         if terrain is None:
             raise ValueError("controller planned:...: needs the terrain to plan on")
         from modbot.control.planned import load_planned_noise_controller
 
-        return load_planned_noise_controller(Path(checkpoint), design, terrain, steps, float(noise))
-    path = Path(spec)
-    if path.suffix == ".pt":
-        if not path.exists():
-            raise FileNotFoundError(f"controller: checkpoint {spec} does not exist")
-        from modbot.control.learned import load_policy_controller  # torch is only needed for learned policies
+        return load_planned_noise_controller(Path(checkpoint), design, terrain, steps, float(noise), batch=batch)
+    if not Path(spec).exists():
+        raise FileNotFoundError(f"controller: checkpoint {spec} does not exist")
+    from modbot.control.learned import load_policy_controller  # torch is only needed for learned policies
 
-        return load_policy_controller(path, design, control_dt)
-    raise ValueError(f"controller {spec!r}: expected one of {', '.join(BUILTIN)}, "
-                     "tripod:FIELD=VALUE,... or a checkpoint path ending in .pt")
+    return load_policy_controller(Path(spec), design, control_dt, batch=batch)
 
 
 def _gait(design: Design, control_dt: float, config: TripodConfig | None) -> Controller:

@@ -75,23 +75,29 @@ def motor_command(peak, no_load_speed, speed, target):
     torque was what the line allows at its new speed; if the load holds it back, it is slower and the bound is
     below the line. An unloaded joint still closes half its velocity error per sub-step; a loaded one settles
     where the line meets the load. Slowing down without reversing is braking: the current limit, the peak, aimed
-    at the target itself."""
-    speed = np.asarray(speed, dtype=float)
-    target = np.asarray(target, dtype=float)
-    step_target = speed + APPROACH * (target - speed)
-    # Written out rather than through available_torque: it runs for every joint at every physics sub-step.
-    step_speed = np.abs(step_target)
-    # A joint turning at or past its no-load speed is being driven by its load (the motor alone cannot get there):
-    # the back-EMF exceeds the supply and the motor brakes, up to the current limit, as when the loop slows down.
-    slowing = (step_target * speed > 0) & ((step_speed < np.abs(speed) - BRAKING_MARGIN * APPROACH * no_load_speed)
-                                           | (np.abs(speed) >= no_load_speed))
-    # PyBullet stops updating a motor's reported torque at a zero force bound: keep a token one (1e-4 of peak).
-    # np.minimum/np.maximum rather than np.clip: the same figures without np.clip's wrapper (~10 us per call)
-    force = peak * np.minimum(np.maximum(1.0 - step_speed / no_load_speed, MIN_FORCE_SHARE), 1.0)
-    # Braking aims straight at the target (or at standstill, if the target is the other way), so that a joint
-    # dragged faster than its command is held to it with the full current, not let off half way.
-    brake_to = np.where(target * speed > 0, target, 0.0)
-    return np.where(slowing, brake_to, step_target), np.where(slowing, peak, force)
+    at the target itself.
+
+    Sequences of floats in, lists out: it runs for every joint at every physics sub-step, where a loop over plain
+    floats costs half of what the same formula on numpy arrays does (and gives the same figures to the bit)."""
+    margin = BRAKING_MARGIN * APPROACH
+    targets, forces = [], []
+    for p, n, v, u in zip(peak, no_load_speed, speed, target):
+        step_target = v + APPROACH * (u - v)
+        step_speed = abs(step_target)
+        # A joint turning at or past its no-load speed is being driven by its load (the motor alone cannot get
+        # there): the back-EMF exceeds the supply and the motor brakes, up to the current limit, as when the loop
+        # slows down.
+        if step_target * v > 0 and (step_speed < abs(v) - margin * n or abs(v) >= n):
+            # Braking aims straight at the target (or at standstill, if the target is the other way), so that a
+            # joint dragged faster than its command is held to it with the full current, not let off half way.
+            targets.append(u if u * v > 0 else 0.0)
+            forces.append(p)
+        else:
+            targets.append(step_target)
+            # PyBullet stops updating a motor's reported torque at a zero force bound: keep a token one (1e-4 of
+            # peak).
+            forces.append(p * min(max(1.0 - step_speed / n, MIN_FORCE_SHARE), 1.0))
+    return targets, forces
 
 
 # Peak (stall) torque, continuous torque and no-load speed from robot-modules.md (HEBI X-series data).

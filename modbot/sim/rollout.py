@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from modbot.sim.blindfold import flat_heightmap
-from modbot.sim.controller import Controller
+from modbot.sim.controller import BatchController, Controller, OneAtATime
 from modbot.sim.layout import heading
 from modbot.sim.simulator import Simulator
 
@@ -46,26 +46,52 @@ def run_episode(sim: Simulator, controller: Controller, steps: int, seed: int, p
                 stop_on_flip: bool = True, blind: bool = False) -> Trajectory:
     """``blind``: the controller is handed :func:`modbot.sim.blindfold.flat_heightmap` instead of the terrain's
     (the trajectory still records the real heightmaps)."""
-    state = sim.reset(seed=seed, perturb=perturb)
-    controller.reset(seed)
-    heightmap = sim.heightmap(state)
-    states, actions, torques, heightmaps = [state], [], [], [heightmap]
-    flipped = False
+    return run_episodes([sim], OneAtATime([controller]), steps, [seed], perturb, stop_on_flip, blind)[0]
+
+
+def run_episodes(sims: list[Simulator], controller: BatchController, steps: int, seeds: list[int],
+                 perturb: bool = True, stop_on_flip: bool = True, blind: bool = False) -> list[Trajectory]:
+    """Episodes side by side, one per simulator (the same design), stepped in lockstep so that ``controller``
+    computes every episode's action in one call. Episode k starts from ``seeds[k]``; an episode that flips stops
+    there (with ``stop_on_flip``) while the others go on, its row of the batch still fed its last state."""
+    if len(sims) != len(seeds):
+        raise ValueError(f"run_episodes: {len(sims)} simulators for {len(seeds)} seeds")
+    n = len(sims)
+    state = [sim.reset(seed=s, perturb=perturb) for sim, s in zip(sims, seeds)]
+    controller.reset(list(seeds))
+    heightmap = [sim.heightmap(x) for sim, x in zip(sims, state)]
+    states = [[x] for x in state]
+    heightmaps = [[h] for h in heightmap]
+    actions: list[list[np.ndarray]] = [[] for _ in range(n)]
+    torques: list[list[np.ndarray]] = [[] for _ in range(n)]
+    flipped = [False] * n
+    running = list(range(n))
     for _ in range(steps):
-        action = controller.act(state, flat_heightmap(sim.terrain, state) if blind else heightmap)
-        state = sim.step(action)
-        heightmap = sim.heightmap(state)
-        states.append(state)
-        actions.append(np.clip(action, -1, 1))
-        torques.append(sim.torques.copy())
-        heightmaps.append(heightmap)
-        if sim.flipped(state):
-            flipped = True
-            if stop_on_flip:
-                break
-    n_act = len(sim.joints)
-    return Trajectory(
-        design=sim.design.to_string(), terrain=sim.terrain.key, height_cm=sim.terrain.height_cm, seed=seed,
-        states=np.asarray(states), actions=np.asarray(actions).reshape(-1, n_act),
-        torques=np.asarray(torques).reshape(-1, n_act), heightmaps=np.asarray(heightmaps, dtype=np.float32),
-        flipped=flipped)
+        if not running:
+            break
+        seen = [flat_heightmap(sim.terrain, x) for sim, x in zip(sims, state)] if blind else heightmap
+        action = controller.act(np.stack(state), np.stack(seen))
+        still = []
+        for k in running:
+            sim = sims[k]
+            state[k] = sim.step(action[k])
+            heightmap[k] = sim.heightmap(state[k])
+            states[k].append(state[k])
+            actions[k].append(np.clip(action[k], -1, 1))
+            torques[k].append(sim.torques.copy())
+            heightmaps[k].append(heightmap[k])
+            if sim.flipped(state[k]):
+                flipped[k] = True
+                if stop_on_flip:
+                    continue
+            still.append(k)
+        running = still
+    out = []
+    for k, sim in enumerate(sims):
+        n_act = len(sim.joints)
+        out.append(Trajectory(
+            design=sim.design.to_string(), terrain=sim.terrain.key, height_cm=sim.terrain.height_cm, seed=seeds[k],
+            states=np.asarray(states[k]), actions=np.asarray(actions[k]).reshape(-1, n_act),
+            torques=np.asarray(torques[k]).reshape(-1, n_act),
+            heightmaps=np.asarray(heightmaps[k], dtype=np.float32), flipped=flipped[k]))
+    return out

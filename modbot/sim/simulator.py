@@ -76,6 +76,7 @@ class Simulator:
         self.max_speed = np.array([j.max_speed for j in specs])
         self.max_torque = np.array([j.torque_limit for j in specs])  # stall (peak) torques
         self._no_load_speed = np.array([j.actuator.max_speed for j in specs])
+        self._motor_lists = (self.max_torque.tolist(), self._no_load_speed.tolist())  # for motor_command
         self.lower = np.array([j.lower for j in specs])
         self.upper = np.array([j.upper for j in specs])
         self.standing = np.array([a for node in design.modules
@@ -188,10 +189,9 @@ class Simulator:
         for _ in range(int(round(duration / self.config.physics_dt))):
             readings = pb.getJointStates(r, self.joints, physicsClientId=c)
             current = np.array([s[0] for s in readings])
-            speed = np.array([s[1] for s in readings])
             velocity = np.clip(np.where(self._limited, 5.0 * (targets - current), 0.0), -self.max_speed,
                                self.max_speed)
-            self._command_motors(speed, velocity)
+            self._command_motors([s[1] for s in readings], velocity.tolist())
             pb.stepSimulation(physicsClientId=c)
 
     def available_torque(self, speed: np.ndarray, target: np.ndarray) -> np.ndarray:
@@ -199,12 +199,12 @@ class Simulator:
         catalog's torque–speed line: peak at stall, zero at the no-load speed, peak when braking)."""
         return available_torque(self.max_torque, self._no_load_speed, speed, target)
 
-    def _command_motors(self, speed: np.ndarray, target: np.ndarray) -> None:
-        """Velocity motors for one physics sub-step, on the torque–speed line (``catalog.motor_command``)."""
-        step_target, force = motor_command(self.max_torque, self._no_load_speed, speed, target)
-        pb.setJointMotorControlArray(self.robot, self.joints, pb.VELOCITY_CONTROL,
-                                     targetVelocities=step_target.tolist(), forces=force.tolist(),
-                                     physicsClientId=self.client)
+    def _command_motors(self, speed: list[float], target: list[float]) -> None:
+        """Velocity motors for one physics sub-step, on the torque–speed line (``catalog.motor_command``); joint
+        speeds and velocity targets as lists of floats, rad/s."""
+        step_target, force = motor_command(*self._motor_lists, speed, target)
+        pb.setJointMotorControlArray(self.robot, self.joints, pb.VELOCITY_CONTROL, targetVelocities=step_target,
+                                     forces=force, physicsClientId=self.client)
 
     def step(self, action: np.ndarray) -> np.ndarray:
         """Apply joint-velocity targets (fractions of max speed) for one control period; return the new state."""
@@ -224,11 +224,12 @@ class Simulator:
         self._stepped = True
         # The torque bound follows the joint speed through the control period, as the motor's back-EMF does:
         # each sub-step sets it from the speeds the last one left.
-        speed = np.array([s[1] for s in readings])
+        speed = [s[1] for s in readings]
+        target = velocity.tolist()
         for k in range(self.config.substeps):
             if k:
-                speed = np.array([s[1] for s in pb.getJointStates(r, self.joints, physicsClientId=c)])
-            self._command_motors(speed, velocity)
+                speed = [s[1] for s in pb.getJointStates(r, self.joints, physicsClientId=c)]
+            self._command_motors(speed, target)
             pb.stepSimulation(physicsClientId=c)
         # The motors' torques at the end of the period, as legged_gym records them, and the new state's joint
         # angles and velocities.
