@@ -132,7 +132,9 @@ def _click_latency(session, page, clicks: int) -> dict:
 
 
 def run(out: Path, seconds: float = 6.0, clicks: int = 8, design: str = "llllll", terrain: str = "stairs",
-        height_cm: float = 10.0, controller: str = "tripod", policies: tuple[str, ...] = ()) -> dict:
+        height_cm: float = 10.0, controller: str = "tripod", policies: tuple[str, ...] = (),
+        fps: float | None = None) -> dict:
+    """``fps``: the studio's pose stream rate (default: the studio's own, ``StudioConfig.fps``)."""
     if not os.path.exists(CHROMIUM):
         raise SystemExit(f"app.bench: {CHROMIUM} is absent (apt-get install -y chromium chromium-driver); "
                          "the benchmark needs one connected browser tab")
@@ -142,8 +144,8 @@ def run(out: Path, seconds: float = 6.0, clicks: int = 8, design: str = "llllll"
     from modbot.train.environment import bench_machine
 
     # No --lite: the studio picks the render from what the page reports, as for a user.
-    studio = Studio(StudioConfig(port=_free_port(), design=design, terrain=terrain,
-                                 height_cm=height_cm, checkpoint=controller))
+    studio = Studio(StudioConfig(port=_free_port(), design=design, terrain=terrain, height_cm=height_cm,
+                                 checkpoint=controller, **({} if fps is None else {"fps": fps})))
     load_before = os.getloadavg()
     try:
         with sync_playwright() as p:
@@ -225,6 +227,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--policy", action="append", default=None,
                         help="also measure with this checkpoint in the loop (repeatable; default: the newest "
                              "checkpoint in checkpoints/, if any)")
+    parser.add_argument("--fps", type=float, default=None, help="the studio's pose stream rate, Hz (default: the "
+                        "studio's default)")
     args = parser.parse_args(argv)
     if args.policy is None:
         from app.options import checkpoints
@@ -232,7 +236,7 @@ def main(argv: list[str] | None = None) -> int:
         found = checkpoints()
         args.policy = [str(found[0])] if found else []
     results = run(Path(args.out), args.seconds, args.clicks, args.design, controller=args.controller,
-                  policies=tuple(args.policy))
+                  policies=tuple(args.policy), fps=args.fps)
     print(json.dumps(results, indent=2))
     print(f"wrote {args.out}")
     return 0 if all(results["goals"].values()) else 1

@@ -273,10 +273,10 @@ def test_half_and_half_gaits_keep_alternating_groups():
 
 
 def test_overlap_is_only_for_designs_a_swing_leaves_on_three_contacts():
-    # 0.8 where a swing leaves three contacts or fewer, 0.6 on the other searched splits with pressed feet and on
-    # three legs on one side beside three wheels, half-and-half elsewhere (the shipped designs' tripod groups, the
-    # other three-leg three-wheel designs, wheels that carry the robot, all legs).
-    for letters, duty in [("llnwwn", 0.8), ("wlnwnn", 0.8), ("nlwnnw", 0.8), ("wwnwll", 0.6), ("lnwlln", 0.6),
+    # 0.8 where a swing leaves three contacts or fewer (0.85 with a single leg), 0.6 on the other searched splits
+    # with pressed feet and on three legs on one side beside three wheels, half-and-half elsewhere (the shipped
+    # designs' tripod groups, the other three-leg three-wheel designs, wheels that carry the robot, all legs).
+    for letters, duty in [("llnwwn", 0.8), ("wlnwnn", 0.85), ("nlwnnw", 0.85), ("wwnwll", 0.6), ("lnwlln", 0.6),
                           ("lllwww", 0.6), ("wwwlll", 0.6), ("lwlwwl", 0.5), ("lwllwl", 0.5), ("llllll", 0.5)]:
         plan = plan_gait(Design.from_string(letters))
         assert dict(plan.settings).get("duty", 0.5) == duty, (letters, plan.settings)

@@ -48,12 +48,24 @@ class EpisodeJob:
 
 _SIMULATORS: OrderedDict = OrderedDict()
 _CONTROLLERS: dict = {}
-# Simulators a worker keeps, least recently used dropped first: fresh terrain draws (a new instance per training
-# iteration or per evaluation episode) would otherwise leave one PyBullet world per draw behind. A batch of
-# episodes needs one each; a training iteration of the paper preset touches 21 design × terrain levels with
-# batches of 4, which should not have to rebuild their worlds every iteration.
-MAX_SIMULATORS = 128
 EPISODE_BATCH = 8  # learned-controller episodes run side by side in one worker call, at most
+SIMULATOR_MIB = 30  # what one PyBullet world takes (measured: 29 MiB for a design on flat ground or stairs)
+
+
+def simulator_cap() -> int:
+    """How many simulators a worker keeps, least recently used dropped first: fresh terrain draws (a new instance
+    per training iteration or per evaluation episode) would otherwise leave one PyBullet world per draw behind.
+    A batch needs one world per episode, and a training iteration cycles through every design × terrain level
+    (the paper preset at 10 cm: 33 of them, in batches of 4); a cap below that rebuilds every world every
+    iteration (~35 ms each). So: half the machine's memory over one worker per core, between 32 and 192."""
+    try:
+        memory = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        return 32
+    return int(min(192, max(32, 0.5 * memory / usable_cores() / (SIMULATOR_MIB * 2**20))))
+
+
+MAX_SIMULATORS = simulator_cap()
 
 
 def _exit_with_parent(parent: int) -> None:

@@ -78,6 +78,11 @@ STRONG_HEADING = (("yaw_gain", 3.0), ("max_turn", 1.5))
 # 3 m with the half-and-half gait (all with two wheels). Where more legs or wheels stay down it walked less far
 # (llllwn 4.3 -> 2.6 m, wwnwll 4.5 -> 2.2 m): there the half-and-half gait stays (docs/gaits.md).
 OVERLAPPING_STANCE = (("duty", 0.8), ("speed", 0.27), ("lift", 0.08))
+# A single leg beside one or two wheels: its swing leaves the robot on the wheels alone, and at 80 % down it tipped
+# over in one of ten starts on two of the four such designs (wnnwln, nlwnnw). A shorter, lower swing (85 % down,
+# 6 cm) walked all four in all ten starts (lowest 3.4 m); on two-leg designs the same setting stalls 13 of 52
+# (docs/gaits.md).
+ONE_LEG_STANCE = (("duty", 0.85), ("speed", 0.27), ("lift", 0.06))
 SLIGHT_OVERLAP = (("duty", 0.6),)
 MIDDLE_PORTS = (2, 5)
 VAULT_ANGLE = math.radians(30)  # how far from the y axis a two-foot support line may run and still count as across
@@ -259,7 +264,9 @@ def _plan(letters: str) -> GaitPlan:
     if not wheel_ports:
         settings = PENTAPOD_SETTINGS if len(legs) == 5 else ()
     else:
-        if len(legs) <= 2 and len(wheel_ports) <= 2:  # a swing leaves it on three contacts or fewer
+        if len(legs) == 1 and len(wheel_ports) <= 2:
+            timing = ONE_LEG_STANCE
+        elif len(legs) <= 2 and len(wheel_ports) <= 2:  # a swing leaves it on three contacts or fewer
             timing = OVERLAPPING_STANCE
         elif stance:
             # The other searched splits with pressed feet, a slight overlap (duty 0.6): over all 728 designs it
