@@ -1,7 +1,7 @@
 """PPO against MBRL: distance against simulator steps, and the comparison at PPO's budget.
 
     python results/ppo_vs_mbrl.py PPO.csv MBRL_METRICS.csv [--mbrl-final M] [--mbrl-reduced DIR ...]
-        [--png docs/ppo-vs-mbrl.png]
+        [--mbrl-curve LABEL=METRICS.csv ...] [--png docs/ppo-vs-mbrl.png]
 
 PPO.csv is a `modbot ppo --out` file (the paper's protocol at 2 and 10 cm on the training designs × terrains, at
 intervals). MBRL_METRICS.csv is an MBRL run's metrics.csv: its per-iteration evaluation (4 starts per design ×
@@ -9,8 +9,9 @@ terrain at the curriculum's top level) against its simulated transitions (data_t
 for training, evaluation episodes included, as they are training data) and its wall time (seconds_total summed).
 ``--mbrl-final M`` marks that run's final policy under the paper's protocol (M m at 2 cm, e.g. Table 1's training-
 designs row) at its last step count; each ``--mbrl-reduced`` is a `modbot table2` trial folder whose policy was
-evaluated with the protocol (its designs × terrains at 2 cm, table2-cells.json) and is drawn at its step count.
-Prints a markdown table: PPO at its last evaluation, the MBRL run at the same steps and at the same wall time.
+evaluated with the protocol (its designs × terrains at 2 cm, table2-cells.json) and is drawn at its step count;
+each ``--mbrl-curve LABEL=METRICS.csv`` is another MBRL run's own evaluation, drawn (e.g. one in another simulator
+than the budget-defining run). Prints a markdown table: PPO at its last evaluation, the MBRL run at the same steps and at the same wall time.
 """
 
 from __future__ import annotations
@@ -63,9 +64,17 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("mbrl", type=Path)
     p.add_argument("--mbrl-final", type=float, default=None)
     p.add_argument("--mbrl-reduced", type=Path, action="append", default=[])
+    p.add_argument("--mbrl-curve", action="append", default=[], metavar="LABEL=METRICS.csv")
+    p.add_argument("--mbrl-label", default="MBRL (shipped run)", help="the MBRL_METRICS run's name on the plot")
     p.add_argument("--png", type=Path, default=None)
     args = p.parse_args(argv)
     try:
+        curves = []
+        for item in args.mbrl_curve:
+            label, sep, path = item.partition("=")
+            if not sep or not label or not path:
+                raise ValueError(f"--mbrl-curve {item!r}: expected LABEL=METRICS.csv")
+            curves.append((label, read_mbrl(Path(path))))
         ppo, mbrl = read_ppo(args.ppo), read_mbrl(args.mbrl)
         reduced = [pt for pt in (reduced_point(f) for f in args.mbrl_reduced) if pt is not None]
     except (OSError, ValueError, KeyError) as err:
@@ -110,7 +119,10 @@ def main(argv: list[str] | None = None) -> int:
             ax.plot(xs, [r["dist_10cm"] for r in ppo], "s--", color="tab:red", alpha=0.6,
                     label="PPO, protocol at 10 cm")
         ax.plot([r["steps"] for r in mbrl], [r["eval"] for r in mbrl], "-", color="tab:blue",
-                label="MBRL (shipped run), own eval at its curriculum level")
+                label=f"{args.mbrl_label}, own eval at its curriculum level")
+        for (label, rows), colour in zip(curves, ("tab:purple", "tab:orange", "tab:brown", "tab:olive")):
+            ax.plot([r["steps"] for r in rows], [r["eval"] for r in rows], "-", color=colour,
+                    label=f"{label}, own eval at its curriculum level")
         if reduced:
             ax.plot([s for s, _ in reduced], [v for _, v in reduced], "D", color="tab:green",
                     label="MBRL, table2 preset (dJ-eJ), protocol at 2 cm")

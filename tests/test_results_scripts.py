@@ -144,3 +144,8 @@ def test_ppo_vs_mbrl_compares_at_equal_steps_and_wall_time_and_plots(tmp_path):
     assert "PPO reached the MBRL policy's 2.50 m at 2 cm after 60,000 steps" in proc.stdout
     assert png.stat().st_size > 10_000
     assert run("ppo_vs_mbrl.py", str(mbrl), str(mbrl)).returncode == 2
+    # another MBRL run drawn beside the budget-defining one; a malformed one is refused in one line
+    assert run("ppo_vs_mbrl.py", str(ppo), str(mbrl), "--mbrl-curve", f"today={mbrl}", "--png",
+               str(png)).returncode == 0
+    bad = run("ppo_vs_mbrl.py", str(ppo), str(mbrl), "--mbrl-curve", str(mbrl))
+    assert bad.returncode == 2 and "expected LABEL=METRICS.csv" in bad.stderr
