@@ -23,15 +23,18 @@ def job(controller: str, seed: int, **kw) -> EpisodeJob:
                          "seed": seed, "steps": 20, **kw})
 
 
-def test_jobs_equal_but_for_their_seed_are_grouped_in_order_up_to_the_batch_size():
-    ck = str(SHIPPED)
-    jobs = ([job(ck, s) for s in range(EPISODE_BATCH + 2)] + [job(ck, 50, terrain="curbs")]
-            + [job(ck, 60), job("tripod", 70), job("tripod", 71)] + [job(f"planned:0.3:{ck}", 80)])
+def test_jobs_are_grouped_in_order_up_to_the_batch_size():
+    ck, planned = str(SHIPPED), f"planned:0.3:{SHIPPED}"
+    n = EPISODE_BATCH
+    jobs = ([job(ck, s) for s in range(n + 1)] + [job(ck, 50, terrain="curbs"), job(ck, 51, design="wllllw")]
+            + [job("tripod", 70), job("tripod", 71)]
+            + [job(planned, 80), job(planned, 81, terrain="curbs"), job(planned, 82)])
     groups = group_jobs(jobs)
-    assert groups[0] == list(range(EPISODE_BATCH))  # the first full batch
-    assert groups[1] == [EPISODE_BATCH, EPISODE_BATCH + 1, EPISODE_BATCH + 3]  # the rest of that kind, in order
-    assert [EPISODE_BATCH + 2] in groups  # another terrain: a group of its own
-    assert [EPISODE_BATCH + 4] in groups and [EPISODE_BATCH + 5] in groups  # no network: one job each
+    assert groups[0] == list(range(n))  # the first full batch
+    assert groups[1] == [n, n + 1]  # the rest, with an episode on other terrain: a plain policy needs no common one
+    assert [n + 2] in groups  # another design: another graph
+    assert [n + 3] in groups and [n + 4] in groups  # no network: one job each
+    assert [n + 5, n + 7] in groups and [n + 6] in groups  # a planner imagines its terrain: one terrain a batch
     assert sorted(i for g in groups for i in g) == list(range(len(jobs)))
 
 
@@ -147,6 +150,15 @@ def test_batched_episodes_do_not_depend_on_the_number_of_workers():
         np.testing.assert_array_equal(a.states, b.states)
 
 
-def test_run_batch_refuses_jobs_that_differ_in_more_than_their_seed():
-    with pytest.raises(ValueError, match="only in their seed"):
-        run_batch([job(str(SHIPPED), 0), job(str(SHIPPED), 1, height_cm=6.0)])
+def test_episodes_on_different_terrains_share_a_batch_and_keep_their_own_worlds():
+    runs = run_batch([job(str(SHIPPED), 0, steps=12), job(str(SHIPPED), 0, terrain="curbs", steps=12)])
+    assert [(r.terrain.split("-")[0], r.seed) for r in runs] == [("stairs", 0), ("curbs", 0)]
+    assert not np.array_equal(runs[0].heightmaps, runs[1].heightmaps)
+
+
+def test_run_batch_refuses_jobs_that_cannot_share_a_batch():
+    with pytest.raises(ValueError, match="must share design, controller"):
+        run_batch([job(str(SHIPPED), 0), job(str(SHIPPED), 1, design="wllllw")])
+    planned = f"planned:0.3:{SHIPPED}"
+    with pytest.raises(ValueError, match="for a planning controller, the terrain"):
+        run_batch([job(planned, 0), job(planned, 1, height_cm=6.0)])

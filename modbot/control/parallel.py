@@ -82,14 +82,26 @@ def _init_worker(parent: int) -> None:
     threading.Thread(target=_exit_with_parent, args=(parent,), daemon=True).start()
 
 
+def _sim_key(job: EpisodeJob) -> tuple:
+    return (job.design, job.terrain, job.height_cm, job.terrain_seed, job.sim.model_dump_json())
+
+
+def _plans_on_its_terrain(controller: str) -> bool:
+    """A planning controller imagines the terrain itself, so its batch needs one terrain for all episodes."""
+    return controller.startswith("planned:")
+
+
 def _batch_key(job: EpisodeJob) -> tuple:
-    return (job.design, job.terrain, job.height_cm, job.terrain_seed, job.controller, job.steps, job.perturb,
-            job.blind, job.sim.model_dump_json())
+    """What the jobs of one batch share: one design (one graph for the network), controller, episode length and
+    simulator settings; with a planning controller also the terrain. A plain policy sees its terrain only through
+    each episode's own heightmap, so its episodes on different terrains or draws run side by side."""
+    common = (job.design, job.controller, job.steps, job.perturb, job.blind, job.sim.model_dump_json())
+    return common + (_sim_key(job) if _plans_on_its_terrain(job.controller) else ())
 
 
 def group_jobs(jobs: list[EpisodeJob], size: int = EPISODE_BATCH) -> list[list[int]]:
-    """Indices of ``jobs`` in the groups that run side by side: jobs equal but for their seed, in job order, at
-    most ``size`` per group; a job of a controller without a network runs alone (nothing to batch)."""
+    """Indices of ``jobs`` in the groups that run side by side (see ``_batch_key``), in job order, at most ``size``
+    per group; a job of a controller without a network runs alone (nothing to batch)."""
     open_group: dict[tuple, list[int]] = {}
     groups: list[list[int]] = []
     for i, job in enumerate(jobs):
@@ -121,17 +133,18 @@ def _simulator(key: tuple, job: EpisodeJob, design: Design):
 
 
 def run_batch(jobs: list[EpisodeJob]) -> list[Trajectory]:
-    """Run jobs that differ only in their seed side by side in this process (one simulator each, reused across
+    """Run jobs of one group (``group_jobs``) side by side in this process (one simulator each, reused across
     calls; one controller for all of them, reused while its checkpoint file is unchanged)."""
     job = jobs[0]
     if any(_batch_key(j) != _batch_key(job) for j in jobs):
-        raise ValueError("run_batch: the jobs of a batch may differ only in their seed")
+        raise ValueError("run_batch: the jobs of a batch must share design, controller, episode length and "
+                         "simulator settings (and, for a planning controller, the terrain)")
     design = Design.from_string(job.design)
-    sim_key = (job.design, job.terrain, job.height_cm, job.terrain_seed, job.sim.model_dump_json())
-    sims = [_simulator((sim_key, slot), job, design) for slot in range(len(jobs))]
+    sims = [_simulator((_sim_key(j), slot), j, design) for slot, j in enumerate(jobs)]
     # A checkpoint file may be rewritten between batches of jobs (training iterations): key on its mtime too.
     stamp = os.path.getmtime(job.controller.rsplit(":", 1)[-1]) if job.controller.endswith(".pt") else None
-    ctl_key = (job.design, job.controller, stamp, job.sim.control_dt, sim_key, job.steps, len(jobs))
+    terrain_key = _sim_key(job) if _plans_on_its_terrain(job.controller) else None
+    ctl_key = (job.design, job.controller, stamp, job.sim.control_dt, terrain_key, job.steps, len(jobs))
     controller = _CONTROLLERS.get(ctl_key)
     if controller is None:
         if len(_CONTROLLERS) > 64:
