@@ -3,8 +3,9 @@
     python bench/profile_collect.py [--substeps N] [--lines 30]
 
 Runs the paper preset's data-phase mix -- the shipped policy's own episodes and its plan through the model with
-correlated noise (``planned:0.3:...``), wllllw and lwllwl on 10 cm stairs, 100 steps each -- through ``run_job`` (the
-pool workers' function) with warm simulators and controllers under cProfile, then the raw PyBullet loop of
+correlated noise (``planned:0.3:...``), four episodes of each on wllllw and lwllwl on 10 cm stairs, 100 steps each --
+in the groups a training iteration's jobs run in (``group_jobs``, then ``run_batch``: the pool workers' function)
+with warm simulators and controllers under cProfile, then the raw PyBullet loop of
 ``modbot bench collect`` on the same episodes, and prints both times, their ratio and the profile (cumulative, then
 own time). Time it alone on the machine; a loaded machine changes the shares.
 """
@@ -19,7 +20,7 @@ import time
 import torch
 
 from modbot.bench.collect import raw_episode, start_joint_angles
-from modbot.control.parallel import EpisodeJob, run_job
+from modbot.control.parallel import EpisodeJob, group_jobs, run_batch
 from modbot.paths import checkpoints_dir
 from modbot.sim.config import SimConfig
 
@@ -32,14 +33,23 @@ def main() -> None:
     torch.set_num_threads(1)
     sim = SimConfig() if args.substeps is None else SimConfig(substeps=args.substeps)
     ckpt = str(checkpoints_dir() / "modbot-paper.pt")
-    jobs = [EpisodeJob(design=d, terrain="stairs", height_cm=10.0, controller=c, seed=i, steps=100, sim=sim)
-            for i, (d, c) in enumerate((d, c) for d in ("wllllw", "lwllwl") for c in (ckpt, f"planned:0.3:{ckpt}"))]
-    for job in jobs:  # warm: simulators built, controllers loaded
-        run_job(job)
+    cells = [(d, c) for d in ("wllllw", "lwllwl") for c in (ckpt, f"planned:0.3:{ckpt}")]
+    jobs = [EpisodeJob(design=d, terrain="stairs", height_cm=10.0, controller=c, seed=4 * i + k, steps=100, sim=sim)
+            for i, (d, c) in enumerate(cells) for k in range(4)]
+    groups = group_jobs(jobs)
+
+    def collect() -> list:
+        runs = [None] * len(jobs)
+        for g in groups:
+            for i, run in zip(g, run_batch([jobs[i] for i in g])):
+                runs[i] = run
+        return runs
+
+    collect()  # warm: simulators built, controllers loaded
     profile = cProfile.Profile()
     t0 = time.perf_counter()
     profile.enable()
-    runs = [run_job(job) for job in jobs]
+    runs = collect()
     profile.disable()
     profiled = time.perf_counter() - t0
     t0 = time.perf_counter()
@@ -48,8 +58,7 @@ def main() -> None:
                     start_joint_angles(job.design, run.states[0]))
     raw = time.perf_counter() - t0
     t0 = time.perf_counter()
-    for job in jobs:
-        run_job(job)
+    collect()
     plain = time.perf_counter() - t0
     print(f"collection {plain:.2f} s (profiled {profiled:.2f} s), raw PyBullet loop {raw:.2f} s, "
           f"ratio {raw / plain:.3f}; physics step {sim.physics_dt:.5f} s x {sim.substeps}")
