@@ -66,6 +66,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--mbrl-reduced", type=Path, action="append", default=[])
     p.add_argument("--mbrl-curve", action="append", default=[], metavar="LABEL=METRICS.csv")
     p.add_argument("--mbrl-label", default="MBRL (shipped run)", help="the MBRL_METRICS run's name on the plot")
+    p.add_argument("--mbrl-final-label", default="MBRL final policy, protocol at 2 cm",
+                   help="the --mbrl-final point's name on the plot")
     p.add_argument("--png", type=Path, default=None)
     args = p.parse_args(argv)
     try:
@@ -128,7 +130,7 @@ def main(argv: list[str] | None = None) -> int:
                     label="MBRL, table2 preset (dJ-eJ), protocol at 2 cm")
         if args.mbrl_final is not None:
             ax.plot([mbrl[-1]["steps"]], [args.mbrl_final], "*", ms=14, color="tab:blue",
-                    label="MBRL final policy, protocol at 2 cm")
+                    label=args.mbrl_final_label)
         ax.axvline(last["steps"], color="grey", lw=0.8, ls=":")
         ax.set_xscale("symlog", linthresh=1e4)
         ax.set_xlim(left=0, right=max(mbrl[-1]["steps"], last["steps"]) * 1.3)
