@@ -6,11 +6,12 @@ whose parent dies (``kill -9`` of a training run included) exits within a second
 simulator rebuilds its world at every reset, so which worker runs which job, and after which others, does not change
 any trajectory: results are the same for any number of workers.
 
-Jobs that differ only in their seed and run a learned controller go to a worker together, up to ``EPISODE_BATCH``
-of them, and run side by side (``modbot.sim.rollout.run_episodes``): the policy computes their actions in one
-batched call per control step, and a planning controller makes their plans in one batched model rollout, which
-is most of what a learned controller costs at batch 1. The groups follow from the job list alone (``group_jobs``),
-so they too are the same for any number of workers; a batch changes an episode only by float rounding.
+Jobs of one design and learned controller (a planner's also on one terrain) go to a worker together, up to
+``EPISODE_BATCH`` of them, and run side by side (``modbot.sim.rollout.run_episodes``): the policy computes their
+actions in one batched call per control step, and a planning controller makes their plans in one batched model
+rollout, which is most of what a learned controller costs at batch 1. The groups follow from the job list alone
+(``group_jobs``), so they too are the same for any number of workers; a batch changes an episode only by float
+rounding.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from dataclasses import dataclass, field
 
 from tqdm import tqdm
 
-from modbot.control.registry import is_learned, make_batch_controller
+from modbot.control.registry import is_learned, make_batch_controller, plans_on_terrain
 from modbot.cores import usable_cores
 from modbot.design.design import Design
 from modbot.sim.config import SimConfig
@@ -86,17 +87,12 @@ def _sim_key(job: EpisodeJob) -> tuple:
     return (job.design, job.terrain, job.height_cm, job.terrain_seed, job.sim.model_dump_json())
 
 
-def _plans_on_its_terrain(controller: str) -> bool:
-    """A planning controller imagines the terrain itself, so its batch needs one terrain for all episodes."""
-    return controller.startswith("planned:")
-
-
 def _batch_key(job: EpisodeJob) -> tuple:
     """What the jobs of one batch share: one design (one graph for the network), controller, episode length and
     simulator settings; with a planning controller also the terrain. A plain policy sees its terrain only through
     each episode's own heightmap, so its episodes on different terrains or draws run side by side."""
     common = (job.design, job.controller, job.steps, job.perturb, job.blind, job.sim.model_dump_json())
-    return common + (_sim_key(job) if _plans_on_its_terrain(job.controller) else ())
+    return common + (_sim_key(job) if plans_on_terrain(job.controller) else ())
 
 
 def group_jobs(jobs: list[EpisodeJob], size: int = EPISODE_BATCH) -> list[list[int]]:
@@ -140,10 +136,17 @@ def run_batch(jobs: list[EpisodeJob]) -> list[Trajectory]:
         raise ValueError("run_batch: the jobs of a batch must share design, controller, episode length and "
                          "simulator settings (and, for a planning controller, the terrain)")
     design = Design.from_string(job.design)
-    sims = [_simulator((_sim_key(j), slot), j, design) for slot, j in enumerate(jobs)]
+    # Episode k needs a world of its own design × terrain: the k-th of that key in this batch, so that a key met
+    # in several batches reuses the same few worlds.
+    seen: dict[tuple, int] = {}
+    sims = []
+    for j in jobs:
+        key = _sim_key(j)
+        slot = seen[key] = seen.get(key, -1) + 1
+        sims.append(_simulator((key, slot), j, design))
     # A checkpoint file may be rewritten between batches of jobs (training iterations): key on its mtime too.
     stamp = os.path.getmtime(job.controller.rsplit(":", 1)[-1]) if job.controller.endswith(".pt") else None
-    terrain_key = _sim_key(job) if _plans_on_its_terrain(job.controller) else None
+    terrain_key = _sim_key(job) if plans_on_terrain(job.controller) else None
     ctl_key = (job.design, job.controller, stamp, job.sim.control_dt, terrain_key, job.steps, len(jobs))
     controller = _CONTROLLERS.get(ctl_key)
     if controller is None:

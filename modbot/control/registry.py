@@ -53,12 +53,18 @@ def make_batch_controller(spec: str, design: Design, batch: int, control_dt: flo
 
 def is_learned(spec: str) -> bool:
     """Whether ``spec`` names a policy checkpoint (plain or ``planned:``): a controller with a network."""
-    return spec.startswith("planned:") or Path(spec).suffix == ".pt"
+    return plans_on_terrain(spec) or Path(spec).suffix == ".pt"
+
+
+def plans_on_terrain(spec: str) -> bool:
+    """Whether ``spec``'s controller imagines the terrain itself (``planned:``), so that every episode it drives at
+    once must be on one terrain."""
+    return spec.startswith("planned:")
 
 
 def _learned(spec: str, design: Design, control_dt: float, terrain, steps: int, batch: int | None):
     """A checkpoint's controller (``batch``: ``None`` for one episode, else a ``BatchController`` of that many)."""
-    if spec.startswith("planned:"):
+    if plans_on_terrain(spec):
         _, noise, checkpoint = spec.split(":", 2)
         if terrain is None:
             raise ValueError("controller planned:...: needs the terrain to plan on")
