@@ -229,8 +229,9 @@ def test_save_checks_names_and_confirms_overwrite(tab, tmp_path, monkeypatch):
     page_shows(page, "Overwrite design 'my-bot'?")
     assert Design.load(mine / "my-bot.json").to_string() == "wnllnw"
     page.get_by_role("button", name="Overwrite").click()
-    page_shows(page, "Design saved")
-    assert Design.load(mine / "my-bot.json").to_string() == "llllll"
+    # The first save's "Design saved" may still be on the page, so wait for the file itself.
+    wait_for(lambda: Design.load(mine / "my-bot.json").to_string() == "llllll", what="the overwritten design")
+    page_shows(page, "llllll → ")
     # Saved designs are listed apart from the shipped ones.
     wait_for(lambda: "my-bot (llllll)" in session.gui.user_dd.options, what="the saved design in 'Your designs'")
     assert not any(o.startswith("my-bot") for o in session.gui.design_dd.options)
