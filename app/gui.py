@@ -136,8 +136,8 @@ class StudioGui:
         gui = self.gui
         with gui.add_folder("View"):
             self.lite = gui.add_checkbox("Light render", s.lite, hint="no shadows, environment map or grid, toon "
-                                         "material: quick under software WebGL; set by itself from what this "
-                                         "browser reports")
+                                         "material, half the pixels: quick under software WebGL; set by itself "
+                                         "from what this browser reports")
             self.lite.on_update(guarded(s, "Light render")(lambda e: s.set_lite(self.lite.value, by_user=True)))
             self.reset_view_btn = gui.add_button("Reset view", hint="back to the default view of the robot")
             self.reset_view_btn.on_click(guarded(s, "Reset view")(lambda e: s.reset_view()))

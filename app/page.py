@@ -1,5 +1,5 @@
 """3b. One tab's page script (renderer and frame-rate probe, link parameters, shortcut keys) and its render quality:
-light (no shadows, no environment map) or full.
+light (no shadows, no environment map, half the pixels) or full.
 
 Under software WebGL (SwiftShader, llvmpipe: a laptop whose browser has no GPU driver, or headless Chromium) the
 full render's shadow maps and environment map cost seconds per change and leave a couple of frames per second.
@@ -178,6 +178,29 @@ def page_script(field_id: str, measure_fps: bool, shortcuts: bool, phase: str = 
     for token, value in values.items():
         source = source.replace(token, value)
     return source
+
+
+LITE_PIXEL_RATIO = 0.5
+
+
+def pixel_ratio_script(ratio: float | None) -> str:
+    """JavaScript that draws the 3D view at ``ratio`` canvas pixels per CSS pixel (None: viser's own adaptive
+    ratio). Under software WebGL a frame's cost grows with its pixels: at half the ratio the bench's frame rate
+    while a run plays went from 5.5-9 to 15-30 frames per second (docs/studio.md). viser reads its fixed ratio from
+    the page's ``?fixedDpr=`` or from its settings store, which it exposes as ``window.__viserTestpoints``; the
+    script waits for the viewer to mount, and leaves a ratio the user put in the address alone."""
+    source = """
+(() => {
+  if (new URLSearchParams(location.search).has("fixedDpr")) return;
+  let tries = 100;
+  (function apply() {
+    const points = window.__viserTestpoints;
+    if (points && points.devSettings) points.devSettings.set({ fixedDpr: __RATIO__ });
+    else if (tries-- > 0) setTimeout(apply, 100);
+  })();
+})();
+"""
+    return source.replace("__RATIO__", "null" if ratio is None else json.dumps(float(ratio)))
 
 
 def run_script(client, source: str) -> bool:

@@ -340,6 +340,21 @@ def draw_grid(scene, terrain, name: str = "/terrain", visible: bool = True) -> N
                    cell_color=(170, 160, 145), section_color=(130, 120, 105))
 
 
+HEIGHT_BAND_M = 0.05  # the points' colour steps every 5 cm of terrain height
+TOP_HEIGHT_M = 0.4  # blue at the ground, red from 40 cm up
+
+
+def heightmap_colours(heights: np.ndarray, blind: bool) -> np.ndarray:
+    """One RGB row per point: grey when blindfolded, else blue → red by terrain height in 5 cm bands. The bands
+    keep the colours unchanged over most steps, so they need not be sent again: a point cloud whose colours
+    change redraws at about two thirds of the frame rate of one whose points alone move (docs/studio.md)."""
+    if blind:
+        return np.tile(np.array([[120, 120, 120]], np.uint8), (len(heights), 1))
+    banded = np.round(np.asarray(heights, dtype=float) / HEIGHT_BAND_M) * HEIGHT_BAND_M
+    rel = np.clip(banded / TOP_HEIGHT_M, 0, 1)
+    return np.column_stack([40 + 215 * rel, 120 + 60 * (1 - rel), 255 * (1 - rel)]).astype(np.uint8)
+
+
 class HeightmapView:
     """The 21×21 points the policy sees, drawn in the world (terrain height under each point)."""
 
@@ -351,6 +366,7 @@ class HeightmapView:
         self.offsets = heightmap_offsets().reshape(-1, 2)
         self.handle = None
         self.visible = True
+        self._colours: np.ndarray | None = None  # the colours last sent
 
     def update(self, state: np.ndarray, heightmap: np.ndarray, blind: bool) -> None:
         if not self.visible:
@@ -360,17 +376,15 @@ class HeightmapView:
         ox, oy = self.offsets[:, 0], self.offsets[:, 1]
         points = np.column_stack([x + c * ox - s * oy, y + s * ox + c * oy,
                                   z + np.asarray(heightmap, dtype=float).reshape(-1) + 0.012]).astype(np.float32)
-        if blind:
-            colours = np.tile(np.array([[120, 120, 120]], np.uint8), (len(points), 1))
-        else:
-            rel = np.clip(points[:, 2] / 0.4, 0, 1)  # terrain height: blue at the ground, red at 40 cm
-            colours = np.column_stack([40 + 215 * rel, 120 + 60 * (1 - rel), 255 * (1 - rel)]).astype(np.uint8)
+        colours = heightmap_colours(points[:, 2], blind)
         if self.handle is None:
             self.handle = self.scene.add_point_cloud(self.name, points, colours, point_size=0.011,
                                                      point_shape="circle", precision="float32")
         else:
             self.handle.points = points
-            self.handle.colors = colours
+            if not np.array_equal(colours, self._colours):
+                self.handle.colors = colours
+        self._colours = colours
 
     def set_visible(self, visible: bool) -> None:
         self.visible = visible

@@ -65,6 +65,11 @@ def follow_target(body_position) -> np.ndarray:
     return np.asarray(body_position, dtype=float)[:3] + LOOK_AHEAD
 
 
+# How often the heightmap points move while a run plays, Hz. A points update costs the browser more than a pose
+# update: under software WebGL the light render plays at 24 instead of 29 frames per second with them moving at
+# 15 Hz (docs/studio.md), so it moves them less often.
+HEIGHTMAP_HZ_FULL = 15.0
+HEIGHTMAP_HZ_LITE = 5.0
 GHOST_IN_VIEW_M = 2.5  # the camera frames robot and ghost together while they are at most this far apart
 
 
@@ -164,6 +169,7 @@ class Session:
         # Every tab starts in the light render; the page script's report turns the full one on where the
         # browser has a GPU and draws quickly (app.page). --lite and --full fix the choice.
         self.lite = not cfg.full
+        self.heightmap_hz = HEIGHTMAP_HZ_LITE if self.lite else HEIGHTMAP_HZ_FULL
         self._render_decided = cfg.lite or cfg.full
         self._terrain_drawn = None  # the terrain last drawn, redrawn when the render changes
         self._render_by_user = False
@@ -195,6 +201,7 @@ class Session:
         self.worker.start()
         page.run_script(client, page.page_script(self.gui.browser_txt._impl.uuid,
                                                  measure_fps=not self._render_decided, shortcuts=True))
+        page.run_script(client, page.pixel_ratio_script(page.LITE_PIXEL_RATIO if self.lite else None))
 
     # --- lifetime ----------------------------------------------------------------------------------------------
     def close(self) -> None:
@@ -414,7 +421,9 @@ class Session:
             self._render_by_user = self._render_decided = True
         if lite != self.lite:
             self.lite = lite
+            self.heightmap_hz = HEIGHTMAP_HZ_LITE if lite else HEIGHTMAP_HZ_FULL
             page.configure(self.client.scene, lite)
+            page.run_script(self.client, page.pixel_ratio_script(page.LITE_PIXEL_RATIO if lite else None))
             for view in (self.robot_view, self.ghost_view):
                 view.set_material(mesh_material(lite))
             if self._terrain_drawn is not None:
@@ -451,15 +460,17 @@ class Session:
             if not self.lite and not self._render_by_user and report.slow:
                 self.set_lite(True)
                 self.notify("Switched to the light render", f"{report.reason()} with shadows and the environment "
-                            "map on; they are off now (View → Light render).", "info")
+                            "map on; they are off now, and the view is drawn at half resolution (View → Light "
+                            "render).", "info")
             return
         if self._render_decided:
             return
         if report.software or report.slow:
             self._render_decided = True
             self.set_lite(True)
-            self.notify("Light render", f"{report.reason()}: shadows and the environment map stay off so the "
-                        "studio stays quick (View → Light render to change).", "info")
+            self.notify("Light render", f"{report.reason()}: shadows and the environment map stay off and the view "
+                        "is drawn at half resolution, so the studio stays quick (View → Light render to change).",
+                        "info")
         elif report.fps is not None:
             self._render_decided = True
             self.set_lite(False)
@@ -650,10 +661,10 @@ class Session:
             if f.ghost_positions is not None and self.ghost_view.frames:
                 self.ghost_view.update(f.ghost_positions, f.ghost_wxyz)
             # The browser redraws the points and re-renders the readouts' markdown on every change: at "max"
-            # every frame has a new step, so both are rate-limited (12 Hz, the control rate; 5 Hz) to leave
-            # software WebGL its frames.
-            if f.new_step and self.show_heightmap and (now - self._last_heightmap_t >= 1 / 15 or not
-                                                       f.readouts["playing"]):
+            # every frame has a new step, so both are rate-limited (HEIGHTMAP_HZ_*; 5 Hz) to leave software
+            # WebGL its frames.
+            if f.new_step and self.show_heightmap and (now - self._last_heightmap_t >= 1 / self.heightmap_hz
+                                                       or not f.readouts["playing"]):
                 self._last_heightmap_t = now
                 self.heightmap_view.update(f.state, f.heightmap, f.blind)
             if self.follow:

@@ -2,10 +2,13 @@
 
 import json
 
+import numpy as np
+
 import pytest
 
 from app import options
-from app.page import MIN_FPS, link_parameters, page_script, parse_report
+from app.page import MIN_FPS, link_parameters, page_script, parse_report, pixel_ratio_script
+from app.scene import HEIGHT_BAND_M, heightmap_colours
 
 
 def test_reports_and_the_render_decision():
@@ -34,6 +37,21 @@ def test_the_script_reports_into_its_field_and_lists_the_keys():
     js = page_script("abc-123", measure_fps=True, shortcuts=True)
     assert 'label[for="\' + fieldId + \'"]' in js and '"abc-123"' in js and '["space", "r", "z", "y"]' in js
     assert "[]" in page_script("abc-123", measure_fps=True, shortcuts=False, phase="recheck")
+
+
+def test_the_pixel_ratio_script_sets_viewers_ratio_and_leaves_the_users_alone():
+    assert "fixedDpr: 0.5" in pixel_ratio_script(0.5) and "fixedDpr: null" in pixel_ratio_script(None)
+    assert 'has("fixedDpr")' in pixel_ratio_script(0.5)  # a ratio in the page's address wins
+
+
+def test_heightmap_colours_step_in_bands_and_grey_when_blind():
+    heights = np.array([0.0, 0.2 * HEIGHT_BAND_M, 0.4 * HEIGHT_BAND_M, HEIGHT_BAND_M, 0.5])
+    c = heightmap_colours(heights, blind=False)
+    assert c.dtype == np.uint8 and c.shape == (5, 3)
+    assert (c[0] == c[1]).all() and (c[1] == c[2]).all()  # within a band: unchanged, so not sent again
+    assert not (c[2] == c[3]).all() and c[3, 0] > c[0, 0] and c[3, 2] < c[0, 2]  # higher: redder, less blue
+    assert (c[4] == [255, 120, 0]).all()  # from 40 cm up: red
+    assert (heightmap_colours(heights, blind=True) == 120).all()
 
 
 @pytest.mark.parametrize("value,ok", [(0, True), (10, True), ("8", True), (20.0, True), (7, False), (25, False),
@@ -83,3 +101,34 @@ def test_the_studio_starts_with_the_shipped_policy_whatever_the_file_times(tmp_p
     assert options.default_controller() == str(tmp_path / "checkpoints" / "modbot-paper.pt")
     (tmp_path / "checkpoints" / "modbot-paper.pt").unlink()
     assert options.default_controller().endswith("modbot-paper-torque.pt")  # else the newest
+
+
+def test_the_heightmap_view_sends_its_colours_only_when_they_change():
+    from app.scene import HeightmapView
+
+    class Cloud:
+        def __init__(self):
+            self.sent = []
+
+        def __setattr__(self, key, value):
+            if key == "colors":
+                self.sent.append(value)
+            object.__setattr__(self, key, value)
+
+    class Scene:
+        def add_point_cloud(self, name, points, colours, **kwargs):
+            self.cloud = Cloud()
+            return self.cloud
+
+    scene = Scene()
+    view = HeightmapView(scene)
+    state = np.zeros(6)
+    state[2] = 0.3
+    flat = np.full(441, -0.3)  # the ground under every point
+    view.update(state, flat, blind=False)
+    state[0] = 0.05  # a step on: the points move, the colours stay
+    view.update(state, flat + 0.01, blind=False)
+    assert scene.cloud.sent == []
+    view.update(state, flat + 0.1, blind=False)  # a stair under every point: new colours
+    view.update(state, flat + 0.1, blind=True)  # blindfolded: grey
+    assert len(scene.cloud.sent) == 2 and (scene.cloud.sent[-1] == 120).all()

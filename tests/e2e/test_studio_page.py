@@ -13,6 +13,9 @@ from conftest import CHROMIUM, free_port
 
 from test_studio_browser import page_shows, wait_for
 
+from app.page import LITE_PIXEL_RATIO
+from app.session import HEIGHTMAP_HZ_FULL, HEIGHTMAP_HZ_LITE
+
 pytestmark = pytest.mark.browser
 
 
@@ -48,11 +51,20 @@ def test_software_webgl_keeps_the_light_render_and_says_so(tab):
         return {m.material for m in session.robot_view._meshes} | {nodes["/terrain/ground"].material}
 
     assert materials() == {"toon3"}  # and with the cheaper material
+    assert session.heightmap_hz == HEIGHTMAP_HZ_LITE
+
+    def pixels_per_css_pixel() -> float:  # the 3D view's canvas (the widest one; the 2D overlay has no pixels)
+        return page.evaluate("Math.max(...Array.from(document.querySelectorAll('canvas'))"
+                             ".map(c => c.width / Math.max(1, c.clientWidth)))")
+
+    wait_for(lambda: abs(pixels_per_css_pixel() - LITE_PIXEL_RATIO) < 0.01, what="the view at half resolution")
     # The user may still ask for the full render; the choice sticks.
     page.get_by_label("Light render").uncheck()
     wait_for(lambda: not session.lite, what="full render on request")
     wait_for(lambda: "/terrain/grid" in nodes, what="the ground grid with the full render")
     wait_for(lambda: materials() == {"standard"}, what="the standard material with the full render")
+    wait_for(lambda: pixels_per_css_pixel() > 0.7, what="the full render's own resolution")
+    assert session.heightmap_hz == HEIGHTMAP_HZ_FULL
 
 
 def test_link_opens_a_design_on_a_terrain_and_a_bad_link_says_why(tab, studio):
