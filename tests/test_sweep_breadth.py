@@ -57,3 +57,38 @@ def test_the_report_summarises_and_pairs_the_breadth_over_seeds(tmp_path):
     text = (tmp_path / "report.md").read_text()
     assert f"**wide** − paper, {name}: 0.50, 95 % interval" in text
     assert "each episode its own evaluation draw" in text
+
+
+def test_the_report_counts_climbs_per_group_beside_the_baselines_on_the_same_draws(tmp_path):
+    spec = SweepSpec(config="learn-check", arms=[Arm(name="paper"), Arm(name="wide", set=["designs=wide"])],
+                     seeds=[0, 1], eval=EvalProtocol(extra_designs=["fourleg-unseen"], terrain_draw="episode"))
+    save_spec(spec, tmp_path)
+
+    def cell(controller, design, terrain, height, passed):
+        return {"controller": controller, "design": design, "terrain": terrain, "height_cm": height,
+                "passed": passed}
+
+    tripod = [cell("tripod", "lwllwl", "stairs", 10.0, [2, 2]), cell("tripod", "wwllll", "stairs", 10.0, [1, 0])]
+    (tmp_path / "baseline.json").write_text(json.dumps({"cells": tripod}))
+    risers = {("paper", 0): 1, ("paper", 1): 2, ("wide", 0): 3, ("wide", 1): 5}
+    for (arm, seed), n in risers.items():
+        table = _table(2.0, 0.5)
+        table["controller"] = "policy-best.pt"
+        table["table"][0]["design_names"] = ["lwllwl"]  # the seen designs' row
+        table["extra"] = [{"designs": "fourleg-unseen", "design_names": ["wwllll"], "terrains": "seen",
+                           "height_cm": 10.0, "controller": 1.0}]
+        table["cells"] = [cell("policy-best.pt", "lwllwl", "stairs", 10.0, [n, n + 1]),
+                          cell("policy-best.pt", "lwllwl", "stairs", 2.0, [9, 9]),  # not at 10 cm: not counted
+                          cell("tripod", "lwllwl", "stairs", 10.0, [7, 7]),  # the baseline's: not the policy's
+                          cell("policy-best.pt", "wwllll", "curbs", 10.0, [n])]
+        path = trial_dir(tmp_path, arm, seed) / TABLE
+        path.parent.mkdir(parents=True)
+        path.write_text(json.dumps(table))
+    report = build_report(tmp_path)
+    seen = "passed seen, stairs, 10 cm"
+    assert report["climbs"] == [seen, "passed fourleg-unseen, curbs, 10 cm"]
+    assert report["per_arm"]["wide"]["figures"][seen]["values"] == {"0": 3.5, "1": 5.5}
+    assert report["against_reference"]["wide"][seen]["mean"] == pytest.approx(2.5)
+    assert report["baseline_climbs"] == {seen: 2.0, "passed fourleg-unseen, stairs, 10 cm": 0.5}
+    text = (tmp_path / "report.md").read_text()
+    assert f"**wide** − paper, {seen}: 2.50 risers" in text and "seen, stairs, 10 cm 2.00" in text

@@ -3,7 +3,8 @@ arm against the first, the seed-paired difference with its interval and a verdic
 
 Beside the distances, the breadth figures (``breadth GROUP, TERRAIN, H cm``): per design group, terrain and
 height, the share of the group's designs on which a trial's policy went at least as far as the baseline; they are
-summarised and paired over seeds like the distances, as shares (0-1).
+summarised and paired over seeds like the distances, as shares (0-1). And the climbs (``passed GROUP, TERRAIN,
+10 cm``): features passed per episode at 10 cm, beside the baseline's on the same terrain draws.
 
 ``report.json`` holds it all (the evidence a recipe change cites), ``report.md`` is the same for reading, and
 ``report.png`` shows per arm each seed's Table 1 mean and held-out-design 10 cm rows as points beside the arm's
@@ -15,10 +16,12 @@ from __future__ import annotations
 import io
 from pathlib import Path
 
+import numpy as np
+
 from modbot import files
 from modbot.sweep.spec import SweepSpec, load_spec, trial_dir
 from modbot.sweep.stats import LEVEL, paired, summarise
-from modbot.sweep.trial import TABLE, read_json, row_key, table1_mean, write_json_atomic
+from modbot.sweep.trial import BASELINE, TABLE, read_json, row_key, table1_mean, write_json_atomic
 
 MEAN = "Table 1 mean"
 REPORT_JSON, REPORT_MD, REPORT_PNG = "report.json", "report.md", "report.png"
@@ -29,18 +32,50 @@ def breadth_key(figure: dict) -> str:
     return f"breadth {figure['group']}, {Path(figure['terrain']).stem}, {figure['height_cm']:g} cm"
 
 
-def collect(spec: SweepSpec, sweep_dir: Path) -> tuple[dict, list[str], list[str], list[str]]:
+CLIMB_HEIGHT_CM = 10.0  # the climbing targets are at Table 1's top height
+
+
+def climb_figures(table: dict, baseline_cells: list[dict] = ()) -> tuple[dict[str, float], dict[str, float]]:
+    """Features passed per episode (stair risers, curbs, blocks) at ``CLIMB_HEIGHT_CM`` on each terrain, averaged
+    over every episode of a design group (Table 1's seen and unseen designs, each extra group): the trial's policy
+    as ``passed GROUP, TERRAIN, 10 cm``, and the baseline on the same terrain draws (``baseline_cells``, the
+    sweep's ``baseline.json``) under the same names. -> (policy figures, baseline figures)."""
+    groups: dict[str, set[str]] = {}
+    for row in table["table"] + table.get("extra", []):
+        if "design_names" in row:
+            groups.setdefault(row["designs"], set(row["design_names"]))
+    policy_cells = [c for c in table.get("cells", []) if c.get("controller") == table.get("controller")]
+    out: tuple[dict[str, float], dict[str, float]] = ({}, {})
+    for figures, cells in zip(out, (policy_cells, baseline_cells)):
+        for group, names in groups.items():
+            for terrain in dict.fromkeys(c["terrain"] for c in cells):
+                passed = [x for c in cells if c["design"] in names and c["terrain"] == terrain
+                          and float(c["height_cm"]) == CLIMB_HEIGHT_CM for x in c.get("passed", [])]
+                if passed:
+                    figures[f"passed {group}, {Path(terrain).stem}, {CLIMB_HEIGHT_CM:g} cm"] = float(np.mean(passed))
+    return out
+
+
+def collect(spec: SweepSpec, sweep_dir: Path) -> tuple[dict, list[str], list[str], list[str], list[str], dict]:
     """-> ({arm: {seed: {figure: value}}}, Table 1's row names in order, the extra rows' names, the breadth
-    figures' names) over the trials that have a table."""
+    figures' names, the climb figures' names, {climb figure: the baseline's value}) over the trials that have a
+    table."""
     figures: dict[str, dict[int, dict[str, float]]] = {a.name: {} for a in spec.arms}
     rows: list[str] = []
     extra: list[str] = []
     shares: list[str] = []
+    climbs: list[str] = []
+    baseline_climbs: dict[str, float] = {}
+    baseline_cells = (read_json(sweep_dir / BASELINE) or {}).get("cells", [])
     for arm, seed in spec.trials():
         table = read_json(trial_dir(sweep_dir, arm, seed) / TABLE)
         if table is None:
             continue
         values = {MEAN: table1_mean(table)}
+        ours, theirs = climb_figures(table, baseline_cells)
+        values.update(ours)
+        climbs += [k for k in ours if k not in climbs]
+        baseline_climbs.update(theirs)
         for names, source in ((rows, table["table"]), (extra, table.get("extra", []))):
             for row in source:
                 key = row_key(row)
@@ -53,7 +88,7 @@ def collect(spec: SweepSpec, sweep_dir: Path) -> tuple[dict, list[str], list[str
             if key not in shares:
                 shares.append(key)
         figures[arm][seed] = values
-    return figures, rows, extra, shares
+    return figures, rows, extra, shares, climbs, baseline_climbs
 
 
 def held_out_rows(rows: list[str], height_cm: float = 10.0) -> list[str]:
@@ -64,8 +99,8 @@ def build_report(sweep_dir: str | Path) -> dict:
     """Read every finished trial of the sweep in ``sweep_dir`` and write report.json, report.md and report.png."""
     sweep_dir = Path(sweep_dir)
     spec = load_spec(sweep_dir)
-    figures, rows, extra, shares = collect(spec, sweep_dir)
-    names = [MEAN] + rows + extra + shares
+    figures, rows, extra, shares, climbs, baseline_climbs = collect(spec, sweep_dir)
+    names = [MEAN] + rows + extra + shares + climbs
     reference = spec.arms[0].name
     per_arm = {}
     for arm in spec.arms:
@@ -82,7 +117,8 @@ def build_report(sweep_dir: str | Path) -> dict:
     missing = [f"{a}-s{s}" for a, s in spec.trials() if s not in figures[a]]
     report = {"sweep": sweep_dir.name, "config": spec.config, "set": spec.set, "level": LEVEL,
               "arms": [a.name for a in spec.arms], "reference": reference, "seeds": spec.seeds,
-              "eval": spec.eval.model_dump(mode="json"), "rows": names, "breadth": shares,
+              "eval": spec.eval.model_dump(mode="json"), "rows": names, "breadth": shares, "climbs": climbs,
+              "baseline_climbs": baseline_climbs,
               "held_out_10cm": held_out_rows(rows),
               "missing_trials": missing, "per_arm": per_arm, "against_reference": comparisons}
     write_json_atomic(sweep_dir / REPORT_JSON, report)
@@ -113,7 +149,8 @@ def markdown(report: dict) -> str:
              f"{p['steps']} steps per cell (eval seed {p['seed']}; terrain: "
              f"{'each episode its own evaluation draw' if p.get('terrain_draw') == 'episode' else 'one instance'}"
              f"). Distances in metres; breadth figures are shares of a group's designs where the policy goes at least "
-             f"as far as the baseline (0-1); intervals are {level} t intervals over seeds.", ""]
+             f"as far as the baseline (0-1); `passed` figures are features passed per episode at 10 cm; intervals are "
+             f"{level} t intervals over seeds.", ""]
     if report["missing_trials"]:
         lines += [f"Not finished (left out): {', '.join(report['missing_trials'])}.", ""]
     lines += ["## Verdicts against " + f"`{report['reference']}`", ""]
@@ -121,9 +158,10 @@ def markdown(report: dict) -> str:
         lines.append("One arm only: nothing to compare.")
     for arm, figures in report["against_reference"].items():
         at_10cm = [b for b in report.get("breadth", []) if b.endswith(", 10 cm")]
-        for name in [MEAN, *report["held_out_10cm"], *at_10cm]:
+        stairs = [c for c in report.get("climbs", []) if ", stairs, " in c]
+        for name in [MEAN, *report["held_out_10cm"], *at_10cm, *stairs]:
             d = figures[name]
-            unit = "" if name.startswith("breadth ") else " m"
+            unit = "" if name.startswith("breadth ") else " risers" if name.startswith("passed ") else " m"
             lines.append(f"- **{arm}** − {report['reference']}, {name}: {_m(d['mean'])}{unit}, {level} interval "
                          f"{_ci(d['ci'])} over {d['n']} paired seeds: **{d['verdict']}**")
     lines += ["", "## Per arm (mean, sd, interval over seeds)", "",
@@ -136,6 +174,11 @@ def markdown(report: dict) -> str:
             s = report["per_arm"][arm]["figures"][name]
             cells.append(f"{_m(s['mean'])} ± {_m(s['sd'])} {_ci(s['ci'])}")
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    climbs = report.get("baseline_climbs", {})
+    if climbs:
+        lines += ["", "The baseline on the same terrain draws (the same for every trial), features passed per "
+                  "episode: " + "; ".join(f"{name[len('passed '):]} {value:.2f}" for name, value in climbs.items())
+                  + "."]
     if report["against_reference"]:
         lines += ["", f"## Seed-paired differences against `{report['reference']}`", "",
                   "| figure | " + " | ".join(report["against_reference"]) + " |",
