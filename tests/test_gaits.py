@@ -250,17 +250,18 @@ def _feet_down(controller: TripodController, port: int, times: np.ndarray) -> np
 def test_overlapping_stances_swing_one_group_at_a_time_over_the_same_ground_speed():
     design = Design.from_string("llnwwn")  # two legs beside two wheels: the plan overlaps the legs' stances
     plan = plan_gait(design)
-    assert dict(plan.settings)["duty"] == pytest.approx(0.8) and plan.groups == ((1,), (2,))
+    duty = gait_plan.OVERLAPPING_STANCE[0][1]
+    assert dict(plan.settings)["duty"] == pytest.approx(duty) and plan.groups == ((1,), (2,))
     controller = TripodController(design, plan=plan)
     period, speed = controller.config.period, controller.config.speed
     times = (np.arange(400) + 0.5) / 400 * period  # off the phase boundaries, where a foot is at stance height
     down = {port: _feet_down(controller, port, times) for port in (1, 2)}
-    assert down[1].mean() == pytest.approx(0.8, abs=0.01) and down[2].mean() == pytest.approx(0.8, abs=0.01)
+    assert down[1].mean() == pytest.approx(duty, abs=0.01) and down[2].mean() == pytest.approx(duty, abs=0.01)
     assert (down[1] | down[2]).all()  # never both in the air
     # A stance foot moves back at the ground speed: over its stance it covers speed × duty × period.
-    start, end = controller._foot_target(1, 1e-9, 0.0), controller._foot_target(1, 0.8 * period - 1e-9, 0.0)
-    assert start[0] - end[0] == pytest.approx(speed * 0.8 * period, abs=1e-6)
-    assert plan.stroke == pytest.approx(speed * 0.8 * period)
+    start, end = controller._foot_target(1, 1e-9, 0.0), controller._foot_target(1, duty * period - 1e-9, 0.0)
+    assert start[0] - end[0] == pytest.approx(speed * duty * period, abs=1e-6)
+    assert plan.stroke == pytest.approx(speed * duty * period)
     assert plan.judged_stroke == pytest.approx(speed * 0.5 * period)  # the check's stroke: as if half-and-half
 
 
@@ -273,10 +274,12 @@ def test_half_and_half_gaits_keep_alternating_groups():
 
 
 def test_overlap_is_only_for_designs_a_swing_leaves_on_three_contacts():
-    # 0.8 where a swing leaves three contacts or fewer (0.85 with a single leg), 0.6 on the other searched splits
-    # with pressed feet and on three legs on one side beside three wheels, half-and-half elsewhere (the shipped
-    # designs' tripod groups, the other three-leg three-wheel designs, wheels that carry the robot, all legs).
-    for letters, duty in [("llnwwn", 0.8), ("wlnwnn", 0.85), ("nlwnnw", 0.85), ("wwnwll", 0.6), ("lnwlln", 0.6),
+    # 0.75 where a swing leaves three contacts or fewer (0.85 with a single leg, or with two on the narrowest
+    # stances), 0.6 on the other searched splits with pressed feet and on three legs on one side beside three wheels,
+    # half-and-half elsewhere (the shipped designs' tripod groups, the other three-leg three-wheel designs, wheels
+    # that carry the robot, all legs).
+    for letters, duty in [("llnwwn", 0.75), ("nnwwll", 0.75), ("wlnwnn", 0.85), ("nlwnnw", 0.85), ("nllnww", 0.85),
+                          ("wwnlln", 0.85), ("wwnwll", 0.6), ("lnwlln", 0.6),
                           ("lllwww", 0.6), ("wwwlll", 0.6), ("lwlwwl", 0.5), ("lwllwl", 0.5), ("llllll", 0.5)]:
         plan = plan_gait(Design.from_string(letters))
         assert dict(plan.settings).get("duty", 0.5) == duty, (letters, plan.settings)

@@ -73,16 +73,20 @@ DEEP_STANCE = (("stance_depth", 0.01),)
 STRONG_HEADING = (("yaw_gain", 3.0), ("max_turn", 1.5))
 # ... and with one or two legs, a group that swings for half the cycle leaves the robot on one or two legs and wheels
 # that, on their torque-speed line, cannot push at the gait's speed: it stalls or tips. Overlapping stances
-# (each foot down 80 % of the cycle, so one group swings for a fifth of it while the other stands in the middle of
-# its stroke) at 0.27 m/s with an 8 cm lift and feet at the wheels' height walked all twelve designs that missed
-# 3 m with the half-and-half gait (all with two wheels). Where more legs or wheels stay down it walked less far
-# (llllwn 4.3 -> 2.6 m, wwnwll 4.5 -> 2.2 m): there the half-and-half gait stays (docs/gaits.md).
-OVERLAPPING_STANCE = (("duty", 0.8), ("speed", 0.27), ("lift", 0.08))
+# (each foot down most of the cycle, so one group swings while the other stands in the middle of its stroke) at
+# 0.27 m/s with an 8 cm lift and feet at the wheels' height walked all twelve designs that missed 3 m with the
+# half-and-half gait (all with two wheels). Where more legs or wheels stay down it walked less far (llllwn 4.3 ->
+# 2.6 m, wwnwll 4.5 -> 2.2 m): there the half-and-half gait stays. Down 75 % of the cycle rather than 80 %: over 20
+# starts of each of the 52 two-leg designs (two start seeds) 2 missed the target instead of 5, and they went
+# 0.14 m further on average (docs/gaits.md).
+OVERLAPPING_STANCE = (("duty", 0.75), ("speed", 0.27), ("lift", 0.08))
 # A single leg beside one or two wheels: its swing leaves the robot on the wheels alone, and at 80 % down it tipped
 # over in one of ten starts on two of the four such designs (wnnwln, nlwnnw). A shorter, lower swing (85 % down,
-# 6 cm) walked all four in all ten starts (lowest 3.4 m); on two-leg designs the same setting stalls 13 of 52
-# (docs/gaits.md).
-ONE_LEG_STANCE = (("duty", 0.85), ("speed", 0.27), ("lift", 0.06))
+# 6 cm) walked all four in all ten starts (lowest 3.4 m). On two-leg designs the same setting stalls 13 of 52; it
+# serves the two whose feet and wheels stand on the narrowest support (nllnww, wwnlln: 7.8 cm of standing margin,
+# the next 10.1 cm), which tipped over in 1-4 of ten starts with any longer swing and in none with it.
+SHORT_SWING = (("duty", 0.85), ("speed", 0.27), ("lift", 0.06))
+NARROW_STANCE_M = 0.09  # a two-leg design's standing margin under which it swings as a one-leg design
 SLIGHT_OVERLAP = (("duty", 0.6),)
 MIDDLE_PORTS = (2, 5)
 VAULT_ANGLE = math.radians(30)  # how far from the y axis a two-foot support line may run and still count as across
@@ -261,13 +265,14 @@ def _plan(letters: str) -> GaitPlan:
             return _with_reason(plan, f"5 legs, radial, the middle pair vaulting: "
                                       f"{' / '.join(_groups_text((g,)) for g in groups)}")
     # The search ranks on the tripod's stroke; the plan's margins are then those of its own settings.
+    overlapping = False
     if not wheel_ports:
         settings = PENTAPOD_SETTINGS if len(legs) == 5 else ()
     else:
         if len(legs) == 1 and len(wheel_ports) <= 2:
-            timing = ONE_LEG_STANCE
+            timing = SHORT_SWING
         elif len(legs) <= 2 and len(wheel_ports) <= 2:  # a swing leaves it on three contacts or fewer
-            timing = OVERLAPPING_STANCE
+            timing, overlapping = OVERLAPPING_STANCE, True
         elif stance:
             # The other searched splits with pressed feet, a slight overlap (duty 0.6): over all 728 designs it
             # lifted lnwlln past 3 m (2.93 -> 3.29 m) and moved the others by +0.06 m on average, none below
@@ -317,6 +322,8 @@ def _plan(letters: str) -> GaitPlan:
         refined = [finish(_refine(rank, *entry)) for entry in per_split]
         plan = max(refined, key=_verdict_rank)
     if settings:
+        if overlapping and plan.standing_margin < NARROW_STANCE_M:
+            settings = (*SHORT_SWING, *STRONG_HEADING)
         plan = _finish(design, family, plan.groups, plan.hip_offsets, "", settings)
     groups = plan.groups
     worst = min((m for i, m in enumerate(plan.phase_margins) if not plan.phase_ok(i)), default=0.0)
