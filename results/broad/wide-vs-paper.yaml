@@ -1,5 +1,5 @@
 # The wide preset against the paper preset, five paired seeds (issue point 3's first comparison). Run it with
-#   modbot sweep --file results/broad/wide-vs-paper.yaml --out sweeps/wide-vs-paper --workers-per-trial 2
+#   modbot sweep --file results/broad/wide-vs-paper.yaml --out results/broad/sweeps/wide-vs-paper --workers-per-trial 2
 # The wide arm is preset wide written as overrides of the paper preset (tests/test_broad_training.py checks that
 # they are the same config). Every trial is judged on terrain draws of the evaluation block (each episode its own),
 # which no training, validation or selection draws from, with the tripod re-measured on the same draws; beside
