@@ -74,6 +74,22 @@ def browser(studio):
         b.close()
 
 
+def studio_state(studio, page=None) -> str:
+    """What the studio and the page were doing, for a failure message: the sessions (design on screen, whether
+    the simulation thread is up and ready), the queue, and the end of the page's text."""
+    sessions = [f"{s.onscreen or '(nothing on screen)'}, thread {'alive' if s.worker.is_alive() else 'ended'}, "
+                f"{'ready' if s.worker.ready.is_set() else 'building'}" for s in studio.session_list()]
+    with studio._lock:
+        waiting = len(studio._waiting)
+    text = ""
+    if page is not None:
+        try:
+            text = page.evaluate("document.body.innerText")[-300:].replace("\n", " | ")
+        except Exception as err:  # a crashed or closed page says so
+            text = f"(page unreadable: {type(err).__name__})"
+    return f"sessions {sessions}, {waiting} queued; page text: {text!r}"
+
+
 @pytest.fixture()
 def tab(studio, browser):
     """(page, session): a fresh browser tab and its server-side session, robot on screen."""
@@ -87,7 +103,7 @@ def tab(studio, browser):
         if new and new[0].onscreen:
             session = new[0]
         time.sleep(0.05)
-    assert session is not None, "the browser tab never got a session"
+    assert session is not None, f"the browser tab never got a session: {studio_state(studio, page)}"
     page.wait_for_function("document.body.innerText.includes('Robot on screen')", timeout=120000)
     yield page, session
     page.close()

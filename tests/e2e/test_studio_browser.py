@@ -49,7 +49,16 @@ def fill_text(page, handle, label: str, text: str) -> None:
 
 
 def page_shows(page, text: str, timeout: float = 15000) -> None:
-    page.wait_for_function("t => document.body.innerText.includes(t)", arg=text, timeout=timeout)
+    from playwright.sync_api import TimeoutError as PageTimeout
+
+    try:
+        page.wait_for_function("t => document.body.innerText.includes(t)", arg=text, timeout=timeout)
+    except PageTimeout:
+        try:
+            shown = page.evaluate("document.body.innerText")[-300:].replace("\n", " | ")
+        except Exception as err:
+            shown = f"(page unreadable: {type(err).__name__})"
+        raise AssertionError(f"the page never showed {text!r} in {timeout / 1000:g} s; it shows: {shown!r}") from None
 
 
 def test_click_port_attaches_wheel(tab):
