@@ -134,6 +134,26 @@ def test_report_gives_per_arm_intervals_paired_differences_and_verdicts(tmp_path
     assert (tmp_path / "report.png").stat().st_size > 5000
 
 
+def test_report_gives_each_arms_training_time_from_finished_runs_only(tmp_path):
+    spec = SweepSpec(config="learn-check", arms=[Arm(name="base"), Arm(name="new", set=["policy_opt.lr=1e-3"])],
+                     seeds=[0, 1, 2], eval=EvalProtocol())
+    save_spec(spec, tmp_path)
+    runs = {("base", 0): ("done", 1500.0), ("base", 1): ("done", 1800.0), ("base", 2): ("done", 2400.0),
+            ("new", 0): ("done", 3000.0), ("new", 1): ("running", 600.0)}  # new-s1 is still training
+    for (arm, seed), (status, elapsed) in runs.items():
+        folder = trial_dir(tmp_path, arm, seed)
+        folder.mkdir(parents=True)
+        (folder / TABLE).write_text(json.dumps(_fake_table(2.0, 1.0)))
+        (folder / "progress.json").write_text(json.dumps({"status": status, "elapsed_s": elapsed}))
+    report = build_report(tmp_path)
+    base, new = report["training_minutes"]["base"], report["training_minutes"]["new"]
+    assert base["values"] == {"0": 25.0, "1": 30.0, "2": 40.0} and base["median"] == 30.0
+    assert (base["min"], base["max"]) == (25.0, 40.0)
+    assert new["values"] == {"0": 50.0} and new["median"] == 50.0
+    text = (tmp_path / "report.md").read_text()
+    assert "base median 30.0 (25.0–40.0, n=3); new median 50.0 (50.0–50.0, n=1)" in text
+
+
 def _wait_for(predicate, timeout: float, what: str):
     deadline = time.time() + timeout
     while time.time() < deadline:

@@ -6,6 +6,9 @@ height, the share of the group's designs on which a trial's policy went at least
 summarised and paired over seeds like the distances, as shares (0-1). And the climbs (``passed GROUP, TERRAIN,
 10 cm``): features passed per episode at 10 cm, beside the baseline's on the same terrain draws.
 
+Each arm's training time (minutes from a trial's start to its selected policy, from the run's ``progress.json``;
+a resumed run counts from its resume) is given as median and range, beside the figures, not judged.
+
 ``report.json`` holds it all (the evidence a recipe change cites), ``report.md`` is the same for reading, and
 ``report.png`` shows per arm each seed's Table 1 mean and held-out-design 10 cm rows as points beside the arm's
 mean and 95 % interval.
@@ -91,6 +94,22 @@ def collect(spec: SweepSpec, sweep_dir: Path) -> tuple[dict, list[str], list[str
     return figures, rows, extra, shares, climbs, baseline_climbs
 
 
+def training_minutes(spec: SweepSpec, sweep_dir: Path) -> dict[str, dict]:
+    """{arm: {"values": {seed: minutes}, "median", "min", "max"}} over the trials whose training is done: the
+    wall time of the training and its final selection, as the run's progress file last recorded it."""
+    out = {}
+    for arm in spec.arms:
+        values = {}
+        for seed in spec.seeds:
+            progress = read_json(trial_dir(sweep_dir, arm.name, seed) / "progress.json") or {}
+            if progress.get("status") == "done" and "elapsed_s" in progress:
+                values[str(seed)] = float(progress["elapsed_s"]) / 60.0
+        times = list(values.values())
+        out[arm.name] = {"values": values, "median": float(np.median(times)) if times else None,
+                         "min": min(times, default=None), "max": max(times, default=None)}
+    return out
+
+
 def held_out_rows(rows: list[str], height_cm: float = 10.0) -> list[str]:
     return [r for r in rows if r.startswith("unseen designs") and r.endswith(f", {height_cm:g} cm")]
 
@@ -120,7 +139,8 @@ def build_report(sweep_dir: str | Path) -> dict:
               "eval": spec.eval.model_dump(mode="json"), "rows": names, "breadth": shares, "climbs": climbs,
               "baseline_climbs": baseline_climbs,
               "held_out_10cm": held_out_rows(rows),
-              "missing_trials": missing, "per_arm": per_arm, "against_reference": comparisons}
+              "missing_trials": missing, "per_arm": per_arm, "against_reference": comparisons,
+              "training_minutes": training_minutes(spec, sweep_dir)}
     write_json_atomic(sweep_dir / REPORT_JSON, report)
     _write_text(sweep_dir / REPORT_MD, markdown(report))
     plot(report, sweep_dir / REPORT_PNG)
@@ -174,6 +194,11 @@ def markdown(report: dict) -> str:
             s = report["per_arm"][arm]["figures"][name]
             cells.append(f"{_m(s['mean'])} ± {_m(s['sd'])} {_ci(s['ci'])}")
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    times = report.get("training_minutes", {})
+    if any(t["values"] for t in times.values()):
+        lines += ["", "Training time (training and final selection, minutes): " + "; ".join(
+            f"{arm} median {t['median']:.1f} ({t['min']:.1f}–{t['max']:.1f}, n={len(t['values'])})"
+            for arm, t in times.items() if t["values"]) + "."]
     climbs = report.get("baseline_climbs", {})
     if climbs:
         lines += ["", "The baseline on the same terrain draws (the same for every trial), features passed per "
