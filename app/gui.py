@@ -159,6 +159,10 @@ class StudioGui:
         if self.browser_txt.value != summary:
             self.browser_txt.value = summary
 
+    def show_heightmap_choice(self, on: bool) -> None:
+        if self.show_hm.value != on:
+            self.show_hm.value = on
+
     def show_lite(self, lite: bool) -> None:
         if self.lite.value != lite:
             self.lite.value = lite
@@ -284,8 +288,12 @@ class StudioGui:
         self.speed.on_update(guarded(s, "Speed")(lambda e: s.set_speed(SPEEDS[self.speed.value])))
         self.follow = gui.add_checkbox("Camera follows robot", True)
         self.follow.on_update(guarded(s, "Camera")(lambda e: s.set_follow(self.follow.value)))
-        self.show_hm = gui.add_checkbox("Show heightmap points", True, hint="the 21×21 points the policy sees")
-        self.show_hm.on_update(guarded(s, "Heightmap")(lambda e: s.set_heightmap_visible(self.show_hm.value)))
+        self.show_hm = gui.add_checkbox("Show heightmap points", s.show_heightmap,
+                                        hint="the 21×21 points the policy sees (off by default in the light render: "
+                                             "moving them costs software WebGL a third of its frame rate)")
+        # e.client is None where the server set the box itself (the render changed): not the user's choice
+        self.show_hm.on_update(guarded(s, "Heightmap")(
+            lambda e: s.set_heightmap_visible(self.show_hm.value, by_user=e.client is not None)))
         self.blind = gui.add_checkbox("Blindfold", False, hint="feed the controller a flat heightmap at the "
                                       "ground height under the body")
         self.blind.on_update(guarded(s, "Blindfold")(lambda e: s.set_blind(self.blind.value)))

@@ -150,7 +150,6 @@ class Session:
         self.ghost_spec = options.TRIPOD
         self.compare = False
         self.follow = True
-        self.show_heightmap = True
         self.onscreen = ""  # the design whose robot is drawn
         self.closed = False
         self.last_readouts: dict = {}
@@ -170,6 +169,10 @@ class Session:
         # browser has a GPU and draws quickly (app.page). --lite and --full fix the choice.
         self.lite = not cfg.full
         self.heightmap_hz = HEIGHTMAP_HZ_LITE if self.lite else HEIGHTMAP_HZ_FULL
+        # The heightmap points follow the render until the user sets them: moving them costs software WebGL a
+        # third of its frames while a run plays (docs/studio.md), so the light render starts without them.
+        self.show_heightmap = not self.lite
+        self._heightmap_by_user = False
         self._render_decided = cfg.lite or cfg.full
         self._terrain_drawn = None  # the terrain last drawn, redrawn when the render changes
         self._render_by_user = False
@@ -363,8 +366,10 @@ class Session:
     def set_ghost_blind(self, on: bool) -> None:
         self.worker.submit("ghost_blind", bool(on))
 
-    def set_heightmap_visible(self, on: bool) -> None:
+    def set_heightmap_visible(self, on: bool, by_user: bool = True) -> None:
         self.show_heightmap = bool(on)
+        if by_user:
+            self._heightmap_by_user = True
         self.worker.submit("call", lambda w: self.heightmap_view.set_visible(self.show_heightmap), _Sink())
 
     def set_blind(self, on: bool) -> None:
@@ -428,6 +433,9 @@ class Session:
                 view.set_material(mesh_material(lite))
             if self._terrain_drawn is not None:
                 self.terrain_built(self._terrain_drawn)
+            if not self._heightmap_by_user:
+                self.set_heightmap_visible(not lite, by_user=False)
+                self.gui.show_heightmap_choice(not lite)
         self.gui.show_lite(lite)
 
     def page_report(self, text: str) -> None:

@@ -52,6 +52,8 @@ def test_software_webgl_keeps_the_light_render_and_says_so(tab):
 
     assert materials() == {"toon3"}  # and with the cheaper material
     assert session.heightmap_hz == HEIGHTMAP_HZ_LITE
+    # The light render starts without the heightmap points (the user can show them).
+    assert not session.show_heightmap and not session.gui.show_hm.value
 
     def pixels_per_css_pixel() -> float:  # the 3D view's canvas (the widest one; the 2D overlay has no pixels)
         return page.evaluate("Math.max(...Array.from(document.querySelectorAll('canvas'))"
@@ -65,6 +67,16 @@ def test_software_webgl_keeps_the_light_render_and_says_so(tab):
     wait_for(lambda: materials() == {"standard"}, what="the standard material with the full render")
     wait_for(lambda: pixels_per_css_pixel() > 0.7, what="the full render's own resolution")
     assert session.heightmap_hz == HEIGHTMAP_HZ_FULL
+    wait_for(lambda: session.show_heightmap and session.gui.show_hm.value, what="the points with the full render")
+    # Once the user has set the points, a change of render leaves them as set.
+    page.get_by_role("tab", name="Run").click()
+    page.get_by_label("Show heightmap points").uncheck()
+    wait_for(lambda: not session.show_heightmap, what="the points hidden on request")
+    page.get_by_label("Light render").check()
+    wait_for(lambda: session.lite, what="the light render again")
+    page.get_by_label("Light render").uncheck()
+    wait_for(lambda: not session.lite, what="the full render again")
+    assert not session.show_heightmap and not session.gui.show_hm.value
 
 
 def test_link_opens_a_design_on_a_terrain_and_a_bad_link_says_why(tab, studio):
