@@ -158,8 +158,10 @@ def test_train_job_progress_survives_reload_and_checkpoint_is_listed(tab, studio
         expect(page.get_by_role("button", name="Cancel training")).to_be_disabled()  # no job: nothing to cancel
     finetune = page.get_by_role("button", name="Fine-tune the shipped policy on this design")
     finetune.click()
-    page_shows(page, "running")
+    # (the Train tab's intro says "running" too: wait for the job itself, then for its status line)
+    wait_for(lambda: studio.jobs.poll() is not None, timeout=60, what="the fine-tune job to start")
     job = studio.jobs.poll()
+    page_shows(page, job.name)
     assert job.state == "running" and job.name.startswith("finetune-llllll")
     config = yaml.safe_load((Path(job.run_dir) / "config.yaml").read_text())
     assert config["designs"] == ["llllll"] and config["terrains"] == ["stairs"]

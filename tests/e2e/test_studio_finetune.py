@@ -70,8 +70,10 @@ def test_finetune_this_design_with_the_real_trainer_then_compare_by_a_protocol_r
     page_shows(page, "Budget: 2 iterations; each: 4 model steps (first), 2 policy steps")
     t0 = time.time()
     page.get_by_role("button", name="Fine-tune the shipped policy on this design").click()
-    page_shows(page, "running")
+    # (the Train tab's intro says "running" too: wait for the job itself, then for its status line)
+    wait_for(lambda: studio.jobs.poll() is not None, timeout=60, what="the fine-tune job to start")
     job = studio.jobs.poll()
+    page_shows(page, job.name)
     config = yaml.safe_load((Path(job.run_dir) / "config.yaml").read_text())
     assert config["designs"] == [DESIGN] and config["terrains"] == ["stairs"] and config["iterations"] == 2
     assert config["init_checkpoint"] == str(SHIPPED.resolve())
