@@ -104,7 +104,10 @@ def tab(studio, browser):
             session = new[0]
         time.sleep(0.05)
     assert session is not None, f"the browser tab never got a session: {studio_state(studio, page)}"
-    page.wait_for_function("document.body.innerText.includes('Robot on screen')", timeout=120000)
+    try:
+        page.wait_for_function("document.body.innerText.includes('Robot on screen')", timeout=120000)
+    except Exception as err:
+        raise AssertionError(f"the tab never showed 'Robot on screen': {studio_state(studio, page)}") from err
     yield page, session
     page.close()
 
