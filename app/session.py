@@ -168,7 +168,6 @@ class Session:
         # Every tab starts in the light render; the page script's report turns the full one on where the
         # browser has a GPU and draws quickly (app.page). --lite and --full fix the choice.
         self.lite = not cfg.full
-        self.heightmap_hz = HEIGHTMAP_HZ_LITE if self.lite else HEIGHTMAP_HZ_FULL
         # The heightmap points follow the render until the user sets them: moving them costs software WebGL a
         # third of its frames while a run plays (docs/studio.md), so the light render starts without them.
         self.show_heightmap = not self.lite
@@ -204,7 +203,7 @@ class Session:
         self.worker.start()
         page.run_script(client, page.page_script(self.gui.browser_txt._impl.uuid,
                                                  measure_fps=not self._render_decided, shortcuts=True))
-        page.run_script(client, page.pixel_ratio_script(page.LITE_PIXEL_RATIO if self.lite else None))
+        self._apply_pixel_ratio()
 
     # --- lifetime ----------------------------------------------------------------------------------------------
     def close(self) -> None:
@@ -367,9 +366,11 @@ class Session:
         self.worker.submit("ghost_blind", bool(on))
 
     def set_heightmap_visible(self, on: bool, by_user: bool = True) -> None:
-        self.show_heightmap = bool(on)
         if by_user:
             self._heightmap_by_user = True
+        elif self.show_heightmap == bool(on):
+            return
+        self.show_heightmap = bool(on)
         self.worker.submit("call", lambda w: self.heightmap_view.set_visible(self.show_heightmap), _Sink())
 
     def set_blind(self, on: bool) -> None:
@@ -426,9 +427,8 @@ class Session:
             self._render_by_user = self._render_decided = True
         if lite != self.lite:
             self.lite = lite
-            self.heightmap_hz = HEIGHTMAP_HZ_LITE if lite else HEIGHTMAP_HZ_FULL
             page.configure(self.client.scene, lite)
-            page.run_script(self.client, page.pixel_ratio_script(page.LITE_PIXEL_RATIO if lite else None))
+            self._apply_pixel_ratio()
             for view in (self.robot_view, self.ghost_view):
                 view.set_material(mesh_material(lite))
             if self._terrain_drawn is not None:
@@ -437,6 +437,13 @@ class Session:
                 self.set_heightmap_visible(not lite, by_user=False)
                 self.gui.show_heightmap_choice(not lite)
         self.gui.show_lite(lite)
+
+    @property
+    def heightmap_hz(self) -> float:
+        return HEIGHTMAP_HZ_LITE if self.lite else HEIGHTMAP_HZ_FULL
+
+    def _apply_pixel_ratio(self) -> None:
+        page.run_script(self.client, page.pixel_ratio_script(page.LITE_PIXEL_RATIO if self.lite else None))
 
     def page_report(self, text: str) -> None:
         """A line from the page script (app.page): renderer / frame rate, link parameters or a shortcut key."""

@@ -81,13 +81,16 @@ def studio_state(studio, page=None) -> str:
                 f"{'ready' if s.worker.ready.is_set() else 'building'}" for s in studio.session_list()]
     with studio._lock:
         waiting = len(studio._waiting)
-    text = ""
-    if page is not None:
-        try:
-            text = page.evaluate("document.body.innerText")[-300:].replace("\n", " | ")
-        except Exception as err:  # a crashed or closed page says so
-            text = f"(page unreadable: {type(err).__name__})"
+    text = "" if page is None else page_text(page)
     return f"sessions {sessions}, {waiting} queued; page text: {text!r}"
+
+
+def page_text(page, tail: int = 300) -> str:
+    """The end of the page's text on one line, for a failure message (a crashed or closed page says so)."""
+    try:
+        return page.evaluate("document.body.innerText")[-tail:].replace("\n", " | ")
+    except Exception as err:
+        return f"(page unreadable: {type(err).__name__})"
 
 
 @pytest.fixture()

@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 import pytest
+from conftest import page_text
 
 from app.projection import project_for_camera
 
@@ -54,11 +55,8 @@ def page_shows(page, text: str, timeout: float = 15000) -> None:
     try:
         page.wait_for_function("t => document.body.innerText.includes(t)", arg=text, timeout=timeout)
     except PageTimeout:
-        try:
-            shown = page.evaluate("document.body.innerText")[-300:].replace("\n", " | ")
-        except Exception as err:
-            shown = f"(page unreadable: {type(err).__name__})"
-        raise AssertionError(f"the page never showed {text!r} in {timeout / 1000:g} s; it shows: {shown!r}") from None
+        raise AssertionError(f"the page never showed {text!r} in {timeout / 1000:g} s; it shows: "
+                             f"{page_text(page)!r}") from None
 
 
 def test_click_port_attaches_wheel(tab):
