@@ -39,3 +39,16 @@ def test_an_interval_across_zero_cannot_tell():
     assert d["verdict"] == "can't tell at 95 %"
     assert paired({0: 1.0}, {0: 0.0})["verdict"] == "can't tell at 95 %"  # one seed: no interval
     assert verdict([0.1, 0.3]) == "better" and verdict([-0.3, -0.1]) == "worse"
+
+
+def test_a_difference_the_same_on_every_seed_needs_the_sign_test_not_a_point_interval():
+    # breadth moving by one design of three on every seed: the t interval is the point -1/3, but two or five
+    # seeds one way are p = 0.5 and 0.0625 by the sign test; six are 0.03125
+    two = paired({0: 0.0, 1: 0.0}, {0: 1 / 3, 1: 1 / 3})
+    assert two["ci"] == pytest.approx([-1 / 3, -1 / 3]) and two["p"] == pytest.approx(0.5)
+    assert two["verdict"] == "can't tell at 95 %"
+    five = paired({s: 0.0 for s in range(5)}, {s: 0.25 for s in range(5)})
+    assert five["p"] == pytest.approx(0.0625) and five["verdict"] == "can't tell at 95 %"
+    six = paired({s: 0.5 for s in range(6)}, {s: 0.25 for s in range(6)})
+    assert six["p"] == pytest.approx(0.03125) and six["verdict"] == "better"
+    assert paired({0: 0.5, 1: 0.5}, {0: 0.5, 1: 0.5})["verdict"] == "can't tell at 95 %"  # no difference at all

@@ -170,7 +170,8 @@ def markdown(report: dict) -> str:
              f"{'each episode its own evaluation draw' if p.get('terrain_draw') == 'episode' else 'one instance'}"
              f"). Distances in metres; breadth figures are shares of a group's designs where the policy goes at least "
              f"as far as the baseline (0-1); `passed` figures are features passed per episode at 10 cm; intervals are "
-             f"{level} t intervals over seeds.", ""]
+             f"{level} t intervals over seeds (a difference that is the same on every seed is decided by the exact "
+             f"sign test, which takes six seeds at 95 %).", ""]
     if report["missing_trials"]:
         lines += [f"Not finished (left out): {', '.join(report['missing_trials'])}.", ""]
     lines += ["## Verdicts against " + f"`{report['reference']}`", ""]

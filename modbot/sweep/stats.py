@@ -4,6 +4,10 @@ Seeds are the unit of replication: each seed of a recipe is one draw of everythi
 arm's figure over n seeds has a t interval with n - 1 degrees of freedom, and two arms run on the same seeds are
 compared by the per-seed differences (a paired t interval), which removes the share of the spread that a seed
 gives both arms alike. The intervals come from scipy (``scipy.stats.ttest_1samp(...).confidence_interval``).
+
+When every seed gives the same difference (a share such as breadth often moves in whole designs), the t interval
+shrinks to that point and would decide on two seeds; such a difference is judged by the exact sign test instead
+(``scipy.stats.binomtest``): n seeds all one way have p = 2 · 0.5^n, so at 95 % it takes six.
 """
 
 from __future__ import annotations
@@ -51,4 +55,8 @@ def paired(arm: Mapping[int, float], reference: Mapping[int, float], level: floa
     out["p"] = (float(stats.ttest_rel([arm[s] for s in seeds], [reference[s] for s in seeds]).pvalue)
                 if len(seeds) >= 2 and out["sd"] else None)
     out["verdict"] = verdict(out["ci"], level)
+    if out["sd"] == 0 and out["mean"] != 0:  # every seed the same way by the same amount: the sign test
+        out["p"] = float(stats.binomtest(len(diffs), len(diffs), 0.5).pvalue)
+        if out["p"] >= 1 - level:
+            out["verdict"] = verdict(None, level)
     return out
