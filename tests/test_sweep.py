@@ -145,6 +145,15 @@ def test_report_gives_each_arms_training_time_from_finished_runs_only(tmp_path):
         folder.mkdir(parents=True)
         (folder / TABLE).write_text(json.dumps(_fake_table(2.0, 1.0)))
         (folder / "progress.json").write_text(json.dumps({"status": status, "elapsed_s": elapsed}))
+    # base-s2 was resumed: by this version (the event says how much work was kept), so its time counts; new-s2 by
+    # an older one that counted only the time after the resume, so its time is left out
+    events = "1.0,7,resumed,\"from iteration 7, 900 s of work kept\"\r\n"
+    (trial_dir(tmp_path, "base", 2) / "events.csv").write_text(events)
+    folder = trial_dir(tmp_path, "new", 2)
+    folder.mkdir(parents=True)
+    (folder / TABLE).write_text(json.dumps(_fake_table(2.0, 1.0)))
+    (folder / "progress.json").write_text(json.dumps({"status": "done", "elapsed_s": 700.0}))
+    (folder / "events.csv").write_text("1.0,16,resumed,from iteration 16\r\n")
     report = build_report(tmp_path)
     base, new = report["training_minutes"]["base"], report["training_minutes"]["new"]
     assert base["values"] == {"0": 25.0, "1": 30.0, "2": 40.0} and base["median"] == 30.0

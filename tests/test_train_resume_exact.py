@@ -1,6 +1,7 @@
 """A run stopped at any point of an iteration and resumed logs the same figures as a run never stopped."""
 
 import csv
+import json
 import shutil
 
 import pytest
@@ -82,3 +83,18 @@ def test_a_run_stopped_anywhere_and_resumed_logs_what_an_unstopped_run_logs(tmp_
         assert steps == expected[1], phase  # the stopped iteration's policy steps once, not twice
         weights = torch.load(run_dir / "policy.pt", weights_only=True)["policy"]["state_dict"]
         assert all(torch.equal(weights[k], expected_weights[k]) for k in expected_weights), phase
+
+
+def test_a_resumed_runs_elapsed_time_counts_the_work_kept_from_before(tmp_path):
+    first = RunLog(tmp_path, 10, progress=False)
+    first.started -= 600.0  # ten minutes of work reached the saved state
+    saved = first.state_dict()
+    assert saved["elapsed_s"] == pytest.approx(600.0, abs=5.0)
+    resumed = RunLog(tmp_path, 10, progress=False)
+    resumed.load_state_dict(saved, 3)
+    resumed.phase(4, "model")
+    progress = json.loads((tmp_path / "progress.json").read_text())
+    assert 600.0 <= progress["elapsed_s"] < 605.0
+    older = RunLog(tmp_path, 10, progress=False)  # a run state from before elapsed time was kept
+    older.load_state_dict({"rows": [], "events": []}, 0)
+    assert older.elapsed() < 5.0

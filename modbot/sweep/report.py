@@ -16,6 +16,7 @@ mean and 95 % interval.
 
 from __future__ import annotations
 
+import csv
 import io
 from pathlib import Path
 
@@ -94,15 +95,26 @@ def collect(spec: SweepSpec, sweep_dir: Path) -> tuple[dict, list[str], list[str
     return figures, rows, extra, shares, climbs, baseline_climbs
 
 
+def _time_lost_at_resume(run: Path) -> bool:
+    try:
+        rows = list(csv.reader((run / "events.csv").read_text(encoding="utf-8").splitlines()))
+    except OSError:
+        return False
+    return any(len(r) >= 4 and r[2] == "resumed" and "kept" not in r[3] for r in rows)
+
+
 def training_minutes(spec: SweepSpec, sweep_dir: Path) -> dict[str, dict]:
     """{arm: {"values": {seed: minutes}, "median", "min", "max"}} over the trials whose training is done: the
-    wall time of the training and its final selection, as the run's progress file last recorded it."""
+    wall time of the training and its final selection, as the run's progress file last recorded it. A run resumed
+    by a version that did not yet carry the time of the work kept across the resume (its ``resumed`` event does
+    not say how much) recorded only the time since then, and is left out."""
     out = {}
     for arm in spec.arms:
         values = {}
         for seed in spec.seeds:
-            progress = read_json(trial_dir(sweep_dir, arm.name, seed) / "progress.json") or {}
-            if progress.get("status") == "done" and "elapsed_s" in progress:
+            run = trial_dir(sweep_dir, arm.name, seed)
+            progress = read_json(run / "progress.json") or {}
+            if progress.get("status") == "done" and "elapsed_s" in progress and not _time_lost_at_resume(run):
                 values[str(seed)] = float(progress["elapsed_s"]) / 60.0
         times = list(values.values())
         out[arm.name] = {"values": values, "median": float(np.median(times)) if times else None,

@@ -63,7 +63,7 @@ class RunLog:
         self.dir.mkdir(parents=True, exist_ok=True)
         _write_json(self.dir / "progress.json", {
             "status": status, "iteration": self.iteration_now, "iterations": total_iterations,
-            "phase": self.phase_name, "eta_s": self._eta(total_iterations), "elapsed_s": time.time() - self.started,
+            "phase": self.phase_name, "eta_s": self._eta(total_iterations), "elapsed_s": self.elapsed(),
             "history": [{"iteration": r["iteration"], "eval_distance": r["eval_distance"],
                          "imagined_reward": r["imagined_reward"],
                          "curriculum_height_cm": r["curriculum_height_cm"]} for r in self.rows],
@@ -166,13 +166,21 @@ class RunLog:
         waits on a run that shows "running" for ever."""
         self._progress(self._total, status=status, message=message)
 
+    def elapsed(self) -> float:
+        """Wall time of the run's kept work, s: this process's time plus, in a resumed run, the time that the
+        earlier processes took to reach the saved state (the work past it, lost when they stopped, is not
+        counted: it is done again here)."""
+        return time.time() - self.started
+
     def state_dict(self) -> dict:
-        return {"rows": self.rows, "events": self.events}
+        return {"rows": self.rows, "events": self.events, "elapsed_s": self.elapsed()}
 
     def load_state_dict(self, state: dict, iteration: int) -> None:
         """The log of the last finished iteration (``iteration``): rows and events from the run state, and the
         files on disk cut back to them, so that the iteration in progress when the run stopped appears once."""
         self.rows, self.events = list(state["rows"]), list(state["events"])
+        # run states written before the elapsed time was kept: this process's time alone
+        self.started = time.time() - float(state.get("elapsed_s", 0.0))
         self._step_rows = []
         path = self.dir / POLICY_STEPS
         if path.exists():
