@@ -97,4 +97,4 @@ def test_a_resumed_runs_elapsed_time_counts_the_work_kept_from_before(tmp_path):
     assert 600.0 <= progress["elapsed_s"] < 605.0
     older = RunLog(tmp_path, 10, progress=False)  # a run state from before elapsed time was kept
     older.load_state_dict({"rows": [], "events": []}, 0)
-    assert older.elapsed() < 5.0
+    assert older.elapsed() < 5.0 and not older.elapsed_kept and resumed.elapsed_kept

@@ -48,6 +48,7 @@ class RunLog:
         self.phase_name = "starting"
         self.iteration_now = 0
         self.started = time.time()
+        self.elapsed_kept = True  # whether elapsed() holds all of the run's kept work (see load_state_dict)
 
     # --- live progress ------------------------------------------------------------------------------------------
     def bar(self, total: int, desc: str) -> tqdm:
@@ -180,6 +181,7 @@ class RunLog:
         files on disk cut back to them, so that the iteration in progress when the run stopped appears once."""
         self.rows, self.events = list(state["rows"]), list(state["events"])
         # run states written before the elapsed time was kept: this process's time alone
+        self.elapsed_kept = "elapsed_s" in state
         self.started = time.time() - float(state.get("elapsed_s", 0.0))
         self._step_rows = []
         path = self.dir / POLICY_STEPS

@@ -656,8 +656,8 @@ class Trainer:
         self.rng.bit_generator.state = state["rng"]["numpy"]
         torch.set_rng_state(state["rng"]["torch"])
         self.log.load_state_dict(state["log"], self.iteration)
-        self.log.event(self.iteration, "resumed", f"from iteration {self.iteration}, "
-                                                   f"{self.log.elapsed():.0f} s of work kept")
+        kept = f", {self.log.elapsed():.0f} s of work kept" if self.log.elapsed_kept else ""
+        self.log.event(self.iteration, "resumed", f"from iteration {self.iteration}{kept}")
         changes = environment_changes(self.run_dir, self.config.seed)
         if changes:  # the rest of the run is no longer what an uninterrupted run would have computed
             self.log.event(self.iteration, "environment_changed", "; ".join(changes))
