@@ -122,7 +122,7 @@ def checkpoint_label(path: Path) -> str:
 
 def controller_label(spec: str) -> str:
     """A controller as people read it: ``tripod``, or a checkpoint by its path under the modbot home
-    (``checkpoints/modbot-paper.pt``), else by its folder and file name (never a long absolute path)."""
+    (``checkpoints/modbot-wide.pt``), else by its folder and file name (never a long absolute path)."""
     if not str(spec).endswith(".pt"):
         return str(spec)
     label = checkpoint_label(Path(spec))
@@ -137,13 +137,10 @@ def controller_options(extra: list[Path] | tuple[Path, ...] = ()) -> dict[str, s
     return out
 
 
-SHIPPED_POLICY = "modbot-paper.pt"
-
-
 def default_controller(extra: list[Path] | tuple[Path, ...] = ()) -> str:
-    """The shipped policy (``checkpoints/modbot-paper.pt``), else the newest checkpoint there, else the tripod
+    """The shipped policy (``checkpoints/modbot-wide.pt``), else the newest checkpoint there, else the tripod
     baseline. Named rather than newest: a fresh clone gives every file about the same modification time."""
-    shipped = paths.checkpoints_dir() / SHIPPED_POLICY
+    shipped = paths.shipped_policy()
     if shipped.is_file():
         return str(shipped)
     found = checkpoints(extra)

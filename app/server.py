@@ -2,7 +2,7 @@
 
 ``modbot-serve [--host 127.0.0.1] [--port 8080] [--design NAME|STRING] [--terrain NAME] [--height-cm H]
 [--checkpoint PATH] [--max-sessions N] [--lite | --full]`` starts the studio and prints its URL. Defaults: loopback
-only, the hexapod, stairs at 10 cm, the shipped ``checkpoints/modbot-paper.pt`` (else the newest checkpoint
+only, the hexapod, stairs at 10 cm, the shipped ``checkpoints/modbot-wide.pt`` (else the newest checkpoint
 there, else the tripod baseline), 4 live simulations, and per tab the render its browser can draw quickly
 (``app.page``); ``--lite`` always turns shadows, the environment map and the ground grid off (and draws with the
 toon material), ``--full`` always on.
@@ -37,7 +37,7 @@ class StudioConfig:
     terrain: str = options.DEFAULT_TERRAIN
     height_cm: float = options.DEFAULT_HEIGHT_CM
     seed: int = 0
-    checkpoint: str | None = None  # None: checkpoints/modbot-paper.pt, else the newest there, else tripod
+    checkpoint: str | None = None  # None: checkpoints/modbot-wide.pt, else the newest there, else tripod
     max_sessions: int = 4
     lite: bool = False  # always the light render (no probe)
     full: bool = False  # always the full render (no probe)
@@ -245,7 +245,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="feature height, 0-20 cm (default 10)")
     parser.add_argument("--seed", type=int, default=0, help="terrain and start seed")
     parser.add_argument("--checkpoint", default=None,
-                        help="policy checkpoint (.pt) or 'tripod' (default: checkpoints/modbot-paper.pt, else the "
+                        help="policy checkpoint (.pt) or 'tripod' (default: checkpoints/modbot-wide.pt, else the "
                         "newest in checkpoints/, else tripod)")
     parser.add_argument("--max-sessions", type=int, default=4, help="live simulations at once (default 4)")
     render = parser.add_mutually_exclusive_group()

@@ -36,7 +36,7 @@ from modbot.sim.config import SimConfig
 from modbot.sim.simulator import Simulator
 from modbot.terrain import make_terrain
 
-POLICY = "checkpoints/modbot-paper.pt"
+POLICY = "results/old-simulator/modbot-paper.pt"
 WHEELED = ("wllllw", "lwllwl", "llwwll", "wlllwl", "lwlwll", "llwllw")
 
 

@@ -55,9 +55,13 @@ def _cmd_eval(args: argparse.Namespace) -> int:
                                  write_json)
     from modbot.terrain import load_terrain_spec
 
+    from modbot.paths import default_policy_spec
+
     designs = resolve_all(args.design)
     for terrain in args.terrain:
         load_terrain_spec(terrain)  # fail before any episode runs
+    if args.controller is None:
+        args.controller = default_policy_spec()
     _check_controller(args.controller, designs, "--controller")
     if args.breadth:
         if args.breadth == args.controller:
@@ -222,6 +226,10 @@ def _cmd_curb_trial(args: argparse.Namespace) -> int:
         raise ValueError(f"--starts {args.starts} / --steps {args.steps}: both must be at least 1")
     if args.baseline_lift is not None and not 0 <= args.baseline_lift <= 0.5:
         raise ValueError(f"--baseline-lift {args.baseline_lift}: must be in [0, 0.5] m")
+    if args.controller is None:
+        from modbot.paths import shipped_policy
+
+        args.controller = str(shipped_policy())
     rows = curb_trial(args.controller, args.height_cm or [19.0], starts=args.starts, steps=args.steps,
                       design=designs[0].to_string(), baseline_lift_m=args.baseline_lift, seed=args.seed,
                       workers=args.workers, progress=not args.quiet)
@@ -350,9 +358,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_urdf)
 
     p = sub.add_parser("eval", help="the paper's protocol: perturbed starts, N steps, distance forward")
-    p.add_argument("--controller", default="tripod",
-                   help="tripod (the hand-made gait for the design: tripod, trot, pentapod, legs+wheels or "
-                        "differential drive), zero, or a policy checkpoint path (.pt)")
+    p.add_argument("--controller", default=None,
+                   help="a policy checkpoint path (.pt; default the shipped checkpoints/modbot-wide.pt, or tripod "
+                        "where it is missing), tripod (the hand-made gait for the design: tripod, trot, pentapod, "
+                        "legs+wheels or differential drive) or zero")
     p.add_argument("--design", action="append", required=True,
                    help="design name, group (train/test), JSON path or port string; repeatable")
     p.add_argument("--terrain", action="append", required=True, help="terrain name or spec path; repeatable")
@@ -463,8 +472,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("curb-trial", help="the paper's curb trial: policy, raised-step tripod and blindfolded "
                        "policy, N starts 1 m before a curb, 20 s each; successes = body past the curb")
-    p.add_argument("--controller", default=str(Path("checkpoints") / "modbot-paper.pt"),
-                   help="policy checkpoint (.pt; default checkpoints/modbot-paper.pt)")
+    p.add_argument("--controller", default=None,
+                   help="policy checkpoint (.pt; default the shipped checkpoints/modbot-wide.pt)")
     p.add_argument("--height-cm", action="append", type=float, default=None,
                    help="curb height, cm; repeatable (default 19, the paper's)")
     p.add_argument("--starts", type=int, default=5, help="perturbed starts per arm and height (default 5)")

@@ -32,6 +32,23 @@ def checkpoints_dir() -> Path:
     return home() / "checkpoints"
 
 
+SHIPPED_POLICY = "modbot-wide.pt"
+"""The policy the studio, ``modbot eval`` and the fine-tune preset use unless told otherwise: one named seed of the
+``wide`` recipe, trained on 54 designs (docs/broad-training.md)."""
+PAPER_POLICY = "modbot-paper.pt"
+"""The paper's three-design reproduction: one named seed of the ``paper`` recipe."""
+
+
+def shipped_policy() -> Path:
+    return checkpoints_dir() / SHIPPED_POLICY
+
+
+def default_policy_spec() -> str:
+    """The shipped policy's path if the checkpoints folder has it, else the tripod baseline (``tripod``)."""
+    path = shipped_policy()
+    return str(path) if path.is_file() else "tripod"
+
+
 def user_dir() -> Path:
     """The user's own folder (see the module docstring); not created until something is saved there."""
     if os.environ.get("MODBOT_USER_DIR"):

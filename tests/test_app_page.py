@@ -94,13 +94,13 @@ def test_the_studio_starts_with_the_shipped_policy_whatever_the_file_times(tmp_p
     from modbot import paths
 
     (tmp_path / "checkpoints").mkdir()
-    for name in ("modbot-paper.pt", "modbot-paper-torque.pt"):
-        shutil.copyfile(paths.checkpoints_dir() / "modbot-paper.pt", tmp_path / "checkpoints" / name)
-    os.utime(tmp_path / "checkpoints" / "modbot-paper.pt", (1, 1))  # the older of the two
+    for name in (paths.SHIPPED_POLICY, paths.PAPER_POLICY):
+        shutil.copyfile(paths.checkpoints_dir() / paths.PAPER_POLICY, tmp_path / "checkpoints" / name)
+    os.utime(tmp_path / "checkpoints" / paths.SHIPPED_POLICY, (1, 1))  # the older of the two
     monkeypatch.setenv("MODBOT_HOME", str(tmp_path))
-    assert options.default_controller() == str(tmp_path / "checkpoints" / "modbot-paper.pt")
-    (tmp_path / "checkpoints" / "modbot-paper.pt").unlink()
-    assert options.default_controller().endswith("modbot-paper-torque.pt")  # else the newest
+    assert options.default_controller() == str(tmp_path / "checkpoints" / "modbot-wide.pt")
+    (tmp_path / "checkpoints" / paths.SHIPPED_POLICY).unlink()
+    assert options.default_controller().endswith("modbot-paper.pt")  # else the newest
 
 
 def test_the_heightmap_view_sends_its_colours_only_when_they_change():
@@ -132,3 +132,16 @@ def test_the_heightmap_view_sends_its_colours_only_when_they_change():
     view.update(state, flat + 0.1, blind=False)  # a stair under every point: new colours
     view.update(state, flat + 0.1, blind=True)  # blindfolded: grey
     assert len(scene.cloud.sent) == 2 and (scene.cloud.sent[-1] == 120).all()
+
+
+def test_modbot_eval_defaults_to_the_shipped_policy_else_the_tripod(tmp_path, monkeypatch):
+    import shutil
+
+    from modbot import paths
+
+    (tmp_path / "checkpoints").mkdir()
+    monkeypatch.setenv("MODBOT_HOME", str(tmp_path))
+    assert paths.default_policy_spec() == "tripod"  # an install without the checkpoints folder's files
+    shipped = tmp_path / "checkpoints" / "modbot-wide.pt"
+    shutil.copyfile(paths.PACKAGE_ROOT / "checkpoints" / paths.PAPER_POLICY, shipped)
+    assert paths.default_policy_spec() == str(shipped)

@@ -72,16 +72,25 @@ def test_finetune_a_design_from_the_shipped_checkpoint_end_to_end(tmp_path):
 
 
 def test_init_curriculum_starts_at_the_checkpoints_level_capped_at_the_runs_top(tmp_path):
+    import torch
+
     from modbot.train.trainer import Trainer
 
     shipped_levels = load_policy_file(SHIPPED)["curriculum"]["levels"]
-    assert min(shipped_levels.values()) == 7  # the shipped run ended at 14 cm
     config = load_config("finetune", overrides={"designs": ["wlllwl"], "init_curriculum": True})
+    assert Trainer(config, tmp_path / "shipped", progress=False).curriculum.levels == \
+        {"wlllwl": min(shipped_levels.values())}  # the checkpoint's lowest level, for a design it never saw
+    data = torch.load(SHIPPED, weights_only=True, map_location="cpu")
+    data["curriculum"] = {**data["curriculum"], "levels": {d: 7 for d in shipped_levels}}  # a run that ended at 14 cm
+    top = tmp_path / "at-14-cm.pt"
+    torch.save(data, top)
+    config = load_config("finetune", overrides={"designs": ["wlllwl"], "init_curriculum": True,
+                                                "init_checkpoint": str(top)})
     trainer = Trainer(config, tmp_path / "capped", progress=False)
     assert trainer.curriculum.levels == {"wlllwl": 6}  # the preset's curriculum tops out at 12 cm
     assert trainer.curriculum.heights("wlllwl") == [0.0, 2.0, 4.0, 6.0, 8.0, 10.0, 12.0]
     config = load_config("finetune", overrides={"designs": ["wlllwl"], "init_curriculum": True,
-                                                "curriculum": {"max_cm": 20.0}})
+                                                "init_checkpoint": str(top), "curriculum": {"max_cm": 20.0}})
     assert Trainer(config, tmp_path / "uncapped", progress=False).curriculum.levels == {"wlllwl": 7}
     assert load_config("finetune").init_curriculum  # the preset's default
     plain = Trainer(load_config("finetune", overrides={"designs": ["wlllwl"], "init_curriculum": False}),

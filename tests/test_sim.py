@@ -52,7 +52,7 @@ def test_an_episode_does_not_depend_on_the_episodes_before_it_in_the_same_world(
     """Bullet keeps contact pairs, and their order, across a teleport: before ``reset`` rebuilt a stepped world, an
     episode of the shipped policy on staggered blocks came out otherwise after another episode in that world, and
     two ``modbot compare`` runs of one checkpoint differed in 10 of 36 cells (which worker ran which job)."""
-    design, terrain = Design.from_string("lwlwll"), make_terrain("staggered", 2.0)
+    design, terrain = Design.from_string("wllllw"), make_terrain("staggered", 2.0)
     policy = make_controller(str(checkpoints_dir() / "modbot-paper.pt"), design)
     with Simulator(design, terrain) as fresh:
         alone = run_episode(fresh, policy, 200, seed=1)

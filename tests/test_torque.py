@@ -39,14 +39,15 @@ def test_the_estimator_is_stored_beside_the_policy(with_estimator):
 
 @pytest.mark.slow
 def test_training_learns_the_torques_better_than_zero():
-    """On three data draws (two 36-step episodes each, so one fit is at the mercy of its draw: 0.2-0.7 of the
-    zero estimate's error), the median fit's error is under 0.6 of the zero estimate's."""
+    """On three data draws (two 36-step episodes each of the shipped paper policy, so one fit is at the mercy of
+    its draw: 0.40-0.57 of the zero estimate's error), the median fit's error, at the fit's default learning rate,
+    is under 0.6 of the zero estimate's."""
     ratios = []
     for seed in range(3):
         runs = collect(SHIPPED, [Design.from_string("lwllwl")], ["stairs"], [4.0], 2, 36, seed=seed, workers=1,
                        progress=False)
         data = [sequences(d, r) for d, r in runs.items()]
-        est = fit(data, epochs=40, window=12, lr=3e-2, log=None)
+        est = fit(data, epochs=40, window=12, log=None)
         with torch.no_grad():
             _, trained, _ = unroll(est, data)
         zero = float(((data[0].torques / torch.tensor(_peaks("lwllwl"))) ** 2).mean())

@@ -9,7 +9,7 @@ from modbot.design.design import Design
 from modbot.control.learned import load_policy_controller
 from modbot.learn import ModularDynamics, ModularPolicy
 from modbot.learn.policy_file import CheckpointError, atomic_save, load_policy_file, policy_file
-from modbot.paths import checkpoints_dir
+from modbot.paths import PACKAGE_ROOT, checkpoints_dir
 from modbot.train.config import ConfigError, CurriculumConfig, TrainConfig, load_config
 from modbot.train.curriculum import Curriculum
 
@@ -21,18 +21,18 @@ def test_presets_load(preset):
 
 
 def test_the_paper_preset_is_the_config_the_shipped_checkpoint_was_trained_with():
-    """The same recipe, trained on the earlier physics step (1/120 s x 10 sub-steps; 1/60 s x 5 since, see
-    docs/simulation.md): nothing else differs."""
+    """The shipped file is the sweep's seed-2 trial of the paper arm: the preset field for field, but for the run's
+    name and the sweep's worker count (neither changes what is computed)."""
     shipped = TrainConfig.model_validate(load_policy_file(checkpoints_dir() / "modbot-paper.pt")["config"])
     preset = load_config("paper")
-    assert (shipped.sim.substeps, preset.sim.substeps) == (10, 5)
-    assert shipped.model_copy(update={"sim": preset.sim}) == preset
+    assert (shipped.name, shipped.workers, shipped.seed) == ("paper-s2", 2, preset.seed)
+    assert shipped.model_copy(update={"name": preset.name, "workers": preset.workers}) == preset
 
 
 def test_a_policy_file_with_a_removed_option_on_is_refused_in_one_line():
     """The shipped file carries the removed options at their off values and loads; one trained with a removed option
     switched on cannot be reproduced by this code and is refused, naming the option."""
-    data = load_policy_file(checkpoints_dir() / "modbot-paper.pt")
+    data = load_policy_file(PACKAGE_ROOT / "results" / "old-simulator" / "modbot-paper.pt")  # an older file
     assert data["policy"]["config"]["gnn"]["limb_patch"] == 0  # still in the file, dropped on load
     ModularPolicy.from_checkpoint(data["policy"])
     on = {**data["policy"], "config": {**data["policy"]["config"], "contact_probes": [0.1]}}

@@ -5,9 +5,9 @@
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 PYTHON=${PYTHON:-python}
-$PYTHON -m modbot.cli eval --controller checkpoints/modbot-paper.pt --design fourleg-unseen --terrain stairs \
+$PYTHON -m modbot.cli eval --controller results/old-simulator/modbot-paper.pt --design fourleg-unseen --terrain stairs \
   --terrain curbs --height-cm 10 --episodes 5 --terrain-draw episode --breadth --workers 2 --quiet \
   --out results/broad/shipped-fourleg-unseen-10cm.json
-$PYTHON -m modbot.cli eval --controller checkpoints/modbot-paper.pt --design train --terrain stairs \
+$PYTHON -m modbot.cli eval --controller results/old-simulator/modbot-paper.pt --design train --terrain stairs \
   --terrain curbs --height-cm 10 --episodes 5 --terrain-draw episode --breadth --workers 2 --quiet \
   --out results/broad/shipped-train-10cm.json
