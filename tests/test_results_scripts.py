@@ -149,3 +149,29 @@ def test_ppo_vs_mbrl_compares_at_equal_steps_and_wall_time_and_plots(tmp_path):
                str(png)).returncode == 0
     bad = run("ppo_vs_mbrl.py", str(ppo), str(mbrl), "--mbrl-curve", str(mbrl))
     assert bad.returncode == 2 and "expected LABEL=METRICS.csv" in bad.stderr
+
+
+def test_table1_recipes_gives_each_arms_spread_the_shipped_seed_and_the_tripod_from_a_sweep(tmp_path):
+    sweep = tmp_path / "sweep"
+    (sweep / "trials").mkdir(parents=True)
+    (sweep / "sweep.json").write_text(json.dumps({"arms": [{"name": "a"}, {"name": "b"}], "seeds": [0, 1, 2]}))
+    names = {"seen": ["d1"], "unseen": ["d2"]}
+    terrains = {"seen": ["t1"], "unseen": ["t2"]}
+    figures = {("a", 0): 1.0, ("a", 1): 2.0, ("a", 2): 3.0, ("b", 2): 4.0}  # b has one seed so far
+    for (arm, seed), value in figures.items():
+        rows = [{"designs": d, "terrains": t, "height_cm": h, "design_names": names[d], "terrain_names": terrains[t],
+                 "controller": value} for t in ("seen", "unseen") for d in ("seen", "unseen") for h in (2.0, 10.0)]
+        folder = sweep / "trials" / f"{arm}-s{seed}"
+        folder.mkdir()
+        (folder / "table1.json").write_text(json.dumps({"table": rows}))
+    cells_ = [{"design": d, "terrain": t, "height_cm": h, "distances": [2.0, 2.0]}
+              for d in ("d1", "d2") for t in ("t1", "t2") for h in (2.0, 10.0)]
+    (sweep / "baseline.json").write_text(json.dumps({"cells": cells_}))
+    proc = run("table1_recipes.py", str(sweep))
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stdout.strip().splitlines()
+    assert cells(lines[0])[1:5] == ["`a` mean ± sd (n=3)", "`a-s2`", "`b` mean ± sd (n=1)", "`b-s2`"]
+    first = cells(lines[2])
+    assert first[:8] == ["seen designs, seen terrains, 2 cm", "2.00 ± 1.00", "3.00", "4.00", "4.00", "2.00", "1.00×",
+                         "2.00×"] and first[8] == "1.11×"
+    assert cells(lines[-1])[0] == "Table 1 mean (its eight rows)" and cells(lines[-1])[-1] == "1.25×"
