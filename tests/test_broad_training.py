@@ -168,5 +168,6 @@ def test_the_further_arms_of_the_wide_recipe_build():
 
     spec = build_spec(read_sweep_file(home() / "results" / "broad" / "wide-arms.yaml"))
     assert spec.arms[0].name == "wide" and len(spec.arms) - 1 <= 6
-    assert spec.trial_config("wide-fixed-terrain", 0).terrain_draw == "fixed"
-    assert spec.trial_config("wide-6-per-iteration", 0).designs_per_iteration == 6
+    wide = spec.trial_config("wide", 0)
+    assert spec.trial_config("wide-horizon-24", 0).policy_opt.horizon == 24 == 2 * wide.policy_opt.horizon
+    assert spec.trial_config("wide-stance-0.05", 0).reward.stance == 0.05 == wide.reward.stance / 4

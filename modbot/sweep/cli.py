@@ -32,6 +32,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--eval-terrain-draw", choices=["fixed", "episode"], default=None,
                    help="fixed: each row on the instance of the eval seed (the paper's protocol, the default); "
                    "episode: each episode its own evaluation draw, never used by training or selection")
+    p.add_argument("--reuse", action="append", metavar="DIR", default=None,
+                   help="another sweep folder: its finished trials of the same recipe, seed and protocol are copied "
+                        "instead of trained again; repeatable")
     p.add_argument("--report-only", metavar="DIR", help="rebuild DIR's report from its finished trials; run nothing")
 
 
@@ -41,7 +44,7 @@ def spec_from_args(args: argparse.Namespace):
 
     out = Path(args.out)
     fields = read_sweep_file(args.file) if args.file else {}
-    given = any(v is not None for v in (args.file, args.config, args.arm, args.seeds, args.set))
+    given = any(v is not None for v in (args.file, args.config, args.arm, args.seeds, args.set, args.reuse))
     if not given and (out / SPEC_FILE).exists():
         return load_spec(out)  # `modbot sweep --out DIR` resumes DIR as it was started
     if args.config is not None:
@@ -60,6 +63,8 @@ def spec_from_args(args: argparse.Namespace):
         if value is not None:
             protocol[key] = value
     fields["eval"] = protocol
+    if args.reuse is not None:
+        fields["reuse"] = args.reuse
     fields.setdefault("arms", [])
     spec = build_spec(fields)
     if (out / SPEC_FILE).exists():
@@ -86,8 +91,11 @@ def run(args: argparse.Namespace) -> int:
     spec = spec_from_args(args)
     from modbot.sweep.runner import run_sweep
 
+    from modbot.sweep.reuse import reuse_trials
+
     out = Path(args.out)
     save_spec(spec, out)
+    reuse_trials(spec, out, [Path(r) for r in spec.reuse])
     result = run_sweep(spec, out, address=args.address, workers_per_trial=args.workers_per_trial)
     report = build_report(out)
     _print_verdicts(report)

@@ -63,6 +63,8 @@ class SweepSpec(BaseModel):
     arms: list[Arm]
     seeds: list[int]
     eval: EvalProtocol = Field(default_factory=EvalProtocol)
+    reuse: list[str] = Field(default_factory=list, description="other sweep folders whose finished trials of the "
+                             "same recipe, seed and protocol are copied instead of trained again")
     base: dict = Field(default_factory=dict, description="the base config as resolved when the sweep started")
 
     def arm(self, name: str) -> Arm:
@@ -146,12 +148,12 @@ def _flatten(mapping: dict, prefix: str = "") -> dict:
 
 
 def read_sweep_file(path: str | Path) -> dict:
-    """A YAML sweep file -> the spec's fields (config, set, arms, seeds, eval)."""
+    """A YAML sweep file -> the spec's fields (config, set, arms, seeds, eval, reuse)."""
     path = Path(path)
     if not path.is_file():
         raise SweepError(f"sweep file {path}: no such file")
     data = yaml.safe_load(path.read_text()) or {}
-    allowed = {"config", "set", "arms", "seeds", "eval"}
+    allowed = {"config", "set", "arms", "seeds", "eval", "reuse"}
     if not isinstance(data, dict) or set(data) - allowed:
         unknown = sorted(set(data) - allowed) if isinstance(data, dict) else data
         raise SweepError(f"sweep file {path}: unknown keys {unknown}; allowed: {', '.join(sorted(allowed))}")
@@ -160,6 +162,8 @@ def read_sweep_file(path: str | Path) -> dict:
         out["arms"] = _arms_from_file(out["arms"], path)
     if "seeds" in out:
         out["seeds"] = parse_seeds(out["seeds"])
+    if "reuse" in out and (not isinstance(out["reuse"], list) or not all(isinstance(r, str) for r in out["reuse"])):
+        raise SweepError(f"sweep file {path}: reuse: expected a list of sweep folders, got {out['reuse']!r}")
     if isinstance(out.get("set"), dict):
         out["set"] = [f"{k}={json.dumps(v)}" for k, v in _flatten(out["set"]).items()]
     return out
@@ -198,6 +202,8 @@ def build_spec(fields: dict) -> SweepSpec:
         resolve_all(group)
     for terrain in spec.eval.seen_terrains + spec.eval.unseen_terrains:
         load_terrain_spec(terrain)
+    for source in spec.reuse:
+        load_spec(Path(source))  # a folder that is not a sweep fails now
     return spec
 
 
@@ -228,7 +234,8 @@ def reconcile(stored: SweepSpec, wanted: SweepSpec, sweep_dir: Path) -> SweepSpe
             raise SweepError(f"{where} whose arm {arm.name!r} is {':'.join([arm.name, ','.join(old.set)])}, not "
                              f"{':'.join([arm.name, ','.join(arm.set)])}; give the new recipe another arm name")
     seeds = sorted(set(stored.seeds) | set(wanted.seeds))
-    return stored.model_copy(update={"arms": arms, "seeds": seeds})
+    # where finished trials may be copied from does not change the experiment: the latest list holds
+    return stored.model_copy(update={"arms": arms, "seeds": seeds, "reuse": wanted.reuse or stored.reuse})
 
 
 def save_spec(spec: SweepSpec, sweep_dir: Path) -> None:
