@@ -66,7 +66,7 @@ def bench_design(checkpoint: Path, design: str, folder: Path, calls: int, repeat
 
 
 def benchmark_export(checkpoint: str | Path | None = None, calls: int = CALLS, repeats: int = REPEATS) -> dict:
-    checkpoint = Path(checkpoint) if checkpoint else paths.checkpoints_dir() / paths.PAPER_POLICY
+    checkpoint = Path(checkpoint) if checkpoint else paths.shipped_policy()
     threads_before = torch.get_num_threads()
     torch.set_num_threads(1)
     load_start, t_start = os.getloadavg()[0], time.perf_counter()

@@ -151,7 +151,7 @@ def test_train_job_progress_survives_reload_and_checkpoint_is_listed(tab, studio
     from playwright.sync_api import expect
 
     page.get_by_role("tab", name="Train").click()
-    page_shows(page, "Budget: 3 iterations")
+    page_shows(page, "Budget: 6 iterations")
     if studio.jobs.poll() is None:
         expect(page.get_by_role("button", name="Cancel training")).to_be_disabled()  # no job: nothing to cancel
     finetune = page.get_by_role("button", name="Fine-tune the shipped policy on this design")
@@ -163,7 +163,7 @@ def test_train_job_progress_survives_reload_and_checkpoint_is_listed(tab, studio
     assert job.state == "running" and job.name.startswith("finetune-llllll")
     config = yaml.safe_load((Path(job.run_dir) / "config.yaml").read_text())
     assert config["designs"] == ["llllll"] and config["terrains"] == ["stairs"]
-    assert Path(config["init_checkpoint"]).is_absolute() and config["init_checkpoint"].endswith("modbot-paper.pt")
+    assert Path(config["init_checkpoint"]).is_absolute() and config["init_checkpoint"].endswith("modbot-wide.pt")
     expect(page.get_by_role("button", name="Cancel training")).to_be_enabled()
     finetune.click()  # one job at a time
     page_shows(page, "already running")

@@ -3,12 +3,15 @@
 name: finetune
 designs: [wlllwl]
 terrains: [stairs, curbs]
-init_checkpoint: checkpoints/modbot-paper.pt
-# Start at the checkpoint's curriculum level (capped at the default 12 cm top): in three iterations a curriculum
-# from flat ground reaches 4 cm and never trains on the 10 cm features (wlllwl: 10 cm tied with zero-shot; from the
-# checkpoint's level 1.08 against 0.92 m, docs/results.md).
+init_checkpoint: checkpoints/modbot-wide.pt
+# Start at the checkpoint's curriculum level (capped at the default 12 cm top): a few iterations from flat ground
+# never reach the 10 cm features (in the earlier simulator three rose to 4 cm; wlllwl at 10 cm then tied zero-shot).
 init_curriculum: true
-iterations: 3
+# Fresh stair and curb instances every iteration, as the wide recipe trains: the result is judged on evaluation draws.
+terrain_draw: iteration
+# Six iterations: a fine-tune of about 10-12 minutes on a 2-core laptop in today's simulator (each iteration ~100 s
+# at 10-12 cm), inside the 20 minutes a user is asked to wait.
+iterations: 6
 model_steps_first: 300
 policy_steps: 150
 data: {initial_episodes: 8, policy_episodes: 2, noisy_episodes: 2}
