@@ -13,7 +13,7 @@ from modbot.control.learned import load_policy_controller
 from modbot.learn.policy_file import load_policy_file
 from modbot.train.config import ConfigError, load_config
 
-SHIPPED = paths.PACKAGE_ROOT / "checkpoints" / "modbot-paper.pt"
+SHIPPED = paths.PACKAGE_ROOT / "checkpoints" / paths.SHIPPED_POLICY  # what the finetune preset starts from
 TINY = ["iterations=1", "model_steps_first=4", "policy_steps=2", "data.initial_episodes=1", "data.initial_steps=12",
         "data.policy_episodes=1", "data.noisy_episodes=0", "data.policy_steps=12", "data.start_states_per_design=8",
         "policy_opt.batch_size=4", "policy_opt.horizon=4", "eval_episodes=1", "eval_steps=12", "workers=1"]

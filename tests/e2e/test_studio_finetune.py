@@ -17,7 +17,7 @@ from modbot import paths
 from test_studio_browser import SCREENSHOTS, page_shows, wait_for
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
-SHIPPED = paths.checkpoints_dir() / "modbot-paper.pt"
+SHIPPED = paths.shipped_policy()  # the finetune preset starts from it, and the ghost runs it zero-shot
 DESIGN = "wlllwl"  # a test design: the shipped policy never trained on it
 # The finetune preset's recipe with a budget of seconds (iterations come from the Train tab's field). The studio
 # reads it as its finetune preset, so the Train tab shows the budget the job really runs, and config.yaml has it.
