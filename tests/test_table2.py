@@ -84,7 +84,9 @@ def test_table_averages_cells_per_seed_and_pairs_the_joint_learning_delta(tmp_pa
         assert stat["n"] == 3 and stat["mean"] == pytest.approx(off + 0.5 + 0.125)
         assert stat["sd"] == pytest.approx(0.5)
     delta = train["joint_learning_delta"]
-    assert delta["differences"] == pytest.approx([-2.0, -2.0, -2.0]) and delta["verdict"] == "worse"
+    assert delta["differences"] == pytest.approx([-2.0, -2.0, -2.0])
+    # the same difference on every seed: three seeds one way are p = 0.25 by the sign test, which cannot decide
+    assert delta["p"] == pytest.approx(0.25) and delta["verdict"] == "can't tell at 95 %"
     assert rows[ROW_KINDS[1]]["conditions"]["dI-eI"] is None  # individual designs are not tested on held-out ones
     assert rows[ROW_KINDS[1]]["conditions"]["dJ-eJ"]["mean"] == pytest.approx(1.0 + 0.5 + 0.125 - 1.0)
     assert rows[ROW_KINDS[2]]["conditions"]["dJ-eI"] is None

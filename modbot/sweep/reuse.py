@@ -61,7 +61,7 @@ def reuse_trials(spec: SweepSpec, sweep_dir: Path, sources: list[Path],
         partial.mkdir(parents=True)
         for name in KEPT:
             if (source / name).exists():
-                shutil.copy2(source / name, partial / name)
+                files.copy_file(source / name, partial / name)
         files.write_text(partial / REUSED, json.dumps({"from": str(source), "arm": source.name.rsplit("-s", 1)[0],
                                                        "seed": seed}, indent=1) + "\n")
         partial.rename(dest)  # whole or not at all: a cut copy leaves only the .copying folder
