@@ -485,9 +485,10 @@ class StudioGui:
         preset = options.finetune_preset()
         data = preset.get("data", {})
         iters = int(self.finetune_iters.value)
+        start = ("from the checkpoint's curriculum level" if preset.get("init_curriculum") else "from flat ground")
         text = (f"Starts from `{options.controller_label(str(preset.get('init_checkpoint', '')))}` and trains on "
                 f"**{design.name or design.to_string()}** (`{design.to_string()}`) on **{terrain_args[0]}** "
-                f"(its curriculum climbs from flat ground in 2 cm levels).<br>"
+                f"(its curriculum climbs {start} in 2 cm levels).<br>"
                 f"Budget: {iters} iteration{'s' if iters != 1 else ''}; each: "
                 f"{preset.get('model_steps_first', '?')} model steps (first), {preset.get('policy_steps', '?')} "
                 f"policy steps, {data.get('initial_episodes', '?')} random + {data.get('policy_episodes', '?')} "

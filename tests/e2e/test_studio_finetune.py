@@ -63,6 +63,7 @@ def test_finetune_this_design_with_the_real_trainer_then_compare_by_a_protocol_r
     assert session.onscreen == DESIGN
     page.get_by_role("tab", name="Train").click()
     page_shows(page, f"trains on {DESIGN}")  # the editor's design, shown before starting
+    page_shows(page, "climbs from the checkpoint's curriculum level")  # the preset's init_curriculum
     box = number_input(page, session.gui.finetune_iters)
     box.fill("2")
     box.press("Enter")
