@@ -17,6 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
+from modbot.sweep.trial import row_key
+
 PAPER_RATIO = {  # the paper's Table 1: policy ÷ tripod per row (its means over three trained policies)
     "seen designs, seen terrains, 2 cm": 1.11, "seen designs, seen terrains, 10 cm": 2.13,
     "unseen designs, seen terrains, 2 cm": 1.19, "unseen designs, seen terrains, 10 cm": 1.20,
@@ -25,10 +27,6 @@ PAPER_RATIO = {  # the paper's Table 1: policy ÷ tripod per row (its means over
 }
 MEAN_ROW = "Table 1 mean (its eight rows)"
 PAPER_MEAN_RATIO = 5.74 / 4.61  # the paper's eight rows: policy 5.74 m, tripod 4.61 m
-
-
-def _row_name(designs: str, terrains: str, height_cm: float) -> str:
-    return f"{designs} designs, {terrains} terrains, {height_cm:g} cm"
 
 
 def baseline_rows(sweep: Path, rows: dict[str, dict]) -> dict[str, float]:
@@ -52,7 +50,7 @@ def collect(sweep: Path) -> tuple[dict[str, dict[int, dict[str, float]]], dict[s
             table = json.loads(path.read_text())
             got = {}
             for r in [*table["table"], *table.get("extra", [])]:
-                name = _row_name(r["designs"], r["terrains"], r["height_cm"])
+                name = row_key(r)
                 rows.setdefault(name, r)
                 got[name] = float(r["controller"])
             figures[arm["name"]][seed] = got
