@@ -26,6 +26,7 @@ from modbot import files
 from modbot.sweep.spec import SweepSpec, load_spec, trial_dir
 from modbot.sweep.stats import LEVEL, paired, summarise
 from modbot.sweep.trial import BASELINE, TABLE, read_json, row_key, table1_mean, write_json_atomic
+from modbot.train.run_log import RESUMED_WITH_TIME
 
 MEAN = "Table 1 mean"
 REPORT_JSON, REPORT_MD, REPORT_PNG = "report.json", "report.md", "report.png"
@@ -100,7 +101,7 @@ def _time_lost_at_resume(run: Path) -> bool:
         rows = list(csv.reader((run / "events.csv").read_text(encoding="utf-8").splitlines()))
     except OSError:
         return False
-    return any(len(r) >= 4 and r[2] == "resumed" and "kept" not in r[3] for r in rows)
+    return any(len(r) >= 4 and r[2] == "resumed" and RESUMED_WITH_TIME not in r[3] for r in rows)
 
 
 def training_minutes(spec: SweepSpec, sweep_dir: Path) -> dict[str, dict]:

@@ -22,6 +22,8 @@ CURVES = [("eval_distance", "eval distance (m)"), ("imagined_reward", "imagined 
           ("action_std", "policy action std (× max speed)")]
 
 
+RESUMED_WITH_TIME = "of work kept"
+"""What a ``resumed`` event says when the run state carried the earlier processes' time (readers test for it)."""
 POLICY_STEPS = "policy_steps.csv"
 EVENTS = "events.csv"
 METRICS = "metrics.csv"

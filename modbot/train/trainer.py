@@ -66,7 +66,7 @@ from modbot.learn.policy_file import (
 from modbot.train.config import ConfigError, TrainConfig
 from modbot.train.curriculum import Curriculum
 from modbot.train.environment import environment_changes, write_environment
-from modbot.train.run_log import RunLog
+from modbot.train.run_log import RESUMED_WITH_TIME, RunLog
 
 RUN_STATE = "run-state.pt"
 LATEST_POLICY = "policy-latest.pt"
@@ -656,7 +656,7 @@ class Trainer:
         self.rng.bit_generator.state = state["rng"]["numpy"]
         torch.set_rng_state(state["rng"]["torch"])
         self.log.load_state_dict(state["log"], self.iteration)
-        kept = f", {self.log.elapsed():.0f} s of work kept" if self.log.elapsed_kept else ""
+        kept = f", {self.log.elapsed():.0f} s {RESUMED_WITH_TIME}" if self.log.elapsed_kept else ""
         self.log.event(self.iteration, "resumed", f"from iteration {self.iteration}{kept}")
         changes = environment_changes(self.run_dir, self.config.seed)
         if changes:  # the rest of the run is no longer what an uninterrupted run would have computed
