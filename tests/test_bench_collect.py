@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from modbot.bench.collect import _jobs, raw_episode, start_joint_angles
+from modbot.bench.collect import _jobs, actuated_episode, raw_episode, start_joint_angles
 from modbot.cli import main
 from modbot.control.parallel import run_jobs
 
@@ -25,6 +25,11 @@ def test_the_raw_loop_replays_the_collected_episode():
     x = pb.getBasePositionAndOrientation(robot, physicsClientId=client)[0][0]
     assert x - traj.states[0][0] == pytest.approx(traj.distance, abs=0.35)
     assert traj.distance > 0.5
+    # the actuated loop (settling sub-steps, the torque-speed line at every sub-step) replays it as well
+    assert actuated_episode(job.design, job.terrain, job.height_cm, job.sim, traj.states[0][:6], traj.actions,
+                            angles) == 40
+    x = pb.getBasePositionAndOrientation(robot, physicsClientId=client)[0][0]
+    assert x - traj.states[0][0] == pytest.approx(traj.distance, abs=0.35)
 
 
 def test_quick_is_refused_for_other_benchmarks(capsys):
@@ -43,4 +48,8 @@ def test_bench_collect_quick_writes_its_figures(tmp_path):
         row = figures[mix]
         assert row["control_steps"] > 0
         assert row["ratio"] == pytest.approx(row["collect_steps_per_s"] / row["raw_pybullet_steps_per_s"], rel=0.01)
+        assert row["ceiling"] == pytest.approx(row["actuated_steps_per_s"] / row["raw_pybullet_steps_per_s"],
+                                               rel=0.01)
+        assert 0 < row["ceiling"] < 1.5 and row["actuated_steps_per_s"] > 0
     assert figures["ratio"] == figures["training"]["ratio"] and np.isfinite(figures["ratio"])
+    assert figures["ceiling"] == figures["training"]["ceiling"]

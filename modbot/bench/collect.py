@@ -14,6 +14,12 @@ one ``setJointMotorControlArray`` per control step (peak torque, no torque-speed
 ``stepSimulation`` calls. Nothing else: no state, no
 heightmap, no controller, no result sent back beyond a count.
 
+The actuated loop is the physics the simulator is specified to do, and nothing around it: the raw loop plus the
+settling at reset (``SimConfig.settle_time`` of sub-steps) and the actuators' torque–speed line at every sub-step
+(a joint read, ``catalog.motor_command`` and a ``setJointMotorControlArray`` each, as ``Simulator.step`` does).
+``ceiling`` = raw loop s ÷ actuated loop s: the highest ``ratio`` the collection path could reach if everything
+but that physics (readings, heightmaps, controllers, the trajectory sent back) cost nothing.
+
 ``ratio`` = collection control steps/s ÷ raw loop control steps/s, from alternating rounds of both, so that a
 change in the machine's load hits both alike. The same ratio with the tripod controller separates the cost of
 the learned controllers' inference from the machinery's.
@@ -48,7 +54,7 @@ _RAW_WORLDS: dict = {}
 
 def _raw_world(design: str, terrain: str, height_cm: float, sim: SimConfig):
     """A bare PyBullet world with the robot, built once per worker process: (client, robot, joints, saved state,
-    max speeds, peak torques)."""
+    max speeds, peak torques, the actuators' no-load speeds)."""
     key = (design, terrain, height_cm, sim.model_dump_json())
     if key not in _RAW_WORLDS:
         from modbot.bullet import pybullet
@@ -71,7 +77,8 @@ def _raw_world(design: str, terrain: str, height_cm: float, sim: SimConfig):
         joints = [index[n] for n in actuated_joint_names(d)]
         specs = [j for node in d.modules for j in CATALOG.module(node.type).joints]
         _RAW_WORLDS[key] = (c, robot, joints, pb.saveState(physicsClientId=c),
-                            np.array([j.max_speed for j in specs]), [j.torque_limit for j in specs])
+                            np.array([j.max_speed for j in specs]), [j.torque_limit for j in specs],
+                            [j.actuator.max_speed for j in specs])
     return _RAW_WORLDS[key]
 
 
@@ -97,19 +104,52 @@ def raw_episode(design: str, terrain: str, height_cm: float, sim: SimConfig, sta
     from modbot.bullet import pybullet
 
     pb = pybullet()
-    c, robot, joints, saved, max_speed, forces = _raw_world(design, terrain, height_cm, sim)
-    pb.restoreState(saved, physicsClientId=c)
-    pb.resetBasePositionAndOrientation(robot, start_pose[:3].tolist(),
-                                       pb.getQuaternionFromEuler(start_pose[3:6].tolist()), physicsClientId=c)
-    if joint_angles is not None:
-        for j, q in zip(joints, joint_angles):
-            pb.resetJointState(robot, j, float(q), 0.0, physicsClientId=c)
+    c, robot, joints, saved, max_speed, forces, _ = _raw_world(design, terrain, height_cm, sim)
+    _place(pb, c, robot, joints, saved, start_pose, joint_angles)
     for a in actions:
         pb.setJointMotorControlArray(robot, joints, pb.VELOCITY_CONTROL, targetVelocities=(a * max_speed).tolist(),
                                      forces=forces, physicsClientId=c)
         for _ in range(sim.substeps):
             pb.stepSimulation(physicsClientId=c)
     return len(actions)
+
+
+def actuated_episode(design: str, terrain: str, height_cm: float, sim: SimConfig, start_pose: np.ndarray,
+                     actions: np.ndarray, joint_angles: np.ndarray | None = None) -> int:
+    """As :func:`raw_episode`, with the settling sub-steps first and the torque–speed line at every sub-step."""
+    from modbot.bullet import pybullet
+    from modbot.design.catalog import motor_command
+
+    pb = pybullet()
+    c, robot, joints, saved, max_speed, peak, no_load = _raw_world(design, terrain, height_cm, sim)
+    _place(pb, c, robot, joints, saved, start_pose, joint_angles)
+    hold = [0.0] * len(joints)
+    for _ in range(int(round(sim.settle_time / sim.physics_dt))):
+        speed = [s[1] for s in pb.getJointStates(robot, joints, physicsClientId=c)]
+        target, force = motor_command(peak, no_load, speed, hold)
+        pb.setJointMotorControlArray(robot, joints, pb.VELOCITY_CONTROL, targetVelocities=target, forces=force,
+                                     physicsClientId=c)
+        pb.stepSimulation(physicsClientId=c)
+    for a in actions:
+        command = (a * max_speed).tolist()
+        for _ in range(sim.substeps):
+            speed = [s[1] for s in pb.getJointStates(robot, joints, physicsClientId=c)]
+            target, force = motor_command(peak, no_load, speed, command)
+            pb.setJointMotorControlArray(robot, joints, pb.VELOCITY_CONTROL, targetVelocities=target, forces=force,
+                                         physicsClientId=c)
+            pb.stepSimulation(physicsClientId=c)
+    return len(actions)
+
+
+def _place(pb, c: int, robot: int, joints: list[int], saved: int, start_pose: np.ndarray,
+           joint_angles: np.ndarray | None) -> None:
+    """Restore the built world and put the robot at ``start_pose`` with ``joint_angles``."""
+    pb.restoreState(saved, physicsClientId=c)
+    pb.resetBasePositionAndOrientation(robot, start_pose[:3].tolist(),
+                                       pb.getQuaternionFromEuler(start_pose[3:6].tolist()), physicsClientId=c)
+    if joint_angles is not None:
+        for j, q in zip(joints, joint_angles):
+            pb.resetJointState(robot, j, float(q), 0.0, physicsClientId=c)
 
 
 def _jobs(checkpoint: str, episodes: int, steps: int, controllers: list[str], seed0: int,
@@ -126,19 +166,22 @@ def _jobs(checkpoint: str, episodes: int, steps: int, controllers: list[str], se
     return jobs
 
 
-def _round(pool: WorkerPool, raw: ProcessPoolExecutor, jobs: list[EpisodeJob]) -> tuple[float, float, int]:
-    """One collection batch and the raw loop on the same episodes: (collection s, raw s, control steps)."""
+def _round(pool: WorkerPool, raw: ProcessPoolExecutor, jobs: list[EpisodeJob]) -> tuple[float, float, float, int]:
+    """One collection batch, then the raw and the actuated loop on the same episodes: (collection s, raw s,
+    actuated s, control steps)."""
     t0 = time.perf_counter()
     runs = pool.run(jobs, progress=False)
     collect_s = time.perf_counter() - t0
     steps = sum(r.steps for r in runs)
-    t0 = time.perf_counter()
-    futures = [raw.submit(raw_episode, j.design, j.terrain, j.height_cm, j.sim, r.states[0][:6], r.actions,
-                          start_joint_angles(j.design, r.states[0])) for j, r in zip(jobs, runs)]
-    raw_steps = sum(f.result() for f in futures)
-    raw_s = time.perf_counter() - t0
-    assert raw_steps == steps
-    return collect_s, raw_s, steps
+    seconds = []
+    for episode in (raw_episode, actuated_episode):
+        t0 = time.perf_counter()
+        futures = [raw.submit(episode, j.design, j.terrain, j.height_cm, j.sim, r.states[0][:6], r.actions,
+                              start_joint_angles(j.design, r.states[0])) for j, r in zip(jobs, runs)]
+        replayed = sum(f.result() for f in futures)
+        seconds.append(time.perf_counter() - t0)
+        assert replayed == steps
+    return collect_s, seconds[0], seconds[1], steps
 
 
 def benchmark_collect(quick: bool = False, workers: int | None = None, sim: SimConfig | None = None) -> dict:
@@ -162,20 +205,22 @@ def benchmark_collect(quick: bool = False, workers: int | None = None, sim: SimC
         _round(pool, raw, _jobs(str(warm_checkpoint), episodes, 2, [c.format(ckpt=warm_checkpoint)
                                                                     for c in mixes["training"]], 10**6, cells, sim))
         for name, controllers in mixes.items():
-            collect_s = raw_s = 0.0
+            collect_s = raw_s = actuated_s = 0.0
             steps = 0
             for r in range(rounds):
                 checkpoint = Path(tmp) / f"policy-{name}-{r}.pt"  # a new file, as each iteration writes one
                 files.copy_file(checkpoints_dir() / "modbot-paper.pt", checkpoint)
-                c, w, n = _round(pool, raw, _jobs(str(checkpoint), episodes, STEPS, controllers, 1000 * r,
-                                                    cells, sim))
-                collect_s, raw_s, steps = collect_s + c, raw_s + w, steps + n
+                c, w, a, n = _round(pool, raw, _jobs(str(checkpoint), episodes, STEPS, controllers, 1000 * r,
+                                                       cells, sim))
+                collect_s, raw_s, actuated_s, steps = collect_s + c, raw_s + w, actuated_s + a, steps + n
             results[name] = {"controllers": [c.format(ckpt="CHECKPOINT") for c in controllers],
                              "control_steps": steps, "collect_steps_per_s": round(steps / collect_s, 1),
                              "raw_pybullet_steps_per_s": round(steps / raw_s, 1),
-                             "ratio": round(raw_s / collect_s, 3)}
+                             "actuated_steps_per_s": round(steps / actuated_s, 1),
+                             "ratio": round(raw_s / collect_s, 3), "ceiling": round(raw_s / actuated_s, 3)}
             print(f"{name:<9} collection {steps / collect_s:7.1f} steps/s  raw PyBullet {steps / raw_s:7.1f} "
-                  f"steps/s  ratio {raw_s / collect_s:.3f}  ({steps} control steps, {workers} processes)")
+                  f"steps/s  ratio {raw_s / collect_s:.3f}  (actuated loop {steps / actuated_s:7.1f} steps/s: "
+                  f"ceiling {raw_s / actuated_s:.3f}; {steps} control steps, {workers} processes)")
     return {"benchmark": "collect", "machine": machine, "quick": quick, "workers": workers,
             "physics_dt": sim.physics_dt, "substeps": sim.substeps,
             "designs": list(DESIGNS), "terrains": [f"{t} {h:g} cm" for t, h in TERRAINS], "episode_steps": STEPS,
@@ -183,4 +228,5 @@ def benchmark_collect(quick: bool = False, workers: int | None = None, sim: SimC
             "episodes_per_cell_and_controller": episodes,
             "load_average_before": [round(x, 2) for x in load_before],
             "load_average_after": [round(x, 2) for x in os.getloadavg()],
-            "ratio": results["training"]["ratio"], **results, "goal": {"ratio_at_least": 0.85}}
+            "ratio": results["training"]["ratio"], "ceiling": results["training"]["ceiling"], **results,
+            "goal": {"ratio_at_least": 0.85}}
