@@ -162,12 +162,12 @@ def test_the_sweep_files_wide_arm_is_the_wide_preset():
         assert {k: v for k, v in trial.items() if k != "name"} == {k: v for k, v in expected.items() if k != "name"}
 
 
-def test_the_further_arms_of_the_wide_recipe_build():
+def test_the_further_arms_of_the_paper_recipe_build():
     from modbot.paths import home
     from modbot.sweep.spec import build_spec, read_sweep_file
 
-    spec = build_spec(read_sweep_file(home() / "results" / "broad" / "wide-arms.yaml"))
-    assert spec.arms[0].name == "wide" and len(spec.arms) - 1 <= 6
-    wide = spec.trial_config("wide", 0)
-    assert spec.trial_config("wide-horizon-24", 0).policy_opt.horizon == 24 == 2 * wide.policy_opt.horizon
-    assert spec.trial_config("wide-stance-0.05", 0).reward.stance == 0.05 == wide.reward.stance / 4
+    spec = build_spec(read_sweep_file(home() / "results" / "broad" / "climb-arms.yaml"))
+    assert spec.arms[0].name == "paper" and len(spec.arms) - 1 <= 6
+    paper = spec.trial_config("paper", 0)
+    assert spec.trial_config("paper-horizon-24", 0).policy_opt.horizon == 24 == 2 * paper.policy_opt.horizon
+    assert spec.trial_config("paper-stance-0.05", 0).reward.stance == 0.05 == paper.reward.stance / 4

@@ -52,16 +52,16 @@ def test_another_protocol_is_another_experiment(tmp_path):
         reuse_trials(spec, new, [new])
 
 
-def test_the_wide_arms_sweep_reuses_the_wide_trials_of_the_first_comparison():
+def test_the_climb_arms_sweep_reuses_the_paper_trials_of_the_first_comparison():
     from modbot.paths import PACKAGE_ROOT
     from modbot.sweep.reuse import find_reusable
     from modbot.sweep.spec import read_sweep_file
 
     broad = PACKAGE_ROOT / "results" / "broad"
-    fields = read_sweep_file(broad / "wide-arms.yaml")
+    fields = read_sweep_file(broad / "climb-arms.yaml")
     spec = build_spec(fields)
     first = PACKAGE_ROOT / fields["reuse"][0]
     assert first == broad / "sweeps" / "wide-vs-paper"
-    found = find_reusable(spec, "wide", 0, [first])
-    assert found == trial_dir(first, "wide", 0)  # the preset and the first sweep's overrides are one recipe
+    found = find_reusable(spec, "paper", 0, [first])
+    assert found == trial_dir(first, "paper", 0)  # the preset and the first sweep's overrides are one recipe
     assert find_reusable(spec, spec.arms[1].name, 0, [first]) is None  # a further arm is new
