@@ -175,3 +175,28 @@ def test_table1_recipes_gives_each_arms_spread_the_shipped_seed_and_the_tripod_f
     assert first[:8] == ["seen designs, seen terrains, 2 cm", "2.00 ± 1.00", "3.00", "4.00", "4.00", "2.00", "1.00×",
                          "2.00×"] and first[8] == "1.11×"
     assert cells(lines[-1])[0] == "Table 1 mean (its eight rows)" and cells(lines[-1])[-1] == "1.25×"
+
+
+def test_the_learner_page_shows_the_curriculum_stalls_that_the_sweeps_metrics_give(tmp_path):
+    page = (ROOT / "docs" / "broad-training.md").read_text()
+    named = re.search(r"`python results/broad/curriculum_stalls.py\s+(\S+)`", page)
+    assert named, "the page names the sweep of its stall table"
+    proc = run("broad/curriculum_stalls.py", str(ROOT / named.group(1)))
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() in page
+    assert run("broad/curriculum_stalls.py", str(tmp_path)).returncode == 2  # not a sweep folder: one line, exit 2
+
+
+def test_curriculum_stalls_reads_the_highest_level_and_the_checks_there(tmp_path):
+    sweep = tmp_path / "sweep"
+    folder = sweep / "trials" / "a-s0"
+    folder.mkdir(parents=True)
+    (sweep / "sweep.json").write_text(json.dumps({"arms": [{"name": "a"}, {"name": "b"}], "seeds": [0]}))
+    (folder / "table1.json").write_text("{}")
+    (folder / "metrics.csv").write_text("iteration,curriculum_height_cm,eval_distance\n1,0,3.0\n2,2,2.5\n"
+                                        "3,4,1.0\n4,4,1.4\n5,4,2.0\n")
+    (sweep / "trials" / "b-s0").mkdir()  # still running: no table1.json, left out
+    proc = run("broad/curriculum_stalls.py", str(sweep))
+    assert proc.returncode == 0, proc.stderr
+    rows = [cells(line) for line in proc.stdout.splitlines() if line.startswith("| a-") or line.startswith("| b-")]
+    assert rows == [["a-s0", "4", "3", "3", "1.40 / 2.00"]]
