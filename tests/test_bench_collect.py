@@ -24,6 +24,8 @@ def test_the_raw_loop_replays_the_collected_episode():
     client, robot = next(iter(_RAW_WORLDS.values()))[:2]
     x = pb.getBasePositionAndOrientation(robot, physicsClientId=client)[0][0]
     assert x - traj.states[0][0] == pytest.approx(traj.distance, abs=0.35)
+    assert actuated_episode(job.design, job.terrain, job.height_cm, job.sim, traj.states[0][:6], traj.actions,
+                            angles, settle=False) == 40
     assert traj.distance > 0.5
     # the actuated loop (settling sub-steps, the torque-speed line at every sub-step) replays it as well
     assert actuated_episode(job.design, job.terrain, job.height_cm, job.sim, traj.states[0][:6], traj.actions,
@@ -51,5 +53,8 @@ def test_bench_collect_quick_writes_its_figures(tmp_path):
         assert row["ceiling"] == pytest.approx(row["actuated_steps_per_s"] / row["raw_pybullet_steps_per_s"],
                                                rel=0.01)
         assert 0 < row["ceiling"] < 1.5 and row["actuated_steps_per_s"] > 0
+        assert row["line_ceiling"] == pytest.approx(row["line_steps_per_s"] / row["raw_pybullet_steps_per_s"],
+                                                    rel=0.01)
     assert figures["ratio"] == figures["training"]["ratio"] and np.isfinite(figures["ratio"])
     assert figures["ceiling"] == figures["training"]["ceiling"]
+    assert figures["line_ceiling"] == figures["training"]["line_ceiling"]

@@ -18,7 +18,8 @@ The actuated loop is the physics the simulator is specified to do, and nothing a
 settling at reset (``SimConfig.settle_time`` of sub-steps) and the actuators' torque–speed line at every sub-step
 (a joint read, ``catalog.motor_command`` and a ``setJointMotorControlArray`` each, as ``Simulator.step`` does).
 ``ceiling`` = raw loop s ÷ actuated loop s: the highest ``ratio`` the collection path could reach if everything
-but that physics (readings, heightmaps, controllers, the trajectory sent back) cost nothing.
+but that physics (readings, heightmaps, controllers, the trajectory sent back) cost nothing; ``line_ceiling`` the
+same without the settling, the torque–speed line's cost alone.
 
 ``ratio`` = collection control steps/s ÷ raw loop control steps/s, from alternating rounds of both, so that a
 change in the machine's load hits both alike. The same ratio with the tripod controller separates the cost of
@@ -115,8 +116,9 @@ def raw_episode(design: str, terrain: str, height_cm: float, sim: SimConfig, sta
 
 
 def actuated_episode(design: str, terrain: str, height_cm: float, sim: SimConfig, start_pose: np.ndarray,
-                     actions: np.ndarray, joint_angles: np.ndarray | None = None) -> int:
-    """As :func:`raw_episode`, with the settling sub-steps first and the torque–speed line at every sub-step."""
+                     actions: np.ndarray, joint_angles: np.ndarray | None = None, settle: bool = True) -> int:
+    """As :func:`raw_episode`, with the settling sub-steps first (unless not ``settle``) and the torque–speed line
+    at every sub-step."""
     from modbot.bullet import pybullet
     from modbot.design.catalog import motor_command
 
@@ -124,7 +126,7 @@ def actuated_episode(design: str, terrain: str, height_cm: float, sim: SimConfig
     c, robot, joints, saved, max_speed, peak, no_load = _raw_world(design, terrain, height_cm, sim)
     _place(pb, c, robot, joints, saved, start_pose, joint_angles)
     hold = [0.0] * len(joints)
-    for _ in range(int(round(sim.settle_time / sim.physics_dt))):
+    for _ in range(int(round(sim.settle_time / sim.physics_dt)) if settle else 0):
         speed = [s[1] for s in pb.getJointStates(robot, joints, physicsClientId=c)]
         target, force = motor_command(peak, no_load, speed, hold)
         pb.setJointMotorControlArray(robot, joints, pb.VELOCITY_CONTROL, targetVelocities=target, forces=force,
@@ -166,22 +168,26 @@ def _jobs(checkpoint: str, episodes: int, steps: int, controllers: list[str], se
     return jobs
 
 
-def _round(pool: WorkerPool, raw: ProcessPoolExecutor, jobs: list[EpisodeJob]) -> tuple[float, float, float, int]:
-    """One collection batch, then the raw and the actuated loop on the same episodes: (collection s, raw s,
-    actuated s, control steps)."""
+LOOPS = {"raw": {}, "actuated": {}, "line": {"settle": False}}  # the replays of each round: keyword arguments
+
+
+def _round(pool: WorkerPool, raw: ProcessPoolExecutor, jobs: list[EpisodeJob]) -> tuple[float, dict[str, float], int]:
+    """One collection batch, then the replays (``LOOPS``) on the same episodes: (collection s, seconds per replay,
+    control steps)."""
     t0 = time.perf_counter()
     runs = pool.run(jobs, progress=False)
     collect_s = time.perf_counter() - t0
     steps = sum(r.steps for r in runs)
-    seconds = []
-    for episode in (raw_episode, actuated_episode):
+    seconds = {}
+    for name, options in LOOPS.items():
+        episode = raw_episode if name == "raw" else actuated_episode
         t0 = time.perf_counter()
         futures = [raw.submit(episode, j.design, j.terrain, j.height_cm, j.sim, r.states[0][:6], r.actions,
-                              start_joint_angles(j.design, r.states[0])) for j, r in zip(jobs, runs)]
+                              start_joint_angles(j.design, r.states[0]), **options) for j, r in zip(jobs, runs)]
         replayed = sum(f.result() for f in futures)
-        seconds.append(time.perf_counter() - t0)
+        seconds[name] = time.perf_counter() - t0
         assert replayed == steps
-    return collect_s, seconds[0], seconds[1], steps
+    return collect_s, seconds, steps
 
 
 def benchmark_collect(quick: bool = False, workers: int | None = None, sim: SimConfig | None = None) -> dict:
@@ -205,22 +211,26 @@ def benchmark_collect(quick: bool = False, workers: int | None = None, sim: SimC
         _round(pool, raw, _jobs(str(warm_checkpoint), episodes, 2, [c.format(ckpt=warm_checkpoint)
                                                                     for c in mixes["training"]], 10**6, cells, sim))
         for name, controllers in mixes.items():
-            collect_s = raw_s = actuated_s = 0.0
-            steps = 0
+            collect_s, steps = 0.0, 0
+            replay_s = dict.fromkeys(LOOPS, 0.0)
             for r in range(rounds):
                 checkpoint = Path(tmp) / f"policy-{name}-{r}.pt"  # a new file, as each iteration writes one
                 files.copy_file(checkpoints_dir() / "modbot-paper.pt", checkpoint)
-                c, w, a, n = _round(pool, raw, _jobs(str(checkpoint), episodes, STEPS, controllers, 1000 * r,
-                                                       cells, sim))
-                collect_s, raw_s, actuated_s, steps = collect_s + c, raw_s + w, actuated_s + a, steps + n
+                c, seconds, n = _round(pool, raw, _jobs(str(checkpoint), episodes, STEPS, controllers, 1000 * r,
+                                                         cells, sim))
+                collect_s, steps = collect_s + c, steps + n
+                replay_s = {k: replay_s[k] + seconds[k] for k in LOOPS}
+            raw_s = replay_s["raw"]
             results[name] = {"controllers": [c.format(ckpt="CHECKPOINT") for c in controllers],
                              "control_steps": steps, "collect_steps_per_s": round(steps / collect_s, 1),
                              "raw_pybullet_steps_per_s": round(steps / raw_s, 1),
-                             "actuated_steps_per_s": round(steps / actuated_s, 1),
-                             "ratio": round(raw_s / collect_s, 3), "ceiling": round(raw_s / actuated_s, 3)}
+                             "actuated_steps_per_s": round(steps / replay_s["actuated"], 1),
+                             "line_steps_per_s": round(steps / replay_s["line"], 1),
+                             "ratio": round(raw_s / collect_s, 3), "ceiling": round(raw_s / replay_s["actuated"], 3),
+                             "line_ceiling": round(raw_s / replay_s["line"], 3)}
             print(f"{name:<9} collection {steps / collect_s:7.1f} steps/s  raw PyBullet {steps / raw_s:7.1f} "
-                  f"steps/s  ratio {raw_s / collect_s:.3f}  (actuated loop {steps / actuated_s:7.1f} steps/s: "
-                  f"ceiling {raw_s / actuated_s:.3f}; {steps} control steps, {workers} processes)")
+                  f"steps/s  ratio {raw_s / collect_s:.3f}  (ceiling {results[name]['ceiling']:.3f}, the line "
+                  f"alone {results[name]['line_ceiling']:.3f}; {steps} control steps, {workers} processes)")
     return {"benchmark": "collect", "machine": machine, "quick": quick, "workers": workers,
             "physics_dt": sim.physics_dt, "substeps": sim.substeps,
             "designs": list(DESIGNS), "terrains": [f"{t} {h:g} cm" for t, h in TERRAINS], "episode_steps": STEPS,
@@ -228,5 +238,6 @@ def benchmark_collect(quick: bool = False, workers: int | None = None, sim: SimC
             "episodes_per_cell_and_controller": episodes,
             "load_average_before": [round(x, 2) for x in load_before],
             "load_average_after": [round(x, 2) for x in os.getloadavg()],
-            "ratio": results["training"]["ratio"], "ceiling": results["training"]["ceiling"], **results,
+            "ratio": results["training"]["ratio"], "ceiling": results["training"]["ceiling"],
+            "line_ceiling": results["training"]["line_ceiling"], **results,
             "goal": {"ratio_at_least": 0.85}}
