@@ -17,7 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from modbot.sweep.trial import row_key
+from modbot.sweep.spec import trial_dir
+from modbot.sweep.trial import TABLE, row_key
 
 PAPER_RATIO = {  # the paper's Table 1: policy ÷ tripod per row (its means over three trained policies)
     "seen designs, seen terrains, 2 cm": 1.11, "seen designs, seen terrains, 10 cm": 2.13,
@@ -44,7 +45,7 @@ def collect(sweep: Path) -> tuple[dict[str, dict[int, dict[str, float]]], dict[s
     rows: dict[str, dict] = {}
     for arm in trials["arms"]:
         for seed in trials["seeds"]:
-            path = sweep / "trials" / f"{arm['name']}-s{seed}" / "table1.json"
+            path = trial_dir(sweep, arm["name"], seed) / TABLE
             if not path.exists():
                 continue
             table = json.loads(path.read_text())

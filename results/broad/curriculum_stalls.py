@@ -19,6 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
+from modbot.sweep.spec import trial_dir
+from modbot.sweep.trial import TABLE
+
 
 def stall(metrics: Path) -> dict:
     """The highest level of one run and what the run did there."""
@@ -36,8 +39,8 @@ def stall(metrics: Path) -> dict:
 def trials(sweep: Path) -> list[Path]:
     """The sweep's finished trial folders, in the order it runs them."""
     spec = json.loads((sweep / "sweep.json").read_text())
-    names = [f"{arm['name']}-s{seed}" for seed in spec["seeds"] for arm in spec["arms"]]
-    return [sweep / "trials" / n for n in names if (sweep / "trials" / n / "table1.json").is_file()]
+    folders = [trial_dir(sweep, arm["name"], seed) for seed in spec["seeds"] for arm in spec["arms"]]
+    return [folder for folder in folders if (folder / TABLE).is_file()]
 
 
 def main(argv: list[str] | None = None) -> int:
