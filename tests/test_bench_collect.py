@@ -24,14 +24,14 @@ def test_the_raw_loop_replays_the_collected_episode():
     client, robot = next(iter(_RAW_WORLDS.values()))[:2]
     x = pb.getBasePositionAndOrientation(robot, physicsClientId=client)[0][0]
     assert x - traj.states[0][0] == pytest.approx(traj.distance, abs=0.35)
-    assert actuated_episode(job.design, job.terrain, job.height_cm, job.sim, traj.states[0][:6], traj.actions,
-                            angles, settle=False) == 40
     assert traj.distance > 0.5
     # the actuated loop (settling sub-steps, the torque-speed line at every sub-step) replays it as well
     assert actuated_episode(job.design, job.terrain, job.height_cm, job.sim, traj.states[0][:6], traj.actions,
                             angles) == 40
     x = pb.getBasePositionAndOrientation(robot, physicsClientId=client)[0][0]
     assert x - traj.states[0][0] == pytest.approx(traj.distance, abs=0.35)
+    assert actuated_episode(job.design, job.terrain, job.height_cm, job.sim, traj.states[0][:6], traj.actions,
+                            angles, settle=False) == 40
 
 
 def test_quick_is_refused_for_other_benchmarks(capsys):

@@ -125,21 +125,21 @@ def actuated_episode(design: str, terrain: str, height_cm: float, sim: SimConfig
     pb = pybullet()
     c, robot, joints, saved, max_speed, peak, no_load = _raw_world(design, terrain, height_cm, sim)
     _place(pb, c, robot, joints, saved, start_pose, joint_angles)
-    hold = [0.0] * len(joints)
-    for _ in range(int(round(sim.settle_time / sim.physics_dt)) if settle else 0):
+
+    def substep(command: list[float]) -> None:  # one physics step on the torque-speed line, as Simulator.step's
         speed = [s[1] for s in pb.getJointStates(robot, joints, physicsClientId=c)]
-        target, force = motor_command(peak, no_load, speed, hold)
+        target, force = motor_command(peak, no_load, speed, command)
         pb.setJointMotorControlArray(robot, joints, pb.VELOCITY_CONTROL, targetVelocities=target, forces=force,
                                      physicsClientId=c)
         pb.stepSimulation(physicsClientId=c)
+
+    hold = [0.0] * len(joints)
+    for _ in range(int(round(sim.settle_time / sim.physics_dt)) if settle else 0):
+        substep(hold)
     for a in actions:
         command = (a * max_speed).tolist()
         for _ in range(sim.substeps):
-            speed = [s[1] for s in pb.getJointStates(robot, joints, physicsClientId=c)]
-            target, force = motor_command(peak, no_load, speed, command)
-            pb.setJointMotorControlArray(robot, joints, pb.VELOCITY_CONTROL, targetVelocities=target, forces=force,
-                                         physicsClientId=c)
-            pb.stepSimulation(physicsClientId=c)
+            substep(command)
     return len(actions)
 
 
@@ -168,7 +168,8 @@ def _jobs(checkpoint: str, episodes: int, steps: int, controllers: list[str], se
     return jobs
 
 
-LOOPS = {"raw": {}, "actuated": {}, "line": {"settle": False}}  # the replays of each round: keyword arguments
+# the replays of each round: (episode function, its keyword arguments)
+LOOPS = {"raw": (raw_episode, {}), "actuated": (actuated_episode, {}), "line": (actuated_episode, {"settle": False})}
 
 
 def _round(pool: WorkerPool, raw: ProcessPoolExecutor, jobs: list[EpisodeJob]) -> tuple[float, dict[str, float], int]:
@@ -179,8 +180,7 @@ def _round(pool: WorkerPool, raw: ProcessPoolExecutor, jobs: list[EpisodeJob]) -
     collect_s = time.perf_counter() - t0
     steps = sum(r.steps for r in runs)
     seconds = {}
-    for name, options in LOOPS.items():
-        episode = raw_episode if name == "raw" else actuated_episode
+    for name, (episode, options) in LOOPS.items():
         t0 = time.perf_counter()
         futures = [raw.submit(episode, j.design, j.terrain, j.height_cm, j.sim, r.states[0][:6], r.actions,
                               start_joint_angles(j.design, r.states[0]), **options) for j, r in zip(jobs, runs)]
