@@ -11,7 +11,8 @@ for training, evaluation episodes included, as they are training data) and its w
 designs row) at its last step count; each ``--mbrl-reduced`` is a `modbot table2` trial folder whose policy was
 evaluated with the protocol (its designs × terrains at 2 cm, table2-cells.json) and is drawn at its step count;
 each ``--mbrl-curve LABEL=METRICS.csv`` is another MBRL run's own evaluation, drawn (e.g. one in another simulator
-than the budget-defining run). Prints a markdown table: PPO at its last evaluation, the MBRL run at the same steps and at the same wall time.
+than the budget-defining run). Prints a markdown table: PPO at its last evaluation, the MBRL run at the same steps
+and at the same wall time.
 """
 
 from __future__ import annotations

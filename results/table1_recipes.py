@@ -17,8 +17,9 @@ from pathlib import Path
 
 import numpy as np
 
+from modbot.sweep.figures import row_key
 from modbot.sweep.spec import trial_dir
-from modbot.sweep.trial import TABLE, row_key
+from modbot.sweep.trial import TABLE
 
 PAPER_RATIO = {  # the paper's Table 1: policy ÷ tripod per row (its means over three trained policies)
     "seen designs, seen terrains, 2 cm": 1.11, "seen designs, seen terrains, 10 cm": 2.13,

@@ -12,6 +12,8 @@ import sys
 from pathlib import Path
 from typing import NoReturn
 
+from modbot.sweep.figures import row_key
+
 HERE = Path(__file__).resolve().parent
 SHIPPED = HERE / "table1" / "shipped.json"
 
@@ -20,10 +22,6 @@ def fail(message: str) -> NoReturn:
     """Bad input: one line naming it on stderr, exit status 2, nothing written."""
     print(message, file=sys.stderr)
     raise SystemExit(2)
-
-
-def row_key(row: dict) -> str:
-    return f"{row['designs']} designs, {row['terrains']} terrains, {row['height_cm']:g} cm"
 
 
 def read_tables(paths: list[Path]) -> tuple[dict[Path, list[dict]], list[str]]:

@@ -108,7 +108,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _print_verdicts(report: dict) -> None:
-    from modbot.sweep.report import MEAN
+    from modbot.sweep.figures import MEAN
 
     for arm in report["arms"]:
         s = report["per_arm"][arm]["figures"][MEAN]
@@ -120,3 +120,9 @@ def _print_verdicts(report: dict) -> None:
         ci = "no interval" if d["ci"] is None else f"[{d['ci'][0]:+.2f}, {d['ci'][1]:+.2f}]"
         mean = "–" if d["mean"] is None else f"{d['mean']:+.2f} m"
         print(f"{arm} vs {report['reference']}: {mean} ({ci}, {d['n']} paired seeds): {d['verdict']}")
+    if report.get("rule"):
+        from modbot.sweep.decide import DecisionRule, explain
+
+        rule = DecisionRule(**report["rule"])
+        for arm, result in report["decisions"].items():
+            print("decision rule: " + explain(arm, report["reference"], result, rule))

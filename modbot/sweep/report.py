@@ -23,21 +23,14 @@ from pathlib import Path
 import numpy as np
 
 from modbot import files
+from modbot.sweep.decide import DecisionRule, decide, explain
+from modbot.sweep.figures import CLIMB_HEIGHT_CM, MEAN, breadth_key, climb_key, row_key
 from modbot.sweep.spec import SweepSpec, load_spec, trial_dir
 from modbot.sweep.stats import LEVEL, paired, summarise
-from modbot.sweep.trial import BASELINE, TABLE, read_json, row_key, table1_mean, write_json_atomic
+from modbot.sweep.trial import BASELINE, TABLE, read_json, table1_mean, write_json_atomic
 from modbot.train.run_log import RESUMED_WITH_TIME
 
-MEAN = "Table 1 mean"
 REPORT_JSON, REPORT_MD, REPORT_PNG = "report.json", "report.md", "report.png"
-
-
-def breadth_key(figure: dict) -> str:
-    """A breadth figure's name in reports: e.g. ``breadth fourleg-unseen, stairs, 10 cm``."""
-    return f"breadth {figure['group']}, {Path(figure['terrain']).stem}, {figure['height_cm']:g} cm"
-
-
-CLIMB_HEIGHT_CM = 10.0  # the climbing targets are at Table 1's top height
 
 
 def climb_figures(table: dict, baseline_cells: list[dict] = ()) -> tuple[dict[str, float], dict[str, float]]:
@@ -57,7 +50,7 @@ def climb_figures(table: dict, baseline_cells: list[dict] = ()) -> tuple[dict[st
                 passed = [x for c in cells if c["design"] in names and c["terrain"] == terrain
                           and float(c["height_cm"]) == CLIMB_HEIGHT_CM for x in c.get("passed", [])]
                 if passed:
-                    figures[f"passed {group}, {Path(terrain).stem}, {CLIMB_HEIGHT_CM:g} cm"] = float(np.mean(passed))
+                    figures[climb_key(group, terrain)] = float(np.mean(passed))
     return out
 
 
@@ -146,6 +139,8 @@ def build_report(sweep_dir: str | Path) -> dict:
         comparisons[arm.name] = {
             n: paired({s: v[n] for s, v in figures[arm.name].items() if n in v},
                       {s: v[n] for s, v in figures[reference].items() if n in v}) for n in names}
+    decisions = {} if spec.decide is None else {
+        arm.name: decide(spec.decide, figures[arm.name], figures[reference], spec.seeds) for arm in spec.arms[1:]}
     missing = [f"{a}-s{s}" for a, s in spec.trials() if s not in figures[a]]
     report = {"sweep": sweep_dir.name, "config": spec.config, "set": spec.set, "level": LEVEL,
               "arms": [a.name for a in spec.arms], "reference": reference, "seeds": spec.seeds,
@@ -153,6 +148,7 @@ def build_report(sweep_dir: str | Path) -> dict:
               "baseline_climbs": baseline_climbs,
               "held_out_10cm": held_out_rows(rows),
               "missing_trials": missing, "per_arm": per_arm, "against_reference": comparisons,
+              "rule": None if spec.decide is None else spec.decide.model_dump(), "decisions": decisions,
               "training_minutes": training_minutes(spec, sweep_dir)}
     write_json_atomic(sweep_dir / REPORT_JSON, report)
     _write_text(sweep_dir / REPORT_MD, markdown(report))
@@ -172,6 +168,10 @@ def _ci(ci: list[float] | None) -> str:
     return "–" if ci is None else f"[{ci[0]:.2f}, {ci[1]:.2f}]"
 
 
+def _names(figures: list[str]) -> str:
+    return ", ".join(f"`{name}`" for name in figures)
+
+
 def markdown(report: dict) -> str:
     level = f"{report['level']:.0%}".replace("%", " %")
     p = report["eval"]
@@ -187,6 +187,15 @@ def markdown(report: dict) -> str:
              f"sign test, which takes six seeds at 95 %).", ""]
     if report["missing_trials"]:
         lines += [f"Not finished (left out): {', '.join(report['missing_trials'])}.", ""]
+    if report.get("rule"):
+        rule = DecisionRule(**report["rule"])
+        lines += ["## The decision rule", "",
+                  f"Written before the trials ran (the sweep file's `decide`): an arm replaces `{report['reference']}` "
+                  f"when, over all planned seeds, its seed-paired gain in the mean of {_names(rule.gain)} is above "
+                  f"zero at {level}" + (f", and none of {_names(rule.guard)} has its paired interval wholly below "
+                                       f"{rule.guard_floor:+.2f}" if rule.guard else "") + ".", ""]
+        lines += [f"- {explain(arm, report['reference'], result, rule)}" for arm, result in report["decisions"].items()]
+        lines.append("")
     lines += ["## Verdicts against " + f"`{report['reference']}`", ""]
     if not report["against_reference"]:
         lines.append("One arm only: nothing to compare.")

@@ -15,6 +15,8 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field
 
 from modbot import files
+from modbot.sweep.decide import DecisionRule
+from modbot.sweep.figures import protocol_figures
 from modbot.train.cli import SEED_FIELDS, parse_overrides, with_seed
 from modbot.train.config import TrainConfig, config_with_overrides, load_config
 
@@ -65,6 +67,8 @@ class SweepSpec(BaseModel):
     eval: EvalProtocol = Field(default_factory=EvalProtocol)
     reuse: list[str] = Field(default_factory=list, description="other sweep folders whose finished trials of the "
                              "same recipe, seed and protocol are copied instead of trained again")
+    decide: DecisionRule | None = Field(None, description="what would make an arm replace the first one, written "
+                                        "before the trials run and applied by the report (``modbot.sweep.decide``)")
     base: dict = Field(default_factory=dict, description="the base config as resolved when the sweep started")
 
     def arm(self, name: str) -> Arm:
@@ -148,12 +152,12 @@ def _flatten(mapping: dict, prefix: str = "") -> dict:
 
 
 def read_sweep_file(path: str | Path) -> dict:
-    """A YAML sweep file -> the spec's fields (config, set, arms, seeds, eval, reuse)."""
+    """A YAML sweep file -> the spec's fields (config, set, arms, seeds, eval, reuse, decide)."""
     path = Path(path)
     if not path.is_file():
         raise SweepError(f"sweep file {path}: no such file")
     data = yaml.safe_load(path.read_text()) or {}
-    allowed = {"config", "set", "arms", "seeds", "eval", "reuse"}
+    allowed = {"config", "set", "arms", "seeds", "eval", "reuse", "decide"}
     if not isinstance(data, dict) or set(data) - allowed:
         unknown = sorted(set(data) - allowed) if isinstance(data, dict) else data
         raise SweepError(f"sweep file {path}: unknown keys {unknown}; allowed: {', '.join(sorted(allowed))}")
@@ -204,6 +208,12 @@ def build_spec(fields: dict) -> SweepSpec:
         load_terrain_spec(terrain)
     for source in spec.reuse:
         load_spec(Path(source))  # a folder that is not a sweep fails now
+    if spec.decide is not None:
+        known = protocol_figures(spec.eval)
+        unknown = spec.decide.unknown_figures(known)
+        if unknown:
+            raise SweepError(f"decide: no figure {unknown[0]!r} in this sweep's report; its figures are named like "
+                             f"{known[0]!r}, {known[1]!r} or {known[-1]!r}")
     return spec
 
 
@@ -233,9 +243,14 @@ def reconcile(stored: SweepSpec, wanted: SweepSpec, sweep_dir: Path) -> SweepSpe
         elif old.set != arm.set:
             raise SweepError(f"{where} whose arm {arm.name!r} is {':'.join([arm.name, ','.join(old.set)])}, not "
                              f"{':'.join([arm.name, ','.join(arm.set)])}; give the new recipe another arm name")
+    if stored.decide is not None and wanted.decide is not None and stored.decide != wanted.decide:
+        raise SweepError(f"{where} whose decision rule is {stored.decide.model_dump()}: a rule is written before the "
+                         "trials and is not changed after; use another --out for another rule")
     seeds = sorted(set(stored.seeds) | set(wanted.seeds))
-    # where finished trials may be copied from does not change the experiment: the latest list holds
-    return stored.model_copy(update={"arms": arms, "seeds": seeds, "reuse": wanted.reuse or stored.reuse})
+    # where finished trials may be copied from does not change the experiment: the latest list holds; a rule
+    # given to a sweep that had none is kept from then on
+    return stored.model_copy(update={"arms": arms, "seeds": seeds, "reuse": wanted.reuse or stored.reuse,
+                                     "decide": stored.decide or wanted.decide})
 
 
 def save_spec(spec: SweepSpec, sweep_dir: Path) -> None:

@@ -47,11 +47,6 @@ def trial_done(run_dir: Path) -> bool:
     return (run_dir / TABLE).exists()
 
 
-def row_key(row: dict) -> str:
-    """A Table 1 row's name in reports: e.g. ``unseen designs, seen terrains, 10 cm``."""
-    return f"{row['designs']} designs, {row['terrains']} terrains, {row['height_cm']:g} cm"
-
-
 def table1_mean(table: dict) -> float:
     """The mean of the controller's distance over Table 1's rows (8 in the paper's protocol)."""
     return float(np.mean([r["controller"] for r in table["table"]]))

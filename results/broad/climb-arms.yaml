@@ -18,3 +18,16 @@ arms:
   paper-stance-0.05: {reward: {stance: 0.05}}
 eval: {terrain_draw: episode, extra_designs: [fourleg-unseen]}
 reuse: [results/broad/sweeps/wide-vs-paper]
+# The rule written before the first sweep ran (docs/broad-training.md), applied by the report: an arm replaces
+# `paper` when its seed-paired gain in the mean of the two held-out-design 10 cm rows is above zero at 95 %, and no
+# 2 cm row of Table 1 has its paired interval wholly below -0.2 m.
+decide:
+  gain:
+    - unseen designs, seen terrains, 10 cm
+    - unseen designs, unseen terrains, 10 cm
+  guard:
+    - seen designs, seen terrains, 2 cm
+    - unseen designs, seen terrains, 2 cm
+    - seen designs, unseen terrains, 2 cm
+    - unseen designs, unseen terrains, 2 cm
+  guard_floor: -0.2

@@ -12,3 +12,16 @@ arms:
   wide: {designs: [wide], designs_per_iteration: 3, terrain_draw: iteration, data: {initial_episodes: 4},
          select_episodes: 5, select_design_draw: 6}
 eval: {terrain_draw: episode, extra_designs: [fourleg-unseen]}
+# The rule written before the first sweep ran (docs/broad-training.md), applied by the report: an arm replaces
+# `paper` when its seed-paired gain in the mean of the two held-out-design 10 cm rows is above zero at 95 %, and no
+# 2 cm row of Table 1 has its paired interval wholly below -0.2 m.
+decide:
+  gain:
+    - unseen designs, seen terrains, 10 cm
+    - unseen designs, unseen terrains, 10 cm
+  guard:
+    - seen designs, seen terrains, 2 cm
+    - unseen designs, seen terrains, 2 cm
+    - seen designs, unseen terrains, 2 cm
+    - unseen designs, unseen terrains, 2 cm
+  guard_floor: -0.2
