@@ -6,7 +6,7 @@ import json
 import pytest
 import yaml
 
-from modbot.sweep.decide import ADOPT, KEEP, PENDING, DecisionRule, decide
+from modbot.sweep.decide import ADOPT, KEEP, PENDING, DecisionRule, decide, explain
 from modbot.sweep.figures import protocol_figures
 from modbot.sweep.report import build_report
 from modbot.sweep.spec import (
@@ -69,6 +69,9 @@ def test_the_decision_waits_for_every_planned_seed():
     del arm[4]
     result = decide(RULE, arm, REFERENCE, SEEDS)
     assert result["decision"] == PENDING and result["seeds"] == [0, 1, 2, 3]
+    one = decide(RULE, {0: arm[0]}, REFERENCE, SEEDS)
+    assert explain("b", "a", one, RULE).startswith("b: pending (1 of 5 seeds finished)")
+    assert "guards: no interval yet" in explain("b", "a", one, RULE)  # not "failed": nothing is known yet
 
 
 def test_a_rule_names_only_figures_the_protocol_gives_and_is_fixed_once_stored(tmp_path):

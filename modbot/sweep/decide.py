@@ -79,7 +79,9 @@ def explain(arm: str, reference: str, result: dict, rule: DecisionRule) -> str:
             f"{arm}: pending ({len(result['seeds'])} of {len(result['planned_seeds'])} seeds finished)")
     lines = [f"{head}; gain in the mean of {len(rule.gain)} figure(s), {arm} − {reference}: {shown} {interval}, "
              f"{g['verdict']}"]
-    if rule.guard:
+    if rule.guard and any(g["ci"] is None for g in result["guards"].values()):
+        lines.append("guards: no interval yet (under two paired seeds)")
+    elif rule.guard:
         lowest = min(result["guards"].items(), key=lambda kv: kv[1]["ci"][1] if kv[1]["ci"] else -np.inf)
         interval = lowest[1]["ci"]
         lines.append(f"guards (no interval wholly below {rule.guard_floor:+.2f}): "
