@@ -9,18 +9,8 @@ import yaml
 from modbot.sweep.decide import ADOPT, KEEP, PENDING, DecisionRule, decide, explain
 from modbot.sweep.figures import protocol_figures
 from modbot.sweep.report import build_report
-from modbot.sweep.spec import (
-    Arm,
-    EvalProtocol,
-    SweepError,
-    SweepSpec,
-    build_spec,
-    parse_arm,
-    read_sweep_file,
-    reconcile,
-    save_spec,
-    trial_dir,
-)
+from modbot.sweep.spec import Arm, EvalProtocol, SweepError, SweepSpec, build_spec, parse_arm, read_sweep_file
+from modbot.sweep.spec import reconcile, save_spec, trial_dir
 from modbot.sweep.trial import TABLE
 
 GAIN = ["unseen designs, seen terrains, 10 cm", "unseen designs, unseen terrains, 10 cm"]
