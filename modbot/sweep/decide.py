@@ -42,7 +42,8 @@ class DecisionRule(BaseModel):
                                "for distances)")
 
     def unknown_figures(self, known: Sequence[str]) -> list[str]:
-        return [name for name in self.gain + self.guard if name not in set(known)]
+        known = set(known)
+        return [name for name in self.gain + self.guard if name not in known]
 
 
 def gain_values(rule: DecisionRule, by_seed: Mapping[int, Mapping[str, float]]) -> dict[int, float]:
@@ -79,13 +80,13 @@ def explain(arm: str, reference: str, result: dict, rule: DecisionRule) -> str:
             f"{arm}: pending ({len(result['seeds'])} of {len(result['planned_seeds'])} seeds finished)")
     lines = [f"{head}; gain in the mean of {len(rule.gain)} figure(s), {arm} − {reference}: {shown} {interval}, "
              f"{g['verdict']}"]
-    if rule.guard and any(g["ci"] is None for g in result["guards"].values()):
+    guards = result["guards"]
+    if rule.guard and any(d["ci"] is None for d in guards.values()):
         lines.append("guards: no interval yet (under two paired seeds)")
     elif rule.guard:
-        lowest = min(result["guards"].items(), key=lambda kv: kv[1]["ci"][1] if kv[1]["ci"] else -np.inf)
-        interval = lowest[1]["ci"]
+        lowest = min(guards, key=lambda name: guards[name]["ci"][1])
         lines.append(f"guards (no interval wholly below {rule.guard_floor:+.2f}): "
                      + ("all hold" if not result["failed_guards"] else
                         f"{len(result['failed_guards'])} of {len(rule.guard)} fail")
-                     + (f", lowest upper end {interval[1]:+.2f} ({lowest[0]})" if interval else ""))
+                     + f", lowest upper end {guards[lowest]['ci'][1]:+.2f} ({lowest})")
     return "; ".join(lines)
