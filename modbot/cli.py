@@ -158,10 +158,12 @@ def _cmd_model_report(args: argparse.Namespace) -> int:
         load_terrain_spec(terrain)
     if load_policy_file(Path(args.checkpoint))["model"] is None:
         raise CheckpointError(f"checkpoint {args.checkpoint}: has no dynamics model to report on")
+    for spec in args.controller or ():
+        _check_controller(spec, designs, "--controller")
     if args.out:
         check_output_path(args.out, "--out")
-    rows = model_report(args.checkpoint, designs, args.terrain, args.height_cm,
-                        episodes=args.episodes, steps=args.steps, horizon=args.horizon, seed=args.seed)
+    rows = model_report(args.checkpoint, designs, args.terrain, args.height_cm, episodes=args.episodes,
+                        steps=args.steps, horizon=args.horizon, seed=args.seed, controllers=args.controller)
     print(format_report(rows))
     if args.out:
         write_json(rows, args.out)
@@ -441,6 +443,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--steps", type=positive_int, default=60, help="control steps per held-out episode")
     p.add_argument("--horizon", type=positive_int, default=10, help="open-loop prediction horizon, steps")
     p.add_argument("--seed", type=int, default=12345, help="seed of the held-out episodes")
+    p.add_argument("--controller", action="append", default=None,
+                   help="controller of the held-out episodes, any of modbot eval's (e.g. tripod); repeatable "
+                        "(default: the checkpoint's policy and random spline commands)")
     p.add_argument("--out", help="write the report as JSON here")
     p.set_defaults(func=_cmd_model_report)
 
