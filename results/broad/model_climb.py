@@ -1,19 +1,22 @@
 """Does each trial's learned model know a climb? Its 12-step predictions on the training designs' 10 cm stairs.
 
     python results/broad/model_climb.py results/broad/sweeps/climb-arms --out results/broad/model-climb.json
+    python results/broad/model_climb.py --from results/broad/model-climb.json   # the table of a kept file
 
 For every finished trial of a sweep, ``modbot model-report``'s figures for the trial's own model (from its
 ``policy-best.pt``) on held-out episodes of its own policy and of the tripod, which climbs: the paper's three
 training designs, 10 cm stairs on an instance no run trained on (seed 777), three perturbed starts of 200 steps
 each, 12-step open-loop windows (the paper preset's horizon). Per trial and controller, pooled over the designs:
 forward progress, model against simulator, in the windows that start at a riser, and the body's height gain in the
-windows where the simulated body climbs (5 cm or more). Printed as a table; ``--out`` keeps every row.
+windows where the simulated body climbs (5 cm or more). Printed as a Markdown table (model / simulator, cm);
+``--out`` keeps every row, ``--from`` prints the table of a kept file without simulating.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -49,11 +52,29 @@ def _cm(value: float | None) -> str:
     return "–" if value is None else f"{100 * value:+.1f}"
 
 
+def table(out: dict) -> str:
+    """The Markdown table of a report: per trial, model / simulator in cm."""
+    lines = ["| trial | its policy at a riser | the tripod at a riser | the tripod climbing: height gain |",
+             "|---|---|---|---|"]
+    for name, t in out["trials"].items():
+        p, q = t["policy"], t["tripod"]
+        lines.append(f"| {name} | {_cm(p['model_at_riser'])} / {_cm(p['simulator_at_riser'])} | "
+                     f"{_cm(q['model_at_riser'])} / {_cm(q['simulator_at_riser'])} | "
+                     f"{_cm(q['model_rise_when_climbing'])} / {_cm(q['simulator_rise_when_climbing'])} |")
+    return "\n".join(lines)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("sweep", type=Path, help="a sweep folder")
-    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("sweep", type=Path, nargs="?", help="a sweep folder")
+    parser.add_argument("--out", type=Path, help="write every row as JSON here")
+    parser.add_argument("--from", dest="kept", type=Path, help="print the table of this kept file instead")
     args = parser.parse_args()
+    if args.kept is not None:
+        print(table(json.loads(args.kept.read_text())))
+        return
+    if args.sweep is None or args.out is None:
+        parser.error("give a sweep folder and --out, or --from FILE")
     torch.set_num_threads(1)
     trials = sorted(p.parent for p in (args.sweep / "trials").glob("*/table1.json"))
     if not trials:
@@ -61,21 +82,17 @@ def main() -> None:
     designs = resolve_all(list(DESIGNS))
     out = {"designs": [d.to_string() for d in designs], "terrain": f"{TERRAIN} {HEIGHT_CM:g} cm",
            "terrain_seed": TERRAIN_SEED, "episodes": EPISODES, "steps": STEPS, "horizon": HORIZON, "trials": {}}
-    print("trial                  | policy at a riser: model / sim (cm) | tripod at a riser: model / sim (cm) | "
-          "tripod climbing: windows, height gain model / sim (cm)")
     for trial in trials:
         checkpoint = trial / "policy-best.pt"
         rows = model_report(checkpoint, designs, [TERRAIN], HEIGHT_CM, episodes=EPISODES, steps=STEPS,
                             horizon=HORIZON, seed=TERRAIN_SEED, workers=1,
                             controllers=[str(checkpoint), "tripod"])
-        policy, tripod = pooled(rows, "policy"), pooled(rows, "tripod")
-        out["trials"][trial.name] = {"policy": policy, "tripod": tripod, "rows": rows}
-        print(f"{trial.name:<22} | {_cm(policy['model_at_riser'])} / {_cm(policy['simulator_at_riser'])} | "
-              f"{_cm(tripod['model_at_riser'])} / {_cm(tripod['simulator_at_riser'])} | "
-              f"{tripod['climbing_windows']}, {_cm(tripod['model_rise_when_climbing'])} / "
-              f"{_cm(tripod['simulator_rise_when_climbing'])}", flush=True)
+        out["trials"][trial.name] = {"policy": pooled(rows, "policy"), "tripod": pooled(rows, "tripod"),
+                                     "rows": rows}
+        print(f"{trial.name}: done", file=sys.stderr, flush=True)
     files.write_text(args.out, json.dumps(out, indent=1))
-    print(f"wrote {args.out}")
+    print(table(out))
+    print(f"wrote {args.out}", file=sys.stderr)
 
 
 if __name__ == "__main__":
