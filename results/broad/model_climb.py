@@ -8,7 +8,9 @@ For every finished trial of a sweep, ``modbot model-report``'s figures for the t
 training designs, 10 cm stairs on an instance no run trained on (seed 777), three perturbed starts of 200 steps
 each, 12-step open-loop windows (the paper preset's horizon). Per trial and controller, pooled over the designs:
 forward progress, model against simulator, in the windows that start at a riser, and the body's height gain in the
-windows where the simulated body climbs (5 cm or more). Printed as a Markdown table (model / simulator, cm);
+windows where the simulated body climbs (5 cm or more); beside them, the risers the trial's policy passed per
+episode on the training designs' 10 cm stairs in its Table 1 evaluation, and the rank correlation over the trials
+between those and the model's progress for the tripod at a riser. Printed as a Markdown table (model / simulator, cm);
 ``--out`` keeps every row, ``--from`` prints the table of a kept file without simulating.
 """
 
@@ -21,9 +23,13 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from scipy.stats import spearmanr
 
 from modbot import files
 from modbot.design.library import resolve_all
+from modbot.sweep.figures import climb_key
+from modbot.sweep.report import climb_figures
+from modbot.sweep.trial import TABLE, read_json
 from modbot.train.model_report import model_report
 
 DESIGNS = ("train",)
@@ -53,14 +59,21 @@ def _cm(value: float | None) -> str:
 
 
 def table(out: dict) -> str:
-    """The Markdown table of a report: per trial, model / simulator in cm."""
-    lines = ["| trial | its policy at a riser | the tripod at a riser | the tripod climbing: height gain |",
-             "|---|---|---|---|"]
+    """The Markdown table of a report: per trial, model / simulator in cm, and the risers its policy passed."""
+    lines = ["| trial | its policy at a riser | the tripod at a riser | the tripod climbing: height gain | "
+             "risers passed |", "|---|---|---|---|---|"]
     for name, t in out["trials"].items():
-        p, q = t["policy"], t["tripod"]
+        p, q, r = t["policy"], t["tripod"], t.get("risers_passed")
         lines.append(f"| {name} | {_cm(p['model_at_riser'])} / {_cm(p['simulator_at_riser'])} | "
                      f"{_cm(q['model_at_riser'])} / {_cm(q['simulator_at_riser'])} | "
-                     f"{_cm(q['model_rise_when_climbing'])} / {_cm(q['simulator_rise_when_climbing'])} |")
+                     f"{_cm(q['model_rise_when_climbing'])} / {_cm(q['simulator_rise_when_climbing'])} | "
+                     f"{'–' if r is None else f'{r:.2f}'} |")
+    pairs = [(t["tripod"]["model_at_riser"], t["risers_passed"]) for t in out["trials"].values()
+             if t.get("risers_passed") is not None and t["tripod"]["model_at_riser"] is not None]
+    if len(pairs) >= 3:
+        rho = spearmanr(*zip(*pairs)).statistic
+        lines.append(f"\nRank correlation over the {len(pairs)} trials, the model's progress for the tripod at a "
+                     f"riser against the risers passed: {rho:+.2f}.")
     return "\n".join(lines)
 
 
@@ -87,8 +100,9 @@ def main() -> None:
         rows = model_report(checkpoint, designs, [TERRAIN], HEIGHT_CM, episodes=EPISODES, steps=STEPS,
                             horizon=HORIZON, seed=TERRAIN_SEED, workers=1,
                             controllers=[str(checkpoint), "tripod"])
+        passed = climb_figures(read_json(trial / TABLE))[0].get(climb_key("seen", "stairs"))
         out["trials"][trial.name] = {"policy": pooled(rows, "policy"), "tripod": pooled(rows, "tripod"),
-                                     "rows": rows}
+                                     "risers_passed": passed, "rows": rows}
         print(f"{trial.name}: done", file=sys.stderr, flush=True)
     files.write_text(args.out, json.dumps(out, indent=1))
     print(table(out))
