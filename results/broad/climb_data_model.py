@@ -1,7 +1,7 @@
 """Would a model with climbs in its data know a climb? A trial's last model, fitted on, with and without the tripod's.
 
     python results/broad/climb_data_model.py results/broad/sweeps/climb-arms/trials/paper-horizon-24-s0 \
-        --out results/broad/climb-data-model.json
+        --out results/broad/climb-data-model/paper-horizon-24-s0.json
 
 Takes a finished trial's kept data (``data/*.pt``, every transition the run collected) and the model of its last
 iteration (``policy-latest.pt``), and fits that model further, with the trial's own model settings, in arms from
