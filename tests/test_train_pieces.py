@@ -56,7 +56,7 @@ def test_config_errors_name_the_field(tmp_path):
     bad.write_text("ensemble_size: 2\n")  # a removed option: its off value loads, any other is refused
     with pytest.raises(ConfigError, match=r"ensemble_size = 2: this option was removed .* only its off value 1"):
         load_config(bad)
-    bad.write_text("ensemble_size: 1\ndata: {tripod_episodes: 0}\n")
+    bad.write_text("ensemble_size: 1\ndata: {tripod_start_states: false}\n")
     assert load_config(bad) == TrainConfig()
 
 
@@ -203,3 +203,33 @@ def test_a_resumed_run_may_change_only_its_length_and_selection(tmp_path):
         resume_config(tmp_path / "nothing")
 
 
+
+
+def test_tripod_episodes_are_model_data_on_every_level_and_never_policy_start_states(tmp_path):
+    """``data.tripod_episodes`` adds the baseline's episodes to each iteration's data, per design × level, as long as
+    the on-policy ones; they are kept as model data, not as starts for policy optimisation. Off (0) by default."""
+    import numpy as np
+    from types import SimpleNamespace
+
+    from modbot.train.trainer import Trainer
+
+    assert load_config("paper").data.tripod_episodes == 0
+    trainer = Trainer(load_config("smoke", {"data": {"tripod_episodes": 2}}), tmp_path / "run", progress=False)
+    trainer.curriculum.levels = {d: 1 for d in trainer.curriculum.levels}  # flat ground and the first level
+    jobs = []
+
+    def simulate(batch, desc):
+        jobs.extend(batch)
+        return [(j, SimpleNamespace(design=j.design, states=np.zeros((4, 3)))) for j in batch]
+    trainer._simulate = simulate
+    runs = trainer.collect_on_policy(tmp_path / "policy.pt")
+    tripod = [j for j in jobs if j.controller == "tripod"]
+    cells = [(d.to_string(), e.terrain, e.height_cm)
+             for d in trainer.active for e in trainer.current_envs(d.to_string())]
+    assert len({h for _, _, h in cells}) == 2  # episodes on both levels
+    assert sorted((j.design, j.terrain, j.height_cm) for j in tripod) == sorted(cells * 2)
+    assert {j.steps for j in tripod} == {trainer.config.data.policy_steps}
+    trainer._add_starts([(j, t) for j, t in runs if j.controller == "tripod"])
+    assert all(not s for s in trainer.starts.values())
+    trainer._add_starts([(j, t) for j, t in runs if not j.controller.startswith(("tripod", "planned:"))])
+    assert all(s for s in trainer.starts.values())  # the policy's own runs do give starts

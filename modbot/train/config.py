@@ -25,7 +25,7 @@ class ConfigError(ValueError):
 
 class DataConfig(RetiringModel):
     model_config = ConfigDict(extra="forbid")
-    RETIRED = {"tripod_episodes": 0, "tripod_start_states": False, "top_level_share": 0.0}
+    RETIRED = {"tripod_start_states": False, "top_level_share": 0.0}
     SECTION = "data."
 
     initial_episodes: int = Field(16, ge=1, description="random spline episodes per design before iteration 1: the "
@@ -38,6 +38,10 @@ class DataConfig(RetiringModel):
     noisy_episodes: int = Field(4, ge=0, description="model-planned + correlated-noise episodes per design × level: "
                                                      "explores around what the policy intends (Algorithm 1's second "
                                                      "kind of on-policy data)")
+    tripod_episodes: int = Field(0, ge=0, description="episodes of the baseline gait (``--controller tripod``) per "
+                                 "design × level each iteration, as model data only (never policy start states): "
+                                 "the model sees the climbs the policy does not make yet, without which it "
+                                 "predicts none (docs/broad-training.md, what limits the learner)")
     policy_steps: int = Field(100, ge=2, description="control steps of each on-policy episode (the length of the "
                                                      "initial random ones, as in the paper)")
     action_noise: float = Field(0.3, ge=0,

@@ -292,8 +292,8 @@ class Trainer:
         """Keep simulated states (with their terrain) as policy-optimisation start states, newest first."""
         per_design = self.config.data.start_states_per_design
         for job, traj in runs:
-            if job.controller.startswith("planned:"):
-                continue  # exploration is model data; the policy starts from where it really goes
+            if job.controller.startswith("planned:") or job.controller == "tripod":
+                continue  # exploration and the baseline are model data; the policy starts from where it really goes
             env = self.env(job.terrain, job.height_cm, job.terrain_seed)
             # Random spline commands soon tumble the robot into poses no policy should start from: take only
             # their first, near-nominal states; the policy's own runs are sampled along their whole length.
@@ -415,6 +415,7 @@ class Trainer:
         envs = self.current_envs
         jobs = self._jobs(str(policy_path), envs, cfg.policy_episodes, cfg.policy_steps)
         jobs += self._jobs(f"planned:{cfg.action_noise}:{policy_path}", envs, cfg.noisy_episodes, cfg.policy_steps)
+        jobs += self._jobs("tripod", envs, cfg.tripod_episodes, cfg.policy_steps)
         return self._simulate(jobs, f"it {self.iteration} data") if jobs else []
 
     # --- the loop -------------------------------------------------------------------------------------------------
