@@ -171,3 +171,19 @@ def test_the_further_arms_of_the_paper_recipe_build():
     paper = spec.trial_config("paper", 0)
     assert spec.trial_config("paper-horizon-24", 0).policy_opt.horizon == 24 == 2 * paper.policy_opt.horizon
     assert spec.trial_config("paper-stance-0.05", 0).reward.stance == 0.05 == paper.reward.stance / 4
+
+
+def test_the_tripod_data_arm_builds_and_reuses_the_first_comparisons_paper_trials():
+    from modbot.paths import home
+    from modbot.sweep.reuse import find_reusable
+    from modbot.sweep.spec import build_spec, read_sweep_file, trial_dir
+
+    fields = read_sweep_file(home() / "results" / "broad" / "climb-data.yaml")
+    spec = build_spec(fields)
+    assert [a.name for a in spec.arms] == ["paper", "paper-tripod-data"] and spec.decide is not None
+    paper, arm = spec.trial_config("paper", 0), spec.trial_config("paper-tripod-data", 0)
+    assert arm.data.tripod_episodes == 2 and paper.data.tripod_episodes == 0
+    assert arm.model_copy(update={"name": paper.name, "data": paper.data}) == paper  # nothing else differs
+    first = home() / fields["reuse"][0]
+    assert find_reusable(spec, "paper", 0, [first]) == trial_dir(first, "paper", 0)
+    assert find_reusable(spec, "paper-tripod-data", 0, [first]) is None
