@@ -179,11 +179,12 @@ def test_table1_recipes_gives_each_arms_spread_the_shipped_seed_and_the_tripod_f
 
 def test_the_learner_page_shows_the_curriculum_stalls_that_the_sweeps_metrics_give(tmp_path):
     page = (ROOT / "docs" / "broad-training.md").read_text()
-    named = re.search(r"`python results/broad/curriculum_stalls.py\s+(\S+)`", page)
-    assert named, "the page names the sweep of its stall table"
-    proc = run("broad/curriculum_stalls.py", str(ROOT / named.group(1)))
-    assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.strip() in page
+    named = re.findall(r"`python results/broad/curriculum_stalls.py\s+(\S+)`", page)
+    assert named, "the page names the sweep of each stall table"
+    for sweep in named:
+        proc = run("broad/curriculum_stalls.py", str(ROOT / sweep))
+        assert proc.returncode == 0, proc.stderr
+        assert proc.stdout.strip() in page, sweep
     assert run("broad/curriculum_stalls.py", str(tmp_path)).returncode == 2  # not a sweep folder: one line, exit 2
 
 
