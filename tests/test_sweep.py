@@ -79,6 +79,13 @@ def test_the_same_sweep_resumes_more_seeds_extend_it_and_a_changed_arm_is_refuse
     with pytest.raises(SweepError, match="another protocol"):
         reconcile(stored, build_spec({**fields, "eval": {**TINY_EVAL, "steps": 9}, "arms": [parse_arm("base")]}),
                   tmp_path)
+    # a sweep stored before a config field existed resumes: the field at its default is the same base
+    older = stored.model_copy(update={"base": {**stored.base, "data": {k: v for k, v in stored.base["data"].items()
+                                                                      if k != "tripod_episodes"}}})
+    assert reconcile(older, stored, tmp_path).seeds == [0, 1]
+    on = stored.model_copy(update={"base": {**stored.base, "data": {**stored.base["data"], "tripod_episodes": 2}}})
+    with pytest.raises(SweepError, match="another base config .*data"):
+        reconcile(on, stored, tmp_path)
 
 
 def test_bad_input_exits_2_and_writes_nothing(tmp_path, capsys):

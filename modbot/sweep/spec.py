@@ -228,8 +228,10 @@ def reconcile(stored: SweepSpec, wanted: SweepSpec, sweep_dir: Path) -> SweepSpe
     """The same command again resumes; more seeds or more arms extend the sweep (every arm then runs on every
     seed); a changed base, arm or protocol is refused: its trials would not be the experiment already half run."""
     where = f"{sweep_dir} holds a sweep"
-    if stored.base != wanted.base:
-        changed = sorted(k for k in set(stored.base) | set(wanted.base) if stored.base.get(k) != wanted.base.get(k))
+    # the stored base as this code reads it: a config field added since, at its default, is the same experiment
+    base = TrainConfig.model_validate(stored.base).model_dump(mode="json")
+    if base != wanted.base:
+        changed = sorted(k for k in set(base) | set(wanted.base) if base.get(k) != wanted.base.get(k))
         raise SweepError(f"{where} of another base config (differs in {', '.join(changed)}); use another --out, "
                          "or the base it started with")
     if stored.eval != wanted.eval:
