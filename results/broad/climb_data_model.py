@@ -12,7 +12,8 @@ model as it was, is then asked what ``results/broad/model_climb.py`` asks: the t
 held-out episodes on the 10 cm instance of seed 777, 12-step open-loop windows, forward progress at a riser and
 height gain where the simulated tripod climbs. This is a model check, not a recipe: a run that adds climbs to its
 data is a sweep arm. (Copies of an episode can fall on both sides of the fit's validation split; that only moves
-which step's weights the fit keeps.)
+which step's weights the fit keeps.) It holds the whole run's data and its mirror image in memory, 6-7 GB for a
+40-iteration paper trial: run it alone, not beside a training run.
 """
 
 from __future__ import annotations
