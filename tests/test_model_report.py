@@ -36,7 +36,7 @@ def test_progress_splits_windows_at_a_riser_and_climbs_with_the_height_gain():
     start, truth, pred = _states([0.0, 1.0, 2.0]), _states([0.1, 1.2, 2.0]), _states([0.1, 1.1, 2.3])
     truth[1, 2] = CLIMB_M + 0.01  # the simulated body climbs in window 1 ...
     pred[1, 2] = 0.01  # ... where the model has it nearly level
-    p = _progress(pred, truth, start, riser_ahead=np.array([False, True, True]))
+    p = _progress(pred, truth, start, at_riser=np.array([False, True, True]))
     assert p["riser_windows"] == 2 and p["climbing_windows"] == 1
     assert p["model_at_riser"] == pytest.approx(0.2) and p["simulator_at_riser"] == pytest.approx(0.1)
     assert p["model_rise_when_climbing"] == pytest.approx(0.01)

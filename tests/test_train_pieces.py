@@ -203,8 +203,6 @@ def test_a_resumed_run_may_change_only_its_length_and_selection(tmp_path):
         resume_config(tmp_path / "nothing")
 
 
-
-
 def test_tripod_episodes_are_model_data_on_every_level_and_never_policy_start_states(tmp_path):
     """``data.tripod_episodes`` adds the baseline's episodes to each iteration's data, per design × level, as long as
     the on-policy ones; they are kept as model data, not as starts for policy optimisation. Off (0) by default."""

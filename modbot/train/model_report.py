@@ -48,14 +48,14 @@ def _mean(values: np.ndarray, where: np.ndarray) -> float | None:
     return float(values[where].mean()) if where.any() else None
 
 
-def _progress(pred: np.ndarray, truth: np.ndarray, start: np.ndarray, riser_ahead: np.ndarray | None = None) -> dict:
+def _progress(pred: np.ndarray, truth: np.ndarray, start: np.ndarray, at_riser: np.ndarray | None = None) -> dict:
     """Mean forward progress (m) over the windows, model vs simulator, overall and where the simulator stalls; the
-    same and the body's height gain (m) in the windows that start at a riser (``riser_ahead``, one flag per window)
+    same and the body's height gain (m) in the windows that start at a riser (``at_riser``, one flag per window)
     and in those where the simulated body climbs."""
     model, simulator = pred[:, 0] - start[:, 0], truth[:, 0] - start[:, 0]
     model_up, simulator_up = pred[:, 2] - start[:, 2], truth[:, 2] - start[:, 2]
     stalled = simulator < STALL_M
-    at_riser = np.zeros(len(start), bool) if riser_ahead is None else np.asarray(riser_ahead, bool)
+    at_riser = np.zeros(len(start), bool) if at_riser is None else np.asarray(at_riser, bool)
     climbing = simulator_up >= CLIMB_M
     return {"model": float(model.mean()), "simulator": float(simulator.mean()),
             "stalled_windows": int(stalled.sum()), "windows": int(stalled.size),

@@ -32,10 +32,9 @@ from modbot.design.library import resolve_all
 from modbot.learn import ModularDynamics
 from modbot.learn.model.data import TrajectoryData
 from modbot.learn.model.training import ModelTrainConfig, ModelTrainer
-from modbot.learn.policy_file import load_policy_file
-from modbot.train.model_report import model_report
+from modbot.learn.policy_file import load_chunk, load_policy_file
 
-from model_climb import EPISODES, HEIGHT_CM, HORIZON, STEPS, TERRAIN, TERRAIN_SEED, pooled
+from model_climb import HEIGHT_CM, STEPS, TERRAIN, TERRAIN_SEED, ask
 
 CLIMB_HEIGHTS_CM = (8.0, 10.0, 12.0)
 CLIMB_EPISODES = 8  # per design and height
@@ -46,7 +45,7 @@ FIT_STEPS = 2000
 def load_run_data(trial: Path) -> list[TrajectoryData]:
     chunks = []
     for f in sorted((trial / "data").glob("*.pt")):
-        d = torch.load(f, map_location="cpu", weights_only=True)
+        d = load_chunk(f)
         chunks.append(TrajectoryData(d["design"], d["states"], d["actions"], d["heightmaps"]))
     return chunks
 
@@ -57,13 +56,6 @@ def tripod_climbs(designs: list[str]) -> list[TrajectoryData]:
             for d in designs for h in CLIMB_HEIGHTS_CM for k in range(CLIMB_EPISODES)]
     return [TrajectoryData(j.design, t.states[None], t.actions[None], t.heightmaps[None])
             for j, t in zip(jobs, run_jobs(jobs, workers=1, desc="tripod climbs"))]
-
-
-def ask(trial: Path, designs, model: ModularDynamics) -> dict:
-    policy = trial / "policy-best.pt"
-    rows = model_report(policy, designs, [TERRAIN], HEIGHT_CM, episodes=EPISODES, steps=STEPS, horizon=HORIZON,
-                        seed=TERRAIN_SEED, workers=1, model=model, controllers=[str(policy), "tripod"])
-    return {"policy": pooled(rows, "policy"), "tripod": pooled(rows, "tripod")}
 
 
 def main() -> None:
@@ -88,7 +80,11 @@ def main() -> None:
     out = {"trial": args.trial.name, "fit_steps": FIT_STEPS, "transitions": transitions, "copies": args.copies,
            "climb_heights_cm": list(CLIMB_HEIGHTS_CM), "climb_episodes_per_design_and_height": CLIMB_EPISODES,
            "terrain": f"{TERRAIN} {HEIGHT_CM:g} cm", "terrain_seed": TERRAIN_SEED, "arms": {}}
-    out["arms"]["last model"] = ask(args.trial, designs, ModularDynamics.from_checkpoint(start).eval())
+
+    def figures(model: ModularDynamics) -> dict:  # the pooled figures only: the kept file holds no rows
+        return {k: v for k, v in ask(args.trial / "policy-best.pt", designs, model).items() if k != "rows"}
+
+    out["arms"]["last model"] = figures(ModularDynamics.from_checkpoint(start).eval())
     arms = [("fitted on the run's data", run_data)]
     arms += [(f"fitted with the tripod's climbs x{n}", run_data + climbs * n) for n in args.copies if n > 0]
     for arm, data in arms:
@@ -96,7 +92,7 @@ def main() -> None:
         t0 = time.perf_counter()
         history = ModelTrainer(model, fit_config).fit(data)
         model.eval()
-        out["arms"][arm] = {**ask(args.trial, designs, model), "best_val": history["best_val"],
+        out["arms"][arm] = {**figures(model), "best_val": history["best_val"],
                             "fit_seconds": round(time.perf_counter() - t0, 1)}
     for arm, r in out["arms"].items():
         p, q = r["policy"], r["tripod"]

@@ -54,6 +54,14 @@ def pooled(rows: list[dict], controller: str) -> dict:
     return out
 
 
+def ask(checkpoint: Path, designs, model=None) -> dict:
+    """The checkpoint's model (or ``model``) on held-out episodes of the checkpoint's policy and of the tripod:
+    ``{"policy": pooled figures, "tripod": pooled figures, "rows": model-report rows}``."""
+    rows = model_report(checkpoint, designs, [TERRAIN], HEIGHT_CM, episodes=EPISODES, steps=STEPS, horizon=HORIZON,
+                        seed=TERRAIN_SEED, workers=1, model=model, controllers=[str(checkpoint), "tripod"])
+    return {"policy": pooled(rows, "policy"), "tripod": pooled(rows, "tripod"), "rows": rows}
+
+
 def _cm(value: float | None) -> str:
     return "–" if value is None else f"{100 * value:+.1f}"
 
@@ -96,13 +104,10 @@ def main() -> None:
     out = {"designs": [d.to_string() for d in designs], "terrain": f"{TERRAIN} {HEIGHT_CM:g} cm",
            "terrain_seed": TERRAIN_SEED, "episodes": EPISODES, "steps": STEPS, "horizon": HORIZON, "trials": {}}
     for trial in trials:
-        checkpoint = trial / "policy-best.pt"
-        rows = model_report(checkpoint, designs, [TERRAIN], HEIGHT_CM, episodes=EPISODES, steps=STEPS,
-                            horizon=HORIZON, seed=TERRAIN_SEED, workers=1,
-                            controllers=[str(checkpoint), "tripod"])
+        figures = ask(trial / "policy-best.pt", designs)
         passed = climb_figures(read_json(trial / TABLE))[0].get(climb_key("seen", "stairs"))
-        out["trials"][trial.name] = {"policy": pooled(rows, "policy"), "tripod": pooled(rows, "tripod"),
-                                     "risers_passed": passed, "rows": rows}
+        out["trials"][trial.name] = {"policy": figures["policy"], "tripod": figures["tripod"],
+                                     "risers_passed": passed, "rows": figures["rows"]}
         print(f"{trial.name}: done", file=sys.stderr, flush=True)
     files.write_text(args.out, json.dumps(out, indent=1))
     print(table(out))
