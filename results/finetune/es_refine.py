@@ -81,6 +81,13 @@ def centered_ranks(x: np.ndarray) -> np.ndarray:
     return ranks / (len(x) - 1) - 0.5
 
 
+def es_gradient(fitness: np.ndarray, noise: np.ndarray, sigma: float) -> np.ndarray:
+    """The ascent direction from antithetic members: ``fitness[2i]`` and ``fitness[2i + 1]`` were measured at
+    +sigma and -sigma along ``noise[i]``; their centered ranks' difference weights that direction."""
+    r = centered_ranks(np.asarray(fitness, dtype=float)).reshape(len(noise), 2)
+    return ((r[:, 0] - r[:, 1])[:, None] * noise).sum(0) / (2 * len(noise) * sigma)
+
+
 class Adam:
     def __init__(self, size: int, lr: float, beta1: float = 0.9, beta2: float = 0.999, eps: float = 1e-8):
         self.lr, self.beta1, self.beta2, self.eps = lr, beta1, beta2, eps
@@ -171,9 +178,7 @@ def main() -> None:
         members = [theta + sign * args.sigma * scale * eps for eps in noise for sign in (1, -1)]
         futures = [pool.submit(_episodes, m, episodes, args.steps) for m in members]
         f = np.array([fitness(fu.result(), args.episodes) for fu in futures])
-        r = centered_ranks(f).reshape(args.pairs, 2)
-        grad = ((r[:, 0] - r[:, 1])[:, None] * noise).sum(0) / (2 * args.pairs * args.sigma)
-        theta = theta + scale * adam.step(grad)
+        theta = theta + scale * adam.step(es_gradient(f, noise, args.sigma))
         line = [iteration, round(time.time() - start, 1), round(float(f.mean()), 4), round(float(f.max()), 4)]
         if iteration % args.check_every == 0:
             c = check(theta)
