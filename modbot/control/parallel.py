@@ -57,13 +57,18 @@ def simulator_cap() -> int:
     """How many simulators a worker keeps, least recently used dropped first: fresh terrain draws (a new instance
     per training iteration or per evaluation episode) would otherwise leave one PyBullet world per draw behind.
     A batch needs one world per episode, and a training iteration cycles through every design × terrain level
-    (the paper preset at 10 cm: 33 of them, in batches of 4); a cap below that rebuilds every world every
-    iteration (~35 ms each). So: half the machine's memory over one worker per core, between 32 and 192."""
+    (the paper preset at 10 cm: 33 of them, in batches of 4); a cap below that rebuilds some worlds within an
+    iteration (~35 ms each; drawn terrain rebuilds them every iteration anyway). The training process itself needs
+    room beside its workers: a `paper` run that climbs gathers 1.2 million transitions, and its model fit then
+    holds about 14 GB (measured at 13.6 GB when two workers at the earlier cap of half the machine, 5.1 GB each,
+    took a 24 GB machine out of memory). So: a quarter of the machine's memory over one worker per core, between
+    32 and 192 (100 worlds, 2.9 GB, per worker on 2 cores and 24 GB). The cap changes which worlds are rebuilt,
+    never an episode: a reset restores the world as built."""
     try:
         memory = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
     except (ValueError, OSError, AttributeError):
         return 32
-    return int(min(192, max(32, 0.5 * memory / usable_cores() / (SIMULATOR_MIB * 2**20))))
+    return int(min(192, max(32, 0.25 * memory / usable_cores() / (SIMULATOR_MIB * 2**20))))
 
 
 MAX_SIMULATORS = simulator_cap()
