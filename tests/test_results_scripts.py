@@ -213,11 +213,13 @@ def test_curriculum_stalls_reads_the_highest_level_and_the_checks_there(tmp_path
 
 
 def test_es_refine_climbs_a_toy_objective_from_antithetic_ranks():
-    """The refinement script's update (centered ranks of antithetic pairs, Adam): on -|theta - target|^2 in
+    """The refinement script's update (centered ranks of antithetic pairs, then torch's Adam, as the script
+    steps it): on -|theta - target|^2 in
     40 dimensions, 150 steps of 8 pairs must close most of the gap, and ranks stay in [-0.5, 0.5]."""
     import importlib.util
 
     import numpy as np
+    import torch
 
     spec = importlib.util.spec_from_file_location("es_refine", RESULTS / "finetune" / "es_refine.py")
     es = importlib.util.module_from_spec(spec)
@@ -227,11 +229,14 @@ def test_es_refine_climbs_a_toy_objective_from_antithetic_ranks():
     rng = np.random.default_rng(0)
     target = rng.standard_normal(40)
     theta, sigma = np.zeros(40), 0.1
-    adam = es.Adam(40, lr=0.05)
+    moved = torch.zeros(40, dtype=torch.float64, requires_grad=True)
+    adam = torch.optim.Adam([moved], lr=0.05)
     start = np.linalg.norm(theta - target)
     for _ in range(150):
         noise = rng.standard_normal((8, 40))
         members = [theta + s * sigma * e for e in noise for s in (1, -1)]
         fitness = np.array([-np.sum((m - target) ** 2) for m in members])
-        theta = theta + adam.step(es.es_gradient(fitness, noise, sigma))
+        moved.grad = torch.from_numpy(-es.es_gradient(fitness, noise, sigma))
+        adam.step()
+        theta = moved.detach().numpy().copy()
     assert np.linalg.norm(theta - target) < 0.25 * start

@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from torch.nn.utils import vector_to_parameters
 
 from modbot.control.learned import LearnedController
 from modbot.design.design import Design
@@ -48,12 +49,8 @@ def _init_worker(checkpoint: str, design: str) -> None:
 
 
 def _set_weights(policy: torch.nn.Module, flat: np.ndarray) -> None:
-    with torch.no_grad():
-        i = 0
-        for p in policy.parameters():
-            n = p.numel()
-            p.copy_(torch.as_tensor(flat[i:i + n], dtype=p.dtype).view_as(p))
-            i += n
+    dtype = next(policy.parameters()).dtype
+    vector_to_parameters(torch.as_tensor(flat, dtype=dtype), policy.parameters())
 
 
 def _episodes(flat: np.ndarray, episodes: list[tuple], steps: int) -> list[float]:
@@ -88,21 +85,6 @@ def es_gradient(fitness: np.ndarray, noise: np.ndarray, sigma: float) -> np.ndar
     return ((r[:, 0] - r[:, 1])[:, None] * noise).sum(0) / (2 * len(noise) * sigma)
 
 
-class Adam:
-    def __init__(self, size: int, lr: float, beta1: float = 0.9, beta2: float = 0.999, eps: float = 1e-8):
-        self.lr, self.beta1, self.beta2, self.eps = lr, beta1, beta2, eps
-        self.m, self.v, self.t = np.zeros(size), np.zeros(size), 0
-
-    def step(self, grad: np.ndarray) -> np.ndarray:
-        """The change to add to the parameters for an ascent step along ``grad``."""
-        self.t += 1
-        self.m = self.beta1 * self.m + (1 - self.beta1) * grad
-        self.v = self.beta2 * self.v + (1 - self.beta2) * grad * grad
-        m_hat = self.m / (1 - self.beta1 ** self.t)
-        v_hat = self.v / (1 - self.beta2 ** self.t)
-        return self.lr * m_hat / (np.sqrt(v_hat) + self.eps)
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("checkpoint")
@@ -133,7 +115,10 @@ def main() -> None:
     theta = np.concatenate(params)
     # Noise and steps per tensor in units of its own rms: a bias near zero and a weight matrix move alike.
     scale = np.concatenate([np.full(p.size, max(float(np.sqrt(np.mean(p * p))), 1e-2)) for p in params])
-    adam = Adam(theta.size, args.lr)
+    # Adam on the move from the start, in those units: theta = start + scale * moved.
+    start_theta = theta.copy()
+    moved = torch.zeros(theta.size, dtype=torch.float64, requires_grad=True)
+    adam = torch.optim.Adam([moved], lr=args.lr)
     rng = np.random.default_rng(args.seed)
 
     check_set = ([(args.terrain, args.height_cm, draw_seed("select", args.seed, k), 900_000 + k)
@@ -178,7 +163,9 @@ def main() -> None:
         members = [theta + sign * args.sigma * scale * eps for eps in noise for sign in (1, -1)]
         futures = [pool.submit(_episodes, m, episodes, args.steps) for m in members]
         f = np.array([fitness(fu.result(), args.episodes) for fu in futures])
-        theta = theta + scale * adam.step(es_gradient(f, noise, args.sigma))
+        moved.grad = torch.from_numpy(-es_gradient(f, noise, args.sigma))  # Adam descends: ascend on fitness
+        adam.step()
+        theta = start_theta + scale * moved.detach().numpy()
         line = [iteration, round(time.time() - start, 1), round(float(f.mean()), 4), round(float(f.max()), 4)]
         if iteration % args.check_every == 0:
             c = check(theta)
