@@ -188,13 +188,14 @@ def test_the_learner_page_shows_the_curriculum_stalls_that_the_sweeps_metrics_gi
     assert run("broad/curriculum_stalls.py", str(tmp_path)).returncode == 2  # not a sweep folder: one line, exit 2
 
 
-def test_the_learner_page_shows_the_model_climb_table_of_the_kept_file():
+def test_the_learner_page_shows_the_model_climb_tables_of_the_kept_files():
     page = (ROOT / "docs" / "broad-training.md").read_text()
-    named = re.search(r"`python results/broad/model_climb.py --from\s+(\S+)`", page)
-    assert named, "the page names the kept file of its model-climb table"
-    proc = run("broad/model_climb.py", "--from", str(ROOT / named.group(1)))
-    assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.strip() in page and proc.stdout.count("\n") >= 3
+    named = re.findall(r"`python results/broad/model_climb.py --from\s+(\S+)`", page)
+    assert named, "the page names the kept file of each model-climb table"
+    for kept in named:
+        proc = run("broad/model_climb.py", "--from", str(ROOT / kept))
+        assert proc.returncode == 0, proc.stderr
+        assert proc.stdout.strip() in page and proc.stdout.count("\n") >= 3, kept
 
 
 def test_curriculum_stalls_reads_the_highest_level_and_the_checks_there(tmp_path):

@@ -2,6 +2,7 @@
 
     python results/broad/model_climb.py results/broad/sweeps/climb-arms --out results/broad/model-climb.json
     python results/broad/model_climb.py --from results/broad/model-climb.json   # the table of a kept file
+    python results/broad/model_climb.py results/broad/sweeps/climb-data --arm paper-tripod-data --out ...  # one arm
 
 For every finished trial of a sweep, ``modbot model-report``'s figures for the trial's own model (from its
 ``policy-best.pt``) on held-out episodes of its own policy and of the tripod, which climbs: the paper's three
@@ -90,6 +91,7 @@ def main() -> None:
     parser.add_argument("sweep", type=Path, nargs="?", help="a sweep folder")
     parser.add_argument("--out", type=Path, help="write every row as JSON here")
     parser.add_argument("--from", dest="kept", type=Path, help="print the table of this kept file instead")
+    parser.add_argument("--arm", help="only this arm's trials (its name, as in the sweep file); default: every trial")
     args = parser.parse_args()
     if args.kept is not None:
         print(table(json.loads(args.kept.read_text())))
@@ -98,8 +100,10 @@ def main() -> None:
         parser.error("give a sweep folder and --out, or --from FILE")
     torch.set_num_threads(1)
     trials = sorted(p.parent for p in (args.sweep / "trials").glob("*/table1.json"))
+    if args.arm is not None:  # a trial is named ARM-sSEED
+        trials = [t for t in trials if t.name.rsplit("-s", 1)[0] == args.arm]
     if not trials:
-        parser.error(f"{args.sweep}: no finished trials")
+        parser.error(f"{args.sweep}: no finished trials" + (f" of arm {args.arm!r}" if args.arm else ""))
     designs = resolve_all(list(DESIGNS))
     out = {"designs": [d.to_string() for d in designs], "terrain": f"{TERRAIN} {HEIGHT_CM:g} cm",
            "terrain_seed": TERRAIN_SEED, "episodes": EPISODES, "steps": STEPS, "horizon": HORIZON, "trials": {}}
