@@ -3,7 +3,7 @@ error (``DesignError`` / ``ConfigError``), never another exception."""
 
 import json
 
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from modbot.design.design import Design, DesignError
@@ -28,6 +28,7 @@ design_like = st.fixed_dictionaries({}, optional={
 
 @FUZZ
 @given(st.text(max_size=12) | st.text(alphabet="lwnLWN x/.", max_size=8))
+@example("/\x00")  # a path the operating system refuses outright
 def test_design_strings_and_names(text):
     for parse in (Design.from_string, resolve):
         try:

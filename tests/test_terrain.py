@@ -91,6 +91,15 @@ def test_bad_field_names_field_problem_and_allowed(tmp_path, change, expected):
         assert text in str(err.value)
 
 
+def test_unreadable_spec_paths_and_bytes_give_one_clean_error(tmp_path):
+    with pytest.raises(TerrainError, match="not a usable file path"):
+        load_terrain_spec("/\x00.json")
+    binary = tmp_path / "binary.json"
+    binary.write_bytes(b"\xff\xfe\x00{")
+    with pytest.raises(TerrainError, match="not a UTF-8 text file"):
+        load_terrain_spec(binary)
+
+
 def test_missing_type_specific_field(tmp_path):
     with pytest.raises(TerrainError, match="'period' is required for type 'curbs'"):
         load_terrain_spec(write_spec(tmp_path, '{"type": "curbs", "length": 0.3}'))

@@ -157,6 +157,8 @@ class Design:
             raise DesignError(f"{path}: cannot read design file ({err.strerror})") from None
         except UnicodeDecodeError:
             raise DesignError(f"{path}: not a UTF-8 text file") from None
+        except ValueError:  # the operating system takes no path with a NUL character in it
+            raise DesignError(f"{str(path)!r}: not a usable file path (it holds a NUL character)") from None
         return cls.from_json(text, source=str(path))
 
     def save(self, path: str | Path) -> None:
