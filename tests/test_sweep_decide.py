@@ -117,3 +117,16 @@ def test_the_report_applies_the_rule_and_says_so(tmp_path):
     assert report["decisions"]["new"]["gain"]["mean"] == pytest.approx((0.5 + 0.4 + 0.5) / 3)
     text = (tmp_path / "report.md").read_text()
     assert "## The decision rule" in text and "- new: adopt; gain in the mean of 2 figure(s), new − base: +0.47" in text
+
+
+@pytest.mark.parametrize("content, message", [
+    (b"config: [paper\n", "malformed YAML at line 2"),
+    (b"\xff\xfe", "cannot read"),
+    (b"- paper\n", "expected a mapping of fields, got list"),
+    (b"config: paper\nrule: x\n", "unknown keys \\['rule'\\]"),
+])
+def test_an_unusable_sweep_file_is_one_clean_error(tmp_path, content, message):
+    path = tmp_path / "sweep.yaml"
+    path.write_bytes(content)
+    with pytest.raises(SweepError, match=f"sweep file {path}: {message}"):
+        read_sweep_file(path)

@@ -11,14 +11,13 @@ import re
 from pathlib import Path
 from typing import Literal
 
-import yaml
 from pydantic import BaseModel, ConfigDict, Field
 
 from modbot import files
 from modbot.sweep.decide import DecisionRule
 from modbot.sweep.figures import protocol_figures
 from modbot.train.cli import SEED_FIELDS, parse_overrides, with_seed
-from modbot.train.config import TrainConfig, config_with_overrides, load_config
+from modbot.train.config import ConfigError, TrainConfig, config_with_overrides, load_config, read_yaml
 
 SPEC_FILE = "sweep.json"
 TRIALS_DIR = "trials"
@@ -156,10 +155,13 @@ def read_sweep_file(path: str | Path) -> dict:
     path = Path(path)
     if not path.is_file():
         raise SweepError(f"sweep file {path}: no such file")
-    data = yaml.safe_load(path.read_text()) or {}
+    try:
+        data = read_yaml(path, what="sweep file")
+    except ConfigError as err:
+        raise SweepError(str(err)) from None
     allowed = {"config", "set", "arms", "seeds", "eval", "reuse", "decide"}
-    if not isinstance(data, dict) or set(data) - allowed:
-        unknown = sorted(set(data) - allowed) if isinstance(data, dict) else data
+    if set(data) - allowed:
+        unknown = sorted(set(data) - allowed)
         raise SweepError(f"sweep file {path}: unknown keys {unknown}; allowed: {', '.join(sorted(allowed))}")
     out = dict(data)
     if "arms" in out:

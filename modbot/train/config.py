@@ -229,20 +229,23 @@ def load_config(source: str | Path, overrides: dict | None = None) -> TrainConfi
     return validate_config(_merge(data, overrides), str(path))
 
 
-def read_yaml(path: Path) -> dict:
-    """A YAML mapping of config fields; unreadable, malformed or not a mapping raises ``ConfigError``."""
+def read_yaml(path: Path, what: str = "config") -> dict:
+    """A YAML mapping of fields (``what`` names the file in errors); unreadable, malformed or not a mapping raises
+    ``ConfigError``."""
     try:
-        data = yaml.safe_load(path.read_text()) or {}
+        data = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
     except (OSError, UnicodeDecodeError) as err:
-        raise ConfigError(f"config {path}: cannot read ({getattr(err, 'strerror', None) or err})") from None
+        raise ConfigError(f"{what} {path}: cannot read ({getattr(err, 'strerror', None) or err})") from None
     except yaml.YAMLError as err:
         mark = getattr(err, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        raise ConfigError(f"config {path}: malformed YAML{where}") from None
+        raise ConfigError(f"{what} {path}: malformed YAML{where}") from None
     except RecursionError:
-        raise ConfigError(f"config {path}: YAML nested too deeply") from None
+        raise ConfigError(f"{what} {path}: YAML nested too deeply") from None
+    except ValueError:  # the operating system takes no path with a NUL character in it
+        raise ConfigError(f"{what} {str(path)!r}: not a usable file path (it holds a NUL character)") from None
     if not isinstance(data, dict):
-        raise ConfigError(f"config {path}: expected a mapping of fields, got {type(data).__name__}")
+        raise ConfigError(f"{what} {path}: expected a mapping of fields, got {type(data).__name__}")
     return data
 
 
