@@ -1,4 +1,5 @@
-"""Atomic file writes: the one way modbot writes a file that something later reads.
+"""Atomic file writes: the one way modbot writes a file that something later reads; and the one way it reads a
+text file a user named (``read_text``).
 
 Each write goes to a temporary file in the target's folder, is flushed and fsync'ed, then renamed over the target
 (``os.replace``, atomic on POSIX and Windows), and the folder is fsync'ed so the rename itself survives a power cut.
@@ -9,6 +10,7 @@ grow (a job's ``log.txt``) are the exception: they are appended, and readers ski
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
 import shutil
 import tempfile
@@ -64,6 +66,20 @@ def write_text(path: str | Path, text: str) -> None:
     """``text`` as it is (UTF-8, line ends not translated)."""
     with atomic_open(path, "w", newline="") as f:
         f.write(text)
+
+
+def read_text(path: str | Path, limit: int = -1) -> str:
+    """A text file as UTF-8, at most ``limit`` characters (all by default).
+
+    Any path that cannot be opened raises ``OSError``, a path the operating system refuses outright (one with a NUL
+    character, which Python reports as ``ValueError``) included, so a caller's one ``except OSError`` names every
+    unusable path; bytes that are not UTF-8 raise ``UnicodeDecodeError``."""
+    try:
+        f = open(path, encoding="utf-8")
+    except ValueError:
+        raise OSError(errno.EINVAL, "not a usable file path: it holds a NUL character", str(path)) from None
+    with f:
+        return f.read(limit)
 
 
 def write_bytes(path: str | Path, data: bytes) -> None:

@@ -82,3 +82,16 @@ def test_a_torn_best_policy_is_not_exported(tmp_path, monkeypatch, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and "policy-best.pt" in err[0], err
     assert not export.exists()
+
+
+def test_read_text_makes_every_unusable_path_an_os_error(tmp_path):
+    path = tmp_path / "a.txt"
+    path.write_bytes("héllo\n".encode())
+    assert files.read_text(path) == "héllo\n" and files.read_text(path, 2) == "hé"
+    with pytest.raises(OSError, match="not a usable file path: it holds a NUL character"):
+        files.read_text("/\x00")
+    with pytest.raises(FileNotFoundError):
+        files.read_text(tmp_path / "missing.txt")
+    path.write_bytes(b"\xff\xfe")
+    with pytest.raises(UnicodeDecodeError):
+        files.read_text(path)

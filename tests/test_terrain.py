@@ -92,7 +92,7 @@ def test_bad_field_names_field_problem_and_allowed(tmp_path, change, expected):
 
 
 def test_unreadable_spec_paths_and_bytes_give_one_clean_error(tmp_path):
-    with pytest.raises(TerrainError, match="not a usable file path"):
+    with pytest.raises(TerrainError, match=r"cannot read terrain file \(not a usable file path: it holds a NUL"):
         load_terrain_spec("/\x00.json")
     binary = tmp_path / "binary.json"
     binary.write_bytes(b"\xff\xfe\x00{")

@@ -53,7 +53,7 @@ def test_config_errors_name_the_field(tmp_path):
         load_config(bad)
     with pytest.raises(ConfigError, match=r"no such preset .*smoke"):
         load_config("nonexistent")
-    with pytest.raises(ConfigError, match=r"not a usable file path \(it holds a NUL character\)"):
+    with pytest.raises(ConfigError, match=r"cannot read \(not a usable file path: it holds a NUL character\)"):
         load_config("/\x00.yaml")
     bad.write_text("ensemble_size: 2\n")  # a removed option: its off value loads, any other is refused
     with pytest.raises(ConfigError, match=r"ensemble_size = 2: this option was removed .* only its off value 1"):

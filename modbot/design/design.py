@@ -151,14 +151,11 @@ class Design:
     def load(cls, path: str | Path) -> Design:
         path = Path(path)
         try:
-            with open(path, encoding="utf-8") as f:
-                text = f.read(MAX_JSON_BYTES + 1)  # no more than a design can need, whatever the file holds
+            text = files.read_text(path, MAX_JSON_BYTES + 1)  # no more than a design can need, whatever the file holds
         except OSError as err:
             raise DesignError(f"{path}: cannot read design file ({err.strerror})") from None
         except UnicodeDecodeError:
             raise DesignError(f"{path}: not a UTF-8 text file") from None
-        except ValueError:  # the operating system takes no path with a NUL character in it
-            raise DesignError(f"{str(path)!r}: not a usable file path (it holds a NUL character)") from None
         return cls.from_json(text, source=str(path))
 
     def save(self, path: str | Path) -> None:

@@ -160,8 +160,8 @@ def read_sweep_file(path: str | Path) -> dict:
     except ConfigError as err:
         raise SweepError(str(err)) from None
     allowed = {"config", "set", "arms", "seeds", "eval", "reuse", "decide"}
-    if set(data) - allowed:
-        unknown = sorted(set(data) - allowed)
+    unknown = sorted(set(data) - allowed)
+    if unknown:
         raise SweepError(f"sweep file {path}: unknown keys {unknown}; allowed: {', '.join(sorted(allowed))}")
     out = dict(data)
     if "arms" in out:

@@ -13,7 +13,7 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from modbot import paths
+from modbot import files, paths
 
 TerrainType = Literal["flat", "stairs", "curbs", "staggered", "curb"]
 
@@ -116,13 +116,11 @@ def load_terrain_spec(name_or_path: str | Path, directory: Path | None = None) -
                                f"{', '.join(named) or 'none'}")
         path = named[name_or_path]
     try:
-        text = path.read_text(encoding="utf-8")
+        text = files.read_text(path)
     except OSError as err:
         raise TerrainError(f"{path}: cannot read terrain file ({err.strerror})") from None
     except UnicodeDecodeError:
         raise TerrainError(f"{path}: not a UTF-8 text file") from None
-    except ValueError:  # the operating system takes no path with a NUL character in it
-        raise TerrainError(f"{str(path)!r}: not a usable file path (it holds a NUL character)") from None
     try:
         data = json.loads(text)
     except json.JSONDecodeError as err:

@@ -233,7 +233,7 @@ def read_yaml(path: Path, what: str = "config") -> dict:
     """A YAML mapping of fields (``what`` names the file in errors); unreadable, malformed or not a mapping raises
     ``ConfigError``."""
     try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
+        data = yaml.safe_load(files.read_text(path)) or {}
     except (OSError, UnicodeDecodeError) as err:
         raise ConfigError(f"{what} {path}: cannot read ({getattr(err, 'strerror', None) or err})") from None
     except yaml.YAMLError as err:
@@ -242,8 +242,6 @@ def read_yaml(path: Path, what: str = "config") -> dict:
         raise ConfigError(f"{what} {path}: malformed YAML{where}") from None
     except RecursionError:
         raise ConfigError(f"{what} {path}: YAML nested too deeply") from None
-    except ValueError:  # the operating system takes no path with a NUL character in it
-        raise ConfigError(f"{what} {str(path)!r}: not a usable file path (it holds a NUL character)") from None
     if not isinstance(data, dict):
         raise ConfigError(f"{what} {path}: expected a mapping of fields, got {type(data).__name__}")
     return data
