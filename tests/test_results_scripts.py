@@ -214,8 +214,8 @@ def test_curriculum_stalls_reads_the_highest_level_and_the_checks_there(tmp_path
 
 
 def test_es_refine_climbs_a_toy_objective_from_antithetic_ranks():
-    """The refinement script's update (centered ranks of antithetic pairs, then torch's Adam, as the script
-    steps it): on -|theta - target|^2 in
+    """The refinement script's update (centered ranks of antithetic pairs, then its Adam ascent step): on
+    -|theta - target|^2 in
     40 dimensions, 150 steps of 8 pairs must close most of the gap, and ranks stay in [-0.5, 0.5]."""
     import importlib.util
 
@@ -237,7 +237,5 @@ def test_es_refine_climbs_a_toy_objective_from_antithetic_ranks():
         noise = rng.standard_normal((8, 40))
         members = [theta + s * sigma * e for e in noise for s in (1, -1)]
         fitness = np.array([-np.sum((m - target) ** 2) for m in members])
-        moved.grad = torch.from_numpy(-es.es_gradient(fitness, noise, sigma))
-        adam.step()
-        theta = moved.detach().numpy().copy()
+        theta = es.adam_ascent(adam, moved, es.es_gradient(fitness, noise, sigma)).copy()
     assert np.linalg.norm(theta - target) < 0.25 * start

@@ -85,6 +85,14 @@ def es_gradient(fitness: np.ndarray, noise: np.ndarray, sigma: float) -> np.ndar
     return ((r[:, 0] - r[:, 1])[:, None] * noise).sum(0) / (2 * len(noise) * sigma)
 
 
+def adam_ascent(adam: torch.optim.Adam, moved: torch.Tensor, grad: np.ndarray) -> np.ndarray:
+    """One step of ``adam`` (over the single tensor ``moved``) up ``grad``; torch's Adam descends, so it is given the
+    negative. Returns ``moved`` after the step, as an array that shares its memory."""
+    moved.grad = torch.from_numpy(-grad)
+    adam.step()
+    return moved.detach().numpy()
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("checkpoint")
@@ -163,9 +171,7 @@ def main() -> None:
         members = [theta + sign * args.sigma * scale * eps for eps in noise for sign in (1, -1)]
         futures = [pool.submit(_episodes, m, episodes, args.steps) for m in members]
         f = np.array([fitness(fu.result(), args.episodes) for fu in futures])
-        moved.grad = torch.from_numpy(-es_gradient(f, noise, args.sigma))  # Adam descends: ascend on fitness
-        adam.step()
-        theta = start_theta + scale * moved.detach().numpy()
+        theta = start_theta + scale * adam_ascent(adam, moved, es_gradient(f, noise, args.sigma))
         line = [iteration, round(time.time() - start, 1), round(float(f.mean()), 4), round(float(f.max()), 4)]
         if iteration % args.check_every == 0:
             c = check(theta)
