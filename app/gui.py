@@ -456,7 +456,7 @@ class StudioGui:
             (empty, empty * np.nan, empty * np.nan),
             (uplot.Series(label="iteration"),
              uplot.Series(label="eval distance (m)", stroke="#3278e6", width=2),
-             uplot.Series(label="imagined reward", stroke="#e0702a", width=2)),
+             uplot.Series(label="imagined reward / imitation loss", stroke="#e0702a", width=2)),
             scales={"x": uplot.Scale(time=False, auto=True)},
             # Whole iterations only on the x axis (uPlot would otherwise tick 0.5, 1.5, ...).
             axes=(uplot.Axis(label="iteration", incrs=(1, 2, 5, 10, 20, 50, 100, 200, 500, 1000)), uplot.Axis()),
@@ -483,16 +483,26 @@ class StudioGui:
     def show_finetune(self, design, terrain_args) -> None:
         """What the fine-tune button would run: the design and terrain from the editor, the preset's budget."""
         preset = options.finetune_preset()
-        data = preset.get("data", {})
         iters = int(self.finetune_iters.value)
-        start = ("from the checkpoint's curriculum level" if preset.get("init_curriculum") else "from flat ground")
-        text = (f"Starts from `{options.controller_label(str(preset.get('init_checkpoint', '')))}` and trains on "
-                f"**{design.name or design.to_string()}** (`{design.to_string()}`) on **{terrain_args[0]}** "
-                f"(its curriculum climbs {start} in 2 cm levels).<br>"
-                f"Budget: {iters} iteration{'s' if iters != 1 else ''}; each: "
-                f"{preset.get('model_steps_first', '?')} model steps (first), {preset.get('policy_steps', '?')} "
-                f"policy steps, {data.get('initial_episodes', '?')} random + {data.get('policy_episodes', '?')} "
-                f"policy + {data.get('noisy_episodes', '?')} noisy episodes per level (preset `finetune`).")
+        head = (f"Starts from `{options.controller_label(str(preset.get('init_checkpoint', '')))}` and trains on "
+                f"**{design.name or design.to_string()}** (`{design.to_string()}`) on **{terrain_args[0]}**")
+        budget = f"Budget: {iters} iteration{'s' if iters != 1 else ''}; "
+        imitation = preset.get("imitation", {})
+        if imitation.get("enabled"):
+            # The preset states what is shown here: reading the trainer's config defaults would import torch.
+            gaits = imitation.get("gaits")
+            heights = ", ".join(f"{h:g}" for h in imitation.get("heights_cm", [])) or "?"
+            text = (f"{head}: it imitates the baseline gait tuned to the design (first a search over "
+                    f"{len(gaits) if gaits else 'its'} gaits at {imitation.get('search_height_cm', '?')} cm)."
+                    f"<br>{budget}each: {imitation.get('episodes', '?')} demonstrations per height ({heights} cm), "
+                    f"{imitation.get('clone', {}).get('steps', '?')} cloning steps (preset `finetune`).")
+        else:
+            data = preset.get("data", {})
+            start = ("from the checkpoint's curriculum level" if preset.get("init_curriculum") else "from flat ground")
+            text = (f"{head} (its curriculum climbs {start} in 2 cm levels).<br>{budget}each: "
+                    f"{preset.get('model_steps_first', '?')} model steps (first), {preset.get('policy_steps', '?')} "
+                    f"policy steps, {data.get('initial_episodes', '?')} random + {data.get('policy_episodes', '?')} "
+                    f"policy + {data.get('noisy_episodes', '?')} noisy episodes per level (preset `finetune`).")
         if self.finetune_md.content != text:
             self.finetune_md.content = text
 
@@ -515,7 +525,8 @@ class StudioGui:
         self._plot_key = key
         it = np.array([h.get("iteration", i) for i, h in enumerate(history)], dtype=float)
         dist = np.array([_num(h.get("eval_distance")) for h in history], dtype=float)
-        rew = np.array([_num(h.get("imagined_reward")) for h in history], dtype=float)
+        # the second curve: an MBRL run's imagined reward, an imitating run's cloning loss
+        rew = np.array([_num(h.get("imitation_loss", h.get("imagined_reward"))) for h in history], dtype=float)
         self.train_plot.data = (it, dist, rew)
         self.train_plot.visible = True
 

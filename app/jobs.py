@@ -17,7 +17,8 @@ Interface to the trainer (the same headless backend as ``modbot-serve --train``)
 
 - The trainer reports progress by rewriting ``RUN_DIR/progress.json`` (atomically, ideally) with
   ``{"iteration": int, "iterations": int, "phase": str, "eta_s": float | null,
-  "history": [{"iteration": int, "eval_distance": float, "imagined_reward": float}, ...],
+  "history": [{"iteration": int, "eval_distance": float, "imagined_reward": float (NaN when imitating),
+  "imitation_loss": float (only then)}, ...],
   "status": "running" | "done", "checkpoint": path (when done)}``;
   a missing, partial or malformed file is skipped (the last good reading stays).
 - When it exits with status 0 its checkpoint is the ``checkpoint`` of ``progress.json``, else the first of
@@ -115,8 +116,9 @@ class JobStatus:
         head += f" ({elapsed:.0f} s)"
         if self.history:
             last = self.history[-1]
-            head += (f"<br>last eval distance {last.get('eval_distance', float('nan')):.2f} m, "
-                     f"imagined reward {last.get('imagined_reward', float('nan')):.3g}")
+            fit = (f"imitation loss {last['imitation_loss']:.3g}" if "imitation_loss" in last
+                   else f"imagined reward {last.get('imagined_reward', float('nan')):.3g}")
+            head += f"<br>last eval distance {last.get('eval_distance', float('nan')):.2f} m, {fit}"
         if self.checkpoint:
             head += f"<br>checkpoint `{self.checkpoint}` is in the controller list"
         if self.message:

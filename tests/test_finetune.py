@@ -14,9 +14,10 @@ from modbot.learn.policy_file import load_policy_file
 from modbot.train.config import ConfigError, load_config
 
 SHIPPED = paths.PACKAGE_ROOT / "checkpoints" / paths.SHIPPED_POLICY  # what the finetune preset starts from
-TINY = ["iterations=1", "model_steps_first=4", "policy_steps=2", "data.initial_episodes=1", "data.initial_steps=12",
-        "data.policy_episodes=1", "data.noisy_episodes=0", "data.policy_steps=12", "data.start_states_per_design=8",
-        "policy_opt.batch_size=4", "policy_opt.horizon=4", "eval_episodes=1", "eval_steps=12", "workers=1"]
+TINY = ["iterations=1", "eval_episodes=1", "eval_steps=12", "workers=1", "select_episodes=1",
+        "imitation.gaits=[tripod, 'tripod:lift=0.1']", "imitation.search_episodes=1", "imitation.heights_cm=[2.0]",
+        "imitation.episodes=1", "imitation.steps=12", "imitation.clone.steps=2", "imitation.clone.batch=2",
+        "imitation.clone.window=6"]
 
 
 def test_the_finetune_preset_finds_its_checkpoint_from_any_directory(tmp_path, monkeypatch):
@@ -92,8 +93,8 @@ def test_init_curriculum_starts_at_the_checkpoints_level_capped_at_the_runs_top(
     config = load_config("finetune", overrides={"designs": ["wlllwl"], "init_curriculum": True,
                                                 "init_checkpoint": str(top), "curriculum": {"max_cm": 20.0}})
     assert Trainer(config, tmp_path / "uncapped", progress=False).curriculum.levels == {"wlllwl": 7}
-    assert load_config("finetune").init_curriculum  # the preset's default
-    plain = Trainer(load_config("finetune", overrides={"designs": ["wlllwl"], "init_curriculum": False}),
+    assert not load_config("finetune").init_curriculum  # the preset imitates a gait: no curriculum to start on
+    plain = Trainer(load_config("finetune", overrides={"designs": ["wlllwl"]}),
                     tmp_path / "plain", progress=False)
     assert plain.curriculum.levels == {"wlllwl": 0}  # without it: flat ground first, as from scratch
 

@@ -6,6 +6,7 @@ from pathlib import Path
 
 from pydantic import ValidationError
 
+from modbot.control.noisy import NoisyController
 from modbot.control.spline import SplineController, ZeroController
 from modbot.control.tripod import CannotWalkController, TripodConfig, TripodController
 from modbot.design.design import Design
@@ -25,11 +26,15 @@ def make_controller(spec: str, design: Design, control_dt: float = CONTROL_DT, t
     curb"), ``zero``, ``spline`` or ``spline:SCALE`` (random smooth
     commands, knots of std SCALE × max speed; default 0.6), the path of a
     policy checkpoint (``.pt``: mean action), or ``planned:NOISE:PATH`` (the checkpoint's policy planned through
-    its model for ``steps`` steps on ``terrain``, plus correlated noise of std NOISE; used for training data)."""
+    its model for ``steps`` steps on ``terrain``, plus correlated noise of std NOISE; used for training data), or
+    ``noisy:STD:SPEC`` (a controller without a network plus correlated noise of std STD, fraction of max speed:
+    demonstrations, ``modbot.control.noisy``)."""
     if spec == "tripod":
         return _gait(design, control_dt, None)
     if spec.startswith("tripod:"):
         return _gait(design, control_dt, tripod_config(spec))
+    if spec.startswith("noisy:"):
+        return _noisy(spec, design, control_dt)
     if spec == "zero":
         return ZeroController(design.num_joints)
     if spec == "spline":
@@ -39,7 +44,7 @@ def make_controller(spec: str, design: Design, control_dt: float = CONTROL_DT, t
     if is_learned(spec):
         return _learned(spec, design, control_dt, terrain, steps, None)
     raise ValueError(f"controller {spec!r}: expected one of {', '.join(BUILTIN)}, "
-                     "tripod:FIELD=VALUE,... or a checkpoint path ending in .pt")
+                     "tripod:FIELD=VALUE,..., noisy:STD:SPEC or a checkpoint path ending in .pt")
 
 
 def make_batch_controller(spec: str, design: Design, batch: int, control_dt: float = CONTROL_DT, terrain=None,
@@ -76,6 +81,19 @@ def _learned(spec: str, design: Design, control_dt: float, terrain, steps: int, 
     from modbot.control.learned import load_policy_controller  # torch is only needed for learned policies
 
     return load_policy_controller(Path(spec), design, control_dt, batch=batch)
+
+
+def _noisy(spec: str, design: Design, control_dt: float) -> Controller:
+    parts = spec.split(":", 2)
+    inner = parts[2] if len(parts) == 3 else ""
+    try:
+        std = float(parts[1])
+    except ValueError:
+        std = -1.0
+    if not std >= 0 or not inner or inner.startswith("noisy:") or is_learned(inner):
+        raise ValueError(f"controller {spec!r}: expected noisy:STD:SPEC with STD >= 0 and SPEC a controller "
+                         "without a network (tripod, tripod:FIELD=VALUE,..., zero, spline)")
+    return NoisyController(make_controller(inner, design, control_dt), std)
 
 
 def _gait(design: Design, control_dt: float, config: TripodConfig | None) -> Controller:

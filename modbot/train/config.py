@@ -13,6 +13,7 @@ from pydantic import BaseModel, ConfigDict, Field, NonNegativeFloat, ValidationE
 
 from modbot import files
 from modbot.learn import DynamicsConfig, ModelTrainConfig, PolicyConfig, PolicyOptConfig, RewardConfig
+from modbot.learn.imitation import CloneConfig
 from modbot.retired import RetiringModel
 from modbot.sim.config import NoiseConfig, SimConfig
 
@@ -78,6 +79,43 @@ class CurriculumConfig(RetiringModel):
                                  "lags cannot hold the others on a level (paper preset: 1)")
 
 
+def _gait_grid() -> list[str]:
+    """The baseline with its foot lift, gait cycle and stance depth varied: 0.08-0.12 m lift (the baseline's 0.06
+    stops its feet at a 10 cm riser), 0.8-1.4 s cycles, feet pressed 0 or 2 cm lower in stance."""
+    return ["tripod"] + [f"tripod:lift={lift},period={period},stance_depth={depth}"
+                         for lift in (0.08, 0.10, 0.12) for period in (0.8, 1.0, 1.4) for depth in (0.0, 0.02)]
+
+
+class ImitationConfig(RetiringModel):
+    """Fine-tuning by imitation (``modbot.train.imitation``): each iteration clones a gait tuned to the designs
+    instead of an MBRL step."""
+
+    model_config = ConfigDict(extra="forbid")
+    SECTION = "imitation."
+
+    enabled: bool = Field(False, description="iterations imitate the best of ``gaits`` (searched once, before "
+                          "iteration 1) instead of model → policy → data; the policy keeps its networks and "
+                          "heightmap, and a design it learns this way is driven by the policy alone")
+    gaits: list[str] = Field(default_factory=_gait_grid, min_length=1, description="candidate demonstrators, "
+                             "controller specs of the baseline (``tripod`` or ``tripod:FIELD=VALUE,...``)")
+    search_height_cm: NonNegativeFloat = Field(10.0, description="feature height the candidates are compared on, "
+                                               "cm: the mean distance over the designs and training terrains there")
+    search_episodes: int = Field(6, ge=1, description="episodes per candidate × design × terrain in the search, "
+                                 "each on its own training draw")
+    heights_cm: list[NonNegativeFloat] = Field(default_factory=lambda: [2.0, 4.0, 6.0, 8.0, 10.0, 12.0],
+                                               min_length=1, description="feature heights of the demonstrations, "
+                                               "cm: every one each iteration (no curriculum: the gait already "
+                                               "walks them)")
+    episodes: int = Field(8, ge=1, description="demonstrations per design × terrain × height each iteration, each "
+                          "on its own training draw")
+    noise: list[NonNegativeFloat] = Field(default_factory=lambda: [0.0, 0.1, 0.2, 0.3], min_length=1,
+                                          description="std of the noise on the gait's executed commands, fraction "
+                                          "of max joint speed, episode k taking entry k mod len: the policy sees "
+                                          "the gait recover from where it did not mean to go")
+    steps: int = Field(200, ge=2, description="control steps of each demonstration (Table 1's episode length)")
+    clone: CloneConfig = Field(default_factory=CloneConfig)
+
+
 class TrainConfig(RetiringModel):
     model_config = ConfigDict(extra="forbid")
     RETIRED = {"ensemble_size": 1, "ensemble_draw": "random", "policy_noise_per_iteration": False,
@@ -135,6 +173,7 @@ class TrainConfig(RetiringModel):
     policy: PolicyConfig = Field(default_factory=PolicyConfig)
     policy_opt: PolicyOptConfig = Field(default_factory=PolicyOptConfig)
     reward: RewardConfig = Field(default_factory=RewardConfig)
+    imitation: ImitationConfig = Field(default_factory=ImitationConfig)
     eval_episodes: int = Field(4, ge=1, description="deterministic episodes per design × terrain at the top level "
                                "each iteration (curriculum test, logged distance, and on-policy data)")
     eval_steps: int = Field(200, ge=1, description="control steps of each evaluation episode (200, as in Table 1's "

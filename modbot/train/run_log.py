@@ -20,6 +20,9 @@ CURVES = [("eval_distance", "eval distance (m)"), ("imagined_reward", "imagined 
           ("validation_reward", "validation return (T steps)"), ("model_val_loss", "model val loss"),
           ("curriculum_height_cm", "curriculum height (cm)"), ("lr", "policy lr"),
           ("action_std", "policy action std (× max speed)")]
+IMITATION_CURVES = [("eval_distance", "eval distance (m)"), ("imitation_loss", "imitation loss (mean squared, last 10)"),
+                    ("demonstration_distance", "demonstrations' distance (m)")]
+"""A run that imitates a gait (``modbot.train.imitation``) has no model or imagined return to draw."""
 
 
 RESUMED_WITH_TIME = "of work kept"
@@ -69,7 +72,9 @@ class RunLog:
             "phase": self.phase_name, "eta_s": self._eta(total_iterations), "elapsed_s": self.elapsed(),
             "history": [{"iteration": r["iteration"], "eval_distance": r["eval_distance"],
                          "imagined_reward": r["imagined_reward"],
-                         "curriculum_height_cm": r["curriculum_height_cm"]} for r in self.rows],
+                         "curriculum_height_cm": r["curriculum_height_cm"],
+                         **({"imitation_loss": r["imitation_loss"]} if "imitation_loss" in r else {})}
+                        for r in self.rows],
             **extra})
 
     def phase(self, iteration: int, name: str) -> None:
@@ -130,8 +135,10 @@ class RunLog:
         self._write_metrics()
         self.plot()
         eta = self._eta(total_iterations)
+        fit = (f"imitation loss {row['imitation_loss']:.4f}" if "imitation_loss" in row
+               else f"imagined reward {row['imagined_reward']:.3f}")
         tqdm.write(f"iteration {row['iteration']}/{total_iterations}: eval distance {row['eval_distance']:.2f} m, "
-                   f"imagined reward {row['imagined_reward']:.3f}, curriculum {row['curriculum_height_cm']:g} cm, "
+                   f"{fit}, curriculum {row['curriculum_height_cm']:g} cm, "
                    f"{row['seconds_total']:.0f} s (model {row['seconds_model']:.0f}, policy "
                    f"{row['seconds_policy']:.0f}, eval {row['seconds_eval']:.0f}, data {row['seconds_data']:.0f})"
                    + (f", ETA {eta / 60:.1f} min" if eta is not None else ""))
@@ -143,12 +150,13 @@ class RunLog:
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
 
-        columns = math.ceil(len(CURVES) / 2)
+        curves = IMITATION_CURVES if self.rows and "imitation_loss" in self.rows[-1] else CURVES
+        columns = math.ceil(len(curves) / 2)
         fig, axes = plt.subplots(2, columns, figsize=(4 * columns, 6.5))
-        for ax in axes.flat[len(CURVES):]:
+        for ax in axes.flat[len(curves):]:
             ax.set_visible(False)
         its = [r["iteration"] for r in self.rows]
-        for ax, (key, label) in zip(axes.flat, CURVES):
+        for ax, (key, label) in zip(axes.flat, curves):
             values = [r.get(key, math.nan) for r in self.rows]
             ax.plot(its, values, marker="o")
             ax.set_title(label)

@@ -64,6 +64,7 @@ from modbot.learn.policy_file import (
     safe_load,
 )
 from modbot.train.config import ConfigError, TrainConfig
+from modbot.train import imitation
 from modbot.train.curriculum import Curriculum
 from modbot.train.environment import environment_changes, write_environment
 from modbot.train.run_log import RESUMED_WITH_TIME, RunLog
@@ -133,6 +134,7 @@ class Trainer:
         self.policy_opt_state: dict | None = None
         self.best: tuple[int, float] | None = None  # (curriculum progress, eval distance) of policy-best.pt
         self.iteration = 0
+        self.demonstrator: str | None = None  # the gait imitation clones (imitation.enabled), once searched
         self.rng = np.random.default_rng(config.seed)
         self._envs: dict[tuple[str, float, int], Env] = {}
         self._env_list: list[Env] = []
@@ -292,8 +294,8 @@ class Trainer:
         """Keep simulated states (with their terrain) as policy-optimisation start states, newest first."""
         per_design = self.config.data.start_states_per_design
         for job, traj in runs:
-            if job.controller.startswith("planned:") or job.controller == "tripod":
-                continue  # exploration and the baseline are model data; the policy starts from where it really goes
+            if job.controller.startswith(("planned:", "noisy:")) or job.controller == "tripod":
+                continue  # exploration, baseline and demonstrations are data; the policy starts where it really goes
             env = self.env(job.terrain, job.height_cm, job.terrain_seed)
             # Random spline commands soon tumble the robot into poses no policy should start from: take only
             # their first, near-nominal states; the policy's own runs are sampled along their whole length.
@@ -425,6 +427,15 @@ class Trainer:
                                 {"iteration": self.iteration, "curriculum": self.curriculum.state_dict(),
                                  **(extra or {})}), path)
 
+    def export_latest(self) -> Path:
+        """This iteration's policy as ``policy-latest.pt`` (and a copy in ``policies/`` for the final selection)."""
+        latest = self.run_dir / LATEST_POLICY
+        self.export_policy(latest)
+        if self.config.select_top:
+            (self.run_dir / POLICY_DIR).mkdir(exist_ok=True)
+            files.copy_file(latest, self._iteration_policy(self.iteration))
+        return latest
+
     def _keep_if_best(self, policy_path: Path, progress: int, distance: float) -> None:
         """BPTT through a learned model can regress from one iteration to the next: keep the policy with the best
         eval distance on the hardest curriculum levels reached as ``policy-best.pt``."""
@@ -433,6 +444,8 @@ class Trainer:
             files.copy_file(policy_path, self.run_dir / BEST_POLICY)
 
     def run_iteration(self) -> dict:
+        if self.config.imitation.enabled:
+            return imitation.run_iteration(self)
         self.iteration += 1
         self.active = drawn_designs(self.designs, self.config.designs_per_iteration, self.config.seed,
                                     self.iteration)
@@ -443,11 +456,7 @@ class Trainer:
         self.log.phase(self.iteration, "policy")
         opt = self.optimise_policy()
         t_policy = time.perf_counter()
-        latest = self.run_dir / LATEST_POLICY
-        self.export_policy(latest)
-        if self.config.select_top:
-            (self.run_dir / POLICY_DIR).mkdir(exist_ok=True)
-            files.copy_file(latest, self._iteration_policy(self.iteration))
+        latest = self.export_latest()
         self.log.phase(self.iteration, "eval")
         distances, eval_runs = self.evaluate(latest)
         level_before, progress_before = self.curriculum.level, self.curriculum.progress
@@ -491,7 +500,11 @@ class Trainer:
 
     def run(self) -> Path:
         try:
-            if self.iteration == 0 and not self.chunks:
+            if self.config.imitation.enabled and self.demonstrator is None:
+                self.log.phase(0, "gait search")
+                self.demonstrator = imitation.choose_demonstrator(self)
+                self.save_state()
+            elif not self.config.imitation.enabled and self.iteration == 0 and not self.chunks:
                 self.log.phase(0, "random data")
                 self.collect_initial()
                 self.save_state()
@@ -602,6 +615,7 @@ class Trainer:
             "model_trainer": self.model_trainer.state_dict(),
             "config": self.config.model_dump(mode="json"),  # what config.yaml must hold to resume
             "log": self.log.state_dict(),
+            "demonstrator": self.demonstrator,
         }, self.run_dir / RUN_STATE)
         for name in self._unlisted:
             (self.run_dir / name).unlink(missing_ok=True)
@@ -633,6 +647,7 @@ class Trainer:
         if state.get("model_trainer") is not None:
             self.model_trainer.load_state_dict(state["model_trainer"])
         self.policy_opt_state = state["policy_opt"]
+        self.demonstrator = state.get("demonstrator")
         self.curriculum.load_state_dict(state["curriculum"])
         self.best = tuple(state["best"]) if state["best"] is not None else None
         if self.best is not None and "levels" not in state["curriculum"]:  # saved as one level for all designs

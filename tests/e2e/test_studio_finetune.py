@@ -21,10 +21,9 @@ SHIPPED = paths.shipped_policy()  # the finetune preset starts from it, and the 
 DESIGN = "wlllwl"  # a test design: the shipped policy never trained on it
 # The finetune preset's recipe with a budget of seconds (iterations come from the Train tab's field). The studio
 # reads it as its finetune preset, so the Train tab shows the budget the job really runs, and config.yaml has it.
-TINY = {"model_steps_first": 4, "policy_steps": 2, "eval_episodes": 1, "eval_steps": 24, "workers": 1,
-        "data": {"initial_episodes": 1, "initial_steps": 12, "policy_episodes": 1, "noisy_episodes": 0,
-                 "policy_steps": 12, "start_states_per_design": 8},
-        "policy_opt": {"batch_size": 4, "horizon": 4}}
+TINY = {"eval_episodes": 1, "eval_steps": 24, "workers": 1, "select_episodes": 1,
+        "imitation": {"gaits": ["tripod", "tripod:lift=0.1"], "search_episodes": 1, "heights_cm": [2.0],
+                      "episodes": 1, "steps": 24, "clone": {"steps": 2, "batch": 2, "window": 8}}}
 
 
 @pytest.fixture(scope="module")
@@ -63,12 +62,12 @@ def test_finetune_this_design_with_the_real_trainer_then_compare_by_a_protocol_r
     assert session.onscreen == DESIGN
     page.get_by_role("tab", name="Train").click()
     page_shows(page, f"trains on {DESIGN}")  # the editor's design, shown before starting
-    page_shows(page, "climbs from the checkpoint's curriculum level")  # the preset's init_curriculum
+    page_shows(page, "imitates the baseline gait tuned to the design (first a search over 2 gaits")
     box = number_input(page, session.gui.finetune_iters)
     box.fill("2")
     box.press("Enter")
     wait_for(lambda: session.gui.finetune_iters.value == 2, what="2 iterations on the server")
-    page_shows(page, "Budget: 2 iterations; each: 4 model steps (first), 2 policy steps")
+    page_shows(page, "Budget: 2 iterations; each: 1 demonstrations per height (2 cm), 2 cloning steps")
     t0 = time.time()
     page.get_by_role("button", name="Fine-tune the shipped policy on this design").click()
     # (the Train tab's intro says "running" too: wait for the job itself, then for its status line)
@@ -78,7 +77,7 @@ def test_finetune_this_design_with_the_real_trainer_then_compare_by_a_protocol_r
     config = yaml.safe_load((Path(job.run_dir) / "config.yaml").read_text())
     assert config["designs"] == [DESIGN] and config["terrains"] == ["stairs"] and config["iterations"] == 2
     assert config["init_checkpoint"] == str(SHIPPED.resolve())
-    assert config["policy_steps"] == 2 and config["data"]["initial_episodes"] == 1
+    assert config["imitation"]["enabled"] and config["imitation"]["clone"]["steps"] == 2
     # Live progress: the bar and the status line follow the trainer's progress file.
     wait_for(lambda: studio.jobs.poll().state != "running" or studio.jobs.poll().iteration >= 1, timeout=600,
              what="the first iteration")
