@@ -20,7 +20,8 @@ CURVES = [("eval_distance", "eval distance (m)"), ("imagined_reward", "imagined 
           ("validation_reward", "validation return (T steps)"), ("model_val_loss", "model val loss"),
           ("curriculum_height_cm", "curriculum height (cm)"), ("lr", "policy lr"),
           ("action_std", "policy action std (× max speed)")]
-IMITATION_CURVES = [("eval_distance", "eval distance (m)"), ("imitation_loss", "imitation loss (mean squared, last 10)"),
+IMITATION_CURVES = [("eval_distance", "eval distance (m)"),
+                    ("imitation_loss", "imitation loss (mean squared, last 10)"),
                     ("demonstration_distance", "demonstrations' distance (m)")]
 """A run that imitates a gait (``modbot.train.imitation``) has no model or imagined return to draw."""
 
