@@ -108,7 +108,8 @@ def test_init_curriculum_from_a_checkpoint_without_levels_is_refused_before_anyt
     del data["curriculum"]
     bare = tmp_path / "no-curriculum.pt"
     torch.save(data, bare)
-    config = load_config("finetune", overrides={"designs": ["wlllwl"], "init_checkpoint": str(bare)})
+    config = load_config("finetune", overrides={"designs": ["wlllwl"], "init_checkpoint": str(bare),
+                                                "init_curriculum": True})
     with pytest.raises(ValueError, match="records no curriculum levels"):
         Trainer(config, tmp_path / "run", progress=False)
     assert not (tmp_path / "run").exists()

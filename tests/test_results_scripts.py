@@ -239,3 +239,15 @@ def test_es_refine_climbs_a_toy_objective_from_antithetic_ranks():
         fitness = np.array([-np.sum((m - target) ** 2) for m in members])
         theta = es.adam_ascent(adam, moved, es.es_gradient(fitness, noise, sigma)).copy()
     assert np.linalg.norm(theta - target) < 0.25 * start
+
+
+def test_the_page_shows_the_finetune_tables_that_the_kept_files_give(tmp_path):
+    named = re.findall(r"`python (results/finetune/finetune_table\.py [^`]+)`", PAGE.read_text())
+    assert named, "the page names the command of each fine-tune table"
+    for command in named:
+        args = [str(ROOT / a) if a.startswith("results/") else a for a in command.split()[1:]]
+        proc = run("finetune/finetune_table.py", *args)
+        assert proc.returncode == 0, proc.stderr
+        assert proc.stdout.strip() in PAGE.read_text() and proc.stdout.count("\n") >= 3, command
+    missing = run("finetune/finetune_table.py", str(tmp_path), "wlllwl")
+    assert missing.returncode == 2 and "finetune_table:" in missing.stderr and "Traceback" not in missing.stderr

@@ -425,6 +425,7 @@ class Trainer:
         atomic_save(policy_file(self.policy, self.model, self.config.model_dump(mode="json"),
                                 [d.to_string() for d in self.designs], list(self.config.terrains),
                                 {"iteration": self.iteration, "curriculum": self.curriculum.state_dict(),
+                                 **({"demonstrator": self.demonstrator} if self.demonstrator else {}),
                                  **(extra or {})}), path)
 
     def export_latest(self) -> Path:
