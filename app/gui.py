@@ -492,9 +492,11 @@ class StudioGui:
             # The preset states what is shown here: reading the trainer's config defaults would import torch.
             gaits = imitation.get("gaits")
             heights = ", ".join(f"{h:g}" for h in imitation.get("heights_cm", [])) or "?"
+            search = imitation.get("search_height_cm")
+            search = f"{search:g}" if isinstance(search, (int, float)) else "?"
             text = (f"{head}: it imitates the baseline gait tuned to the design (first a search over "
-                    f"{len(gaits) if gaits else 'its'} gaits at {imitation.get('search_height_cm', '?')} cm)."
-                    f"<br>{budget}each: {imitation.get('episodes', '?')} demonstrations per height ({heights} cm), "
+                    f"{len(gaits) if gaits else 'its'} gaits at {search} cm)."
+                    f"<br>{budget}each: {imitation.get('episodes', '?')} demonstration episodes per height ({heights} cm), "
                     f"{imitation.get('clone', {}).get('steps', '?')} cloning steps (preset `finetune`).")
         else:
             data = preset.get("data", {})

@@ -67,7 +67,7 @@ def test_finetune_this_design_with_the_real_trainer_then_compare_by_a_protocol_r
     box.fill("2")
     box.press("Enter")
     wait_for(lambda: session.gui.finetune_iters.value == 2, what="2 iterations on the server")
-    page_shows(page, "Budget: 2 iterations; each: 1 demonstrations per height (2 cm), 2 cloning steps")
+    page_shows(page, "Budget: 2 iterations; each: 1 demonstration episodes per height (2 cm), 2 cloning steps")
     t0 = time.time()
     page.get_by_role("button", name="Fine-tune the shipped policy on this design").click()
     # (the Train tab's intro says "running" too: wait for the job itself, then for its status line)
