@@ -496,7 +496,8 @@ class StudioGui:
             search = f"{search:g}" if isinstance(search, (int, float)) else "?"
             text = (f"{head}: it imitates the baseline gait tuned to the design (first a search over "
                     f"{len(gaits) if gaits else 'its'} gaits at {search} cm)."
-                    f"<br>{budget}each: {imitation.get('episodes', '?')} demonstration episodes per height ({heights} cm), "
+                    f"<br>{budget}each: {imitation.get('episodes', '?')} demonstration episodes per height "
+                    f"({heights} cm), "
                     f"{imitation.get('clone', {}).get('steps', '?')} cloning steps (preset `finetune`).")
         else:
             data = preset.get("data", {})
