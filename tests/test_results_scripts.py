@@ -251,3 +251,12 @@ def test_the_page_shows_the_finetune_tables_that_the_kept_files_give(tmp_path):
         assert proc.stdout.strip() in PAGE.read_text() and proc.stdout.count("\n") >= 3, command
     missing = run("finetune/finetune_table.py", str(tmp_path), "wlllwl")
     assert missing.returncode == 2 and "finetune_table:" in missing.stderr and "Traceback" not in missing.stderr
+
+
+def test_the_page_shows_the_gait_grid_tables_of_the_kept_files():
+    named = re.findall(r"`python results/finetune/gait_grid\.py --from\s+(\S+)`", PAGE.read_text())
+    assert named, "the page names the kept file of each gait-grid table"
+    for kept in named:
+        proc = run("finetune/gait_grid.py", "--from", str(ROOT / kept))
+        assert proc.returncode == 0, proc.stderr
+        assert proc.stdout.strip() in PAGE.read_text() and proc.stdout.count("\n") >= 6, kept
