@@ -2,11 +2,11 @@
 wide preset that combines them at the paper preset's cost per iteration."""
 
 import csv
-import shutil
 from collections import Counter
 
 import pytest
 import torch
+from conftest import run_keeping_snapshot
 
 from modbot.design.design import Design
 from modbot.design.library import groups, resolve_all
@@ -126,19 +126,10 @@ def test_a_fixed_run_keeps_one_instance_at_the_run_seed(tmp_path, at_level_one):
 
 
 @pytest.mark.slow
-def test_a_draw_run_stopped_after_an_iteration_and_resumed_logs_what_an_unstopped_run_logs(tmp_path, monkeypatch,
-                                                                                          at_level_one):
+def test_a_draw_run_stopped_after_an_iteration_and_resumed_logs_what_an_unstopped_run_logs(tmp_path, at_level_one):
     config = _draw_run_config(select_top=0)
     reference, snapshot = tmp_path / "reference", tmp_path / "after-iteration-1"
-    save_state = Trainer.save_state
-
-    def save_and_copy(self):
-        save_state(self)
-        if self.iteration == 1:
-            shutil.copytree(self.run_dir, snapshot)
-    monkeypatch.setattr(Trainer, "save_state", save_and_copy)
-    Trainer(config, reference, progress=False).run()
-    monkeypatch.setattr(Trainer, "save_state", save_state)
+    run_keeping_snapshot(config, reference, snapshot)
 
     def figures(run_dir):
         return [{k: v for k, v in r.items() if not k.startswith("seconds")}

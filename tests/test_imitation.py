@@ -7,6 +7,7 @@ import shutil
 import numpy as np
 import pytest
 import torch
+from conftest import run_keeping_snapshot
 
 from modbot.control.registry import make_controller
 from modbot.design.design import Design
@@ -116,19 +117,10 @@ def _rows(run_dir):
 
 
 @pytest.mark.slow
-def test_an_imitation_run_searches_its_gait_clones_it_and_resumes_exactly(tmp_path, monkeypatch):
+def test_an_imitation_run_searches_its_gait_clones_it_and_resumes_exactly(tmp_path):
     config = load_config("finetune", TINY)
     reference, snapshot = tmp_path / "reference", tmp_path / "after-iteration-1"
-    save_state = Trainer.save_state
-
-    def save_and_copy(self):
-        save_state(self)
-        if self.iteration == 1:
-            shutil.copytree(self.run_dir, snapshot)
-    monkeypatch.setattr(Trainer, "save_state", save_and_copy)
-    trainer = Trainer(config, reference, progress=False)
-    trainer.run()
-    monkeypatch.undo()
+    trainer = run_keeping_snapshot(config, reference, snapshot)
     assert trainer.demonstrator in TINY["imitation"]["gaits"]
     events = (reference / "events.csv").read_text()
     assert "demonstrator" in events and "select_best" in events

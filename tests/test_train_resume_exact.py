@@ -6,6 +6,7 @@ import shutil
 
 import pytest
 import torch
+from conftest import run_keeping_snapshot
 
 from modbot.train.config import load_config, resume_config
 from modbot.train.run_log import RunLog
@@ -56,15 +57,7 @@ def _interrupt(monkeypatch, phase: str) -> None:
 def test_a_run_stopped_anywhere_and_resumed_logs_what_an_unstopped_run_logs(tmp_path, monkeypatch):
     config = load_config("smoke", TINY)
     reference, snapshot = tmp_path / "reference", tmp_path / "after-iteration-1"
-    save_state = Trainer.save_state
-
-    def save_and_copy(self):  # the run directory as a run killed right after iteration 1 leaves it
-        save_state(self)
-        if self.iteration == 1:
-            shutil.copytree(self.run_dir, snapshot)
-    monkeypatch.setattr(Trainer, "save_state", save_and_copy)
-    Trainer(config, reference, progress=False).run()
-    monkeypatch.undo()
+    run_keeping_snapshot(config, reference, snapshot)
     expected = _figures(reference)
     assert [r["iteration"] for r in expected[0]] == ["1", "2"]
     expected_weights = torch.load(reference / "policy.pt", weights_only=True)["policy"]["state_dict"]
