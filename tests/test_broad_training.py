@@ -6,7 +6,7 @@ from collections import Counter
 
 import pytest
 import torch
-from conftest import run_keeping_snapshot
+from training_runs import run_keeping_snapshot
 
 from modbot.design.design import Design
 from modbot.design.library import groups, resolve_all

@@ -7,7 +7,7 @@ import shutil
 import numpy as np
 import pytest
 import torch
-from conftest import run_keeping_snapshot
+from training_runs import run_keeping_snapshot
 
 from modbot.control.registry import make_controller
 from modbot.design.design import Design

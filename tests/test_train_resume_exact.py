@@ -6,7 +6,7 @@ import shutil
 
 import pytest
 import torch
-from conftest import run_keeping_snapshot
+from training_runs import run_keeping_snapshot
 
 from modbot.train.config import load_config, resume_config
 from modbot.train.run_log import RunLog
