@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 from conftest import page_text
 
+from app import options
 from app.projection import project_for_camera
 
 REFRESH_SCREENSHOTS = os.environ.get("MODBOT_SCREENSHOTS") == "1"
@@ -151,7 +152,7 @@ def test_train_job_progress_survives_reload_and_checkpoint_is_listed(tab, studio
     from playwright.sync_api import expect
 
     page.get_by_role("tab", name="Train").click()
-    page_shows(page, "Budget: 6 iterations")
+    page_shows(page, f"Budget: {options.finetune_preset()['iterations']} iterations")  # the preset's own
     if studio.jobs.poll() is None:
         expect(page.get_by_role("button", name="Cancel training")).to_be_disabled()  # no job: nothing to cancel
     finetune = page.get_by_role("button", name="Fine-tune the shipped policy on this design")
