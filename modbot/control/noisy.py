@@ -2,7 +2,7 @@
 
 A policy that imitates a gait from the gait's own episodes only has never seen a state the gait does not visit,
 so its first small error takes it where it has no answer. Running the gait with noise on what it commands (and
-recording what it would have commanded, ``modbot.train.teacher``) shows the imitator how the gait recovers
+recording what it would have commanded, ``modbot.train.imitation.gait_labels``) shows the imitator how the gait recovers
 (noise injection in the style of DART, Laskey et al. 2017). The noise is AR(1) over control steps, so that it
 moves a foot rather than shaking it.
 """

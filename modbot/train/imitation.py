@@ -22,6 +22,7 @@ import time
 from typing import TYPE_CHECKING
 
 import numpy as np
+import torch
 
 from modbot.control.registry import make_controller
 from modbot.design.design import Design
@@ -77,8 +78,6 @@ def demonstrations(trainer: Trainer, demonstrator: str) -> list[Demonstrations]:
 
 def run_iteration(trainer: Trainer) -> dict:
     """One imitation iteration (see the module docstring); returns the row it logs."""
-    import torch
-
     cfg = trainer.config.imitation
     trainer.iteration += 1
     t0 = time.perf_counter()
