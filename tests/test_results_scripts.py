@@ -253,6 +253,18 @@ def test_the_page_shows_the_finetune_tables_that_the_kept_files_give(tmp_path):
     assert missing.returncode == 2 and "finetune_table:" in missing.stderr and "Traceback" not in missing.stderr
 
 
+def test_finetune_ratios_that_round_across_the_target_keep_a_third_decimal():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("finetune_table", RESULTS / "finetune" / "finetune_table.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    assert module.TARGET_RATIO == 1.3
+    assert module.ratio_text(1.2986) == "1.299×"  # a miss that two decimals would show as 1.30
+    assert module.ratio_text(1.3004) == "1.30×"
+    assert module.ratio_text(1.42) == "1.42×" and module.ratio_text(1.14) == "1.14×"
+
+
 def test_the_page_shows_the_gait_grid_tables_of_the_kept_files():
     named = re.findall(r"`python results/finetune/gait_grid\.py --from\s+(\S+)`", PAGE.read_text())
     assert named, "the page names the kept file of each gait-grid table"

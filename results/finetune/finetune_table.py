@@ -53,6 +53,13 @@ def design_figures(folder: Path, design: str, tag: str = "", references: Path | 
             "demo": demo, "ratio": ratio, "parts": parts, "met": all(parts.values())}
 
 
+def ratio_text(ratio: float) -> str:
+    """``ratio`` to two decimals, or to three where two would put it on the other side of the target."""
+    if (round(ratio, 2) >= TARGET_RATIO) != (ratio >= TARGET_RATIO):
+        return f"{ratio:.3f}×"
+    return f"{ratio:.2f}×"
+
+
 def table(figures: list[dict]) -> str:
     lines = ["| design | demonstrator (gait search) | fine-tune (s) | 2 cm: fine-tuned / zero-shot / tripod / "
              "demonstrator (m) | 10 cm: fine-tuned / zero-shot / tripod / demonstrator (m) | 10 cm: fine-tuned ÷ "
@@ -65,7 +72,7 @@ def table(figures: list[dict]) -> str:
         risers = " / ".join(f"{f[k][10.0]['passed_mean']:.1f}" for k in ("tuned", "zero", "tripod"))
         missed = [name for name, ok in f["parts"].items() if not ok]
         lines.append(f"| {f['design']} | `{f['demonstrator'].removeprefix('tripod:')}` | {f['seconds']} | "
-                     f"{cell(f, 2.0)} | {cell(f, 10.0)} | {f['ratio']:.2f}× | {risers} | "
+                     f"{cell(f, 2.0)} | {cell(f, 10.0)} | {ratio_text(f['ratio'])} | {risers} | "
                      f"{'met' if f['met'] else 'missed: ' + ', '.join(missed)} |")
     return "\n".join(lines)
 
@@ -77,7 +84,7 @@ def seeds_table(folder: Path, designs: list[str], seeds: list[int]) -> str:
     for design in designs:
         runs = [design_figures(folder.parent, design) if s == 0 else
                 design_figures(folder, design, f"-s{s}", folder.parent) for s in seeds]
-        ratios = " / ".join(f"{r['ratio']:.2f}×" for r in runs)
+        ratios = " / ".join(ratio_text(r["ratio"]) for r in runs)
         near = " / ".join(f"{r['tuned'][2.0]['mean']:.2f}" for r in runs)
         lines.append(f"| {design} | {ratios} | {near} ({runs[0]['zero'][2.0]['mean']:.2f}) | "
                      f"{max(r['seconds'] for r in runs)} | {sum(r['met'] for r in runs)} of {len(runs)} |")
