@@ -1,6 +1,7 @@
 """The scripts that turn the kept result files into the tables of docs/results.md, and the page's references to them."""
 
 import csv
+import importlib.util
 import json
 import fnmatch
 import re
@@ -27,6 +28,14 @@ def table1(path: Path, controller: list[float], baseline: float = 1.0) -> Path:
 
 def run(script: str, *args: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, str(RESULTS / script), *args], capture_output=True, text=True)
+
+
+def load_script(script: str):
+    """A results script imported as a module (they are not in a package), to test its functions directly."""
+    spec = importlib.util.spec_from_file_location(Path(script).stem, RESULTS / script)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 def cells(line: str) -> list[str]:
@@ -217,14 +226,10 @@ def test_es_refine_climbs_a_toy_objective_from_antithetic_ranks():
     """The refinement script's update (centered ranks of antithetic pairs, then its Adam ascent step): on
     -|theta - target|^2 in
     40 dimensions, 150 steps of 8 pairs must close most of the gap, and ranks stay in [-0.5, 0.5]."""
-    import importlib.util
-
     import numpy as np
     import torch
 
-    spec = importlib.util.spec_from_file_location("es_refine", RESULTS / "finetune" / "es_refine.py")
-    es = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(es)
+    es = load_script("finetune/es_refine.py")
     ranks = es.centered_ranks(np.array([3.0, -1.0, 10.0, 0.5]))
     assert np.allclose(ranks, [1 / 6, -0.5, 0.5, -1 / 6])
     rng = np.random.default_rng(0)
@@ -254,11 +259,7 @@ def test_the_page_shows_the_finetune_tables_that_the_kept_files_give(tmp_path):
 
 
 def test_finetune_ratios_that_round_across_the_target_keep_a_third_decimal():
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("finetune_table", RESULTS / "finetune" / "finetune_table.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = load_script("finetune/finetune_table.py")
     assert module.TARGET_RATIO == 1.3
     assert module.ratio_text(1.2986) == "1.299×"  # a miss that two decimals would show as 1.30
     assert module.ratio_text(1.3004) == "1.30×"
