@@ -4,8 +4,9 @@ The modular policy is one set of networks for every design; a robot runs one des
 design's graph (which ports hold which module types), traces the policy's own evaluation-mode step over it, and
 writes a graph whose inputs and outputs are plain arrays:
 
-- ``observation`` ``(1, O)``: the body's roll, pitch, wx, wy, wz, then each module's state in port order (leg: hip,
-  shoulder, knee angles and their velocities; wheel: steer angle, steer velocity, drive velocity);
+- ``observation`` ``(1, O)``: the body's roll, pitch, wx, wy, wz (and yaw, for a policy that observes its
+  heading), then each module's state in port order (leg: hip, shoulder, knee angles and their velocities; wheel:
+  steer angle, steer velocity, drive velocity);
 - ``heightmap`` ``(1, 21, 21)``: terrain height minus body z, m, on the heading-aligned grid;
 - ``hidden_<type>`` for each module type the design has: the recurrent state, zeros after a reset, fed back from
   ``hidden_<type>_out`` at the next step (the runtime carries them; their contents are opaque);
@@ -37,7 +38,7 @@ from modbot.design.design import Design
 from modbot.learn import ModularPolicy, Observation
 from modbot.learn.export_form import export_form
 from modbot.learn.graph import LIMB_TYPES, compile_batch, compile_design
-from modbot.sim.layout import ACTION_FIELDS, BODY_OBS, BODY_OBS_INDEX, BODY_STATE, CONTROL_DT, STATE_FIELDS
+from modbot.sim.layout import ACTION_FIELDS, BODY_OBS, BODY_STATE, CONTROL_DT, STATE_FIELDS
 from modbot.terrain import HEIGHTMAP_EXTENT, HEIGHTMAP_POINTS
 from modbot.learn.policy_file import check_design, load_policy_file
 from modbot.learn.torque import TorqueEstimator
@@ -48,13 +49,19 @@ ONNX_OPSET = 17
 HEIGHTMAP_SHAPE = (1, HEIGHTMAP_POINTS, HEIGHTMAP_POINTS)
 
 
-def _observation_columns(design: Design) -> dict[str, Tensor]:
+def body_observation(policy: ModularPolicy) -> tuple[str, ...]:
+    """The body's entries of the exported observation: ``BODY_OBS``, then the yaw for a policy that observes its
+    heading (``policy.observe_heading``; the graph takes its sine and cosine, so any wrapping will do)."""
+    return BODY_OBS + (("yaw",) if policy.config.observe_heading else ())
+
+
+def _observation_columns(design: Design, body_entries: int) -> dict[str, Tensor]:
     """Per limb type, ``(n_type, width)`` positions of its modules' entries in the observation vector.
 
-    The observation is the state without the body's unobserved entries, so module entries sit
-    ``len(BODY_STATE) - len(BODY_OBS)`` places earlier than in the state."""
+    The observation is the state with only ``body_entries`` of the body's entries, so module entries sit
+    ``len(BODY_STATE) - body_entries`` places earlier than in the state."""
     g = compile_design(design)
-    shift = len(BODY_STATE) - len(BODY_OBS)
+    shift = len(BODY_STATE) - body_entries
     return {t: g.state_index[t] - shift for t in LIMB_TYPES if g.count(t) > 0}
 
 
@@ -72,7 +79,8 @@ class DesignPolicy(nn.Module):
         self.design = design
         self.graph = compile_batch([design], 1)
         self.limbs = [t for t in LIMB_TYPES if self.graph.rows[t] > 0]
-        for t, cols in _observation_columns(design).items():
+        self.body_fields = body_observation(policy)
+        for t, cols in _observation_columns(design, len(self.body_fields)).items():
             self.register_buffer(f"columns_{t}", cols.reshape(-1), persistent=False)
         self.widths = {t: len(STATE_FIELDS[t]) for t in LIMB_TYPES}
 
@@ -89,7 +97,8 @@ class DesignPolicy(nn.Module):
 
     def example_inputs(self) -> tuple[Tensor, ...]:
         dtype = next(self.policy.parameters()).dtype
-        obs = torch.zeros(1, len(BODY_OBS) + sum(self.graph.rows[t] * self.widths[t] for t in self.limbs), dtype=dtype)
+        size = len(self.body_fields) + sum(self.graph.rows[t] * self.widths[t] for t in self.limbs)
+        obs = torch.zeros(1, size, dtype=dtype)
         return (obs, torch.zeros(HEIGHTMAP_SHAPE, dtype=dtype),
                 *(torch.zeros(s, dtype=dtype) for s in self.hidden_shapes.values()))
 
@@ -99,6 +108,7 @@ class DesignPolicy(nn.Module):
 
     def forward(self, observation: Tensor, heightmap: Tensor, *hidden: Tensor) -> tuple[Tensor, ...]:
         nodes = {"body": observation[:, :len(BODY_OBS)]}
+        heading = observation[:, len(BODY_OBS)] if self.policy.config.observe_heading else None
         for t in LIMB_TYPES:
             if t in self.limbs:
                 cols = getattr(self, f"columns_{t}")
@@ -107,7 +117,7 @@ class DesignPolicy(nn.Module):
                 nodes[t] = observation.new_zeros((0, self.widths[t]))
         n = 1 + len(self.limbs)
         h_in = self._hidden(hidden[:n], self.policy.net.hidden_size, observation)
-        mean, _, h_out = self.policy.distribution(Observation(self.graph, nodes, heightmap), h_in,
+        mean, _, h_out = self.policy.distribution(Observation(self.graph, nodes, heightmap, heading), h_in,
                                                   stacked_hidden=True)
         outputs = [self.graph.unpack_action(mean)[0], h_out["body"], *(h_out[t] for t in self.limbs)]
         if self.torque is not None:
@@ -122,8 +132,9 @@ def export_metadata(module: DesignPolicy, source: dict) -> dict[str, str]:
     """The layout a runtime needs, as ``{key: JSON text}`` (ONNX metadata values are strings)."""
     design = module.design
     g = compile_design(design)
-    obs_fields = [f"body.{f}" for f in BODY_OBS]
-    state_index = list(BODY_OBS_INDEX)
+    body_fields = module.body_fields
+    obs_fields = [f"body.{f}" for f in body_fields]
+    state_index = [BODY_STATE.index(f) for f in body_fields]
     action_fields, scale = [], []
     for node in design.modules:
         fields = STATE_FIELDS[node.type]
@@ -134,7 +145,7 @@ def export_metadata(module: DesignPolicy, source: dict) -> dict[str, str]:
     for node in design.modules:
         sl = g.layout.state_slices[node.index]
         state_index += list(range(sl.start, sl.stop))
-    state_fields = [f"body.{f}" for f in BODY_STATE] + obs_fields[len(BODY_OBS):]
+    state_fields = [f"body.{f}" for f in BODY_STATE] + obs_fields[len(body_fields):]
     hidden = {name: list(s) for name, s in module.hidden_shapes.items()}
     dtype = str(next(module.policy.parameters()).dtype).removeprefix("torch.")
     meta = {
@@ -143,7 +154,9 @@ def export_metadata(module: DesignPolicy, source: dict) -> dict[str, str]:
         "modbot.observation_layout": {
             "input": "observation", "shape": [1, len(obs_fields)], "dtype": dtype, "fields": obs_fields,
             "units": "rad, rad/s (angles relative to each joint's zero, body roll/pitch from the world's ZYX Euler "
-                     "angles, angular velocity in the body frame as an IMU measures it)",
+                     "angles, angular velocity in the body frame as an IMU measures it"
+                     + (", body yaw: the heading error from the course's +x, as a compass gives it" if
+                        len(body_fields) > len(BODY_OBS) else "") + ")",
             "from_state": state_index, "state_fields": state_fields},
         "modbot.heightmap": {
             "input": "heightmap", "shape": list(HEIGHTMAP_SHAPE), "dtype": dtype, "points": HEIGHTMAP_POINTS,

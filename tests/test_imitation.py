@@ -73,6 +73,18 @@ def test_labels_are_what_the_gait_commanded_when_it_drove():
     assert not np.allclose(relabelled, noisy.actions, atol=1e-2)  # labels are the gait's, not what was executed
 
 
+def test_a_sighted_gaits_labels_read_the_episodes_heightmaps():
+    sighted = "tripod:sighted=true,lift=0.06"
+    with Simulator(DESIGN, make_terrain("stairs", 10.0, 0)) as sim:
+        trajectory = run_episode(sim, make_controller(sighted, DESIGN), 40, 3)
+    labels = gait_labels(sighted, DESIGN, trajectory.states, trajectory.heightmaps)
+    assert np.allclose(labels, trajectory.actions, atol=1e-5)
+    flat = gait_labels(sighted, DESIGN, trajectory.states, np.zeros_like(trajectory.heightmaps) - 0.2)
+    assert not np.allclose(flat, trajectory.actions, atol=1e-2)  # the heightmap changes what it commands
+    with pytest.raises(ValueError, match="needs the heightmap"):
+        gait_labels(sighted, DESIGN, trajectory.states)
+
+
 def _demos(lengths: list[int], steps: int, pad_label: float = 0.0) -> Demonstrations:
     rng = np.random.default_rng(0)
     s, a = DESIGN_STATE, DESIGN.num_joints
@@ -117,11 +129,16 @@ def _rows(run_dir):
 
 
 @pytest.mark.slow
-def test_an_imitation_run_searches_its_gait_clones_it_and_resumes_exactly(tmp_path):
-    config = load_config("finetune", TINY)
+# the second: a compass on the policy, and gaits that read the heightmap (their labels need the episode's)
+@pytest.mark.parametrize("extra", [{}, {"gaits": ["tripod:sighted=true", "tripod:sighted=true,lift=0.04"]}])
+def test_an_imitation_run_searches_its_gait_clones_it_and_resumes_exactly(tmp_path, extra):
+    overrides = {**TINY, "imitation": {**TINY["imitation"], **extra}}
+    if extra:
+        overrides["policy"] = {"observe_heading": True}
+    config = load_config("finetune", overrides)
     reference, snapshot = tmp_path / "reference", tmp_path / "after-iteration-1"
     trainer = run_keeping_snapshot(config, reference, snapshot)
-    assert trainer.demonstrator in TINY["imitation"]["gaits"]
+    assert trainer.demonstrator in overrides["imitation"]["gaits"]
     events = (reference / "events.csv").read_text()
     assert "demonstrator" in events and "select_best" in events
     rows = _rows(reference)
@@ -130,6 +147,9 @@ def test_an_imitation_run_searches_its_gait_clones_it_and_resumes_exactly(tmp_pa
     before = torch.load(start, weights_only=True)["policy"]["state_dict"]
     after = torch.load(reference / "policy.pt", weights_only=True)["policy"]["state_dict"]
     assert any(not torch.equal(before[k], after[k]) for k in before)  # the policy was trained
+    if extra:  # the saved config describes the widened policy, whose heading weights training moved off zero
+        assert load_config(reference / "config.yaml").policy.observe_heading
+        assert after["net.encoders.body.0.0.weight"][:, 5:7].abs().max() > 0
     resumed = tmp_path / "resumed"
     shutil.copytree(snapshot, resumed)
     Trainer(resume_config(resumed), resumed, resume=True, progress=False).run()

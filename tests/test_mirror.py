@@ -88,7 +88,9 @@ def _actions(policy, design, s, hm):
 @pytest.mark.parametrize("design", ["lwllwl", "wlllwl"])
 @pytest.mark.parametrize("train_mode", [False, True])
 @pytest.mark.parametrize("port_aware", [True, False])
-def test_mirror_policy_answers_a_mirrored_history_with_mirrored_actions(design, train_mode, port_aware):
+@pytest.mark.parametrize("observe_heading", [False, True])  # the mirror image's heading error has the other sign
+def test_mirror_policy_answers_a_mirrored_history_with_mirrored_actions(design, train_mode, port_aware,
+                                                                         observe_heading):
     g = compile_design(design)
     gen = torch.Generator().manual_seed(0)
     s = 0.3 * torch.randn((5, 3, g.state_dim), generator=gen)
@@ -101,7 +103,7 @@ def test_mirror_policy_answers_a_mirrored_history_with_mirrored_actions(design, 
         torch.manual_seed(1)
         policy = ModularPolicy(PolicyConfig(gnn=GNNConfig(hidden=16, message=8, cnn_channels=(2, 4), update="gru",
                                                           out_init_scale=3.0, port_aware=port_aware),
-                                            mirror=mirror))
+                                            mirror=mirror, observe_heading=observe_heading))
         policy.train(train_mode)
         a = _actions(policy, design, s, hm)
         a_twin = _actions(policy, twin, mirror_flat(design, s), mirror_heightmap(hm))

@@ -13,6 +13,10 @@ one control period, clipped to each joint's speed limit.
 
 What limits it: the wheels' drive actuator (X8-9, 3.14 rad/s → 0.33 m/s ground speed) caps the common ground
 speed; it is blind, so risers taller than the swing lift stop the feet.
+
+``sighted=true`` is not the paper's baseline but a demonstrator for fine-tuning: the same stroke and timing, with
+the legs reading the heightmap (each stance foot at the height of its foothold, each swing ``lift`` above the
+highest ground on its way, landing past a riser's edge rather than against it).
 """
 
 from __future__ import annotations
@@ -25,8 +29,25 @@ from pydantic import BaseModel, ConfigDict, Field
 from modbot.design.catalog import CATALOG
 from modbot.design.design import Design
 from modbot.design.gait_plan import GaitPlan, plan_gait
-from modbot.design.support import foot_home
+from modbot.design.support import foot_home, wheel_contact
 from modbot.sim.layout import CONTROL_DT
+from modbot.terrain.heightmap import HEIGHTMAP_EXTENT, HEIGHTMAP_POINTS, HEIGHTMAP_SPACING
+
+
+def ground_below(heightmap: np.ndarray, xy: np.ndarray) -> float:
+    """Terrain height minus body z (m) at body-frame ``xy``: bilinear in the heading-aligned 21 × 21 heightmap,
+    its edge value beyond it (``modbot.terrain.heightmap``; the body's roll and pitch are ignored)."""
+    g = np.clip((np.asarray(xy, dtype=float) + HEIGHTMAP_EXTENT / 2) / HEIGHTMAP_SPACING, 0, HEIGHTMAP_POINTS - 1)
+    i, j = np.minimum(np.floor(g).astype(int), HEIGHTMAP_POINTS - 2)
+    fx, fy = g[0] - i, g[1] - j
+    h = heightmap
+    near = (1 - fy) * h[i, j] + fy * h[i, j + 1]
+    far = (1 - fy) * h[i + 1, j] + fy * h[i + 1, j + 1]
+    return float((1 - fx) * near + fx * far)
+
+
+EDGE_AHEAD = 0.08  # m: a sighted foot planned to land closer than this before a riser lands past its edge instead
+EDGE_CLEARANCE = 0.06  # m: how far past the edge it lands
 
 
 class CannotWalkError(ValueError):
@@ -65,6 +86,9 @@ class TripodConfig(BaseModel):
     yaw_gain: float = Field(1.0, ge=0, description="turn rate per radian of heading error, 1/s")
     max_turn: float = Field(0.4, ge=0, description="turn rate limit, rad/s")
     tracking_gain: float = Field(1.0, gt=0, description="fraction of the joint error closed per control step")
+    sighted: bool = Field(False, description="read the heightmap: each foot stands at the height of the ground "
+                          "it landed on and swings ``lift`` above the highest ground on its way, forward mostly "
+                          "while up; the body keeps its standing height above the mean foothold")
 
 
 class TripodController:
@@ -91,10 +115,15 @@ class TripodController:
             if node.type == "leg":
                 self._feet[node.port] = foot_home(node.port, self.plan.hip_offsets.get(node.port, 0.0))
                 self._phase[node.port] = self.plan.phase_offset(node.port)
+        self._wheels = [node.port for node in design.modules if node.type == "wheel"]
         self.t = 0.0
+        self._footholds: dict[int, float] = {}  # sighted: port -> world z of the ground its foot last landed on
+        self._swinging: dict[int, bool] = {}
+        self._steps: dict[int, float] = {}  # sighted: port -> how far past the plan (x, m) its foot last landed
 
     def reset(self, seed: int | None = None) -> None:
         self.t = 0.0
+        self._footholds, self._swinging, self._steps = {}, {}, {}
 
     # --- legs -------------------------------------------------------------------------------------------------
     def _foot_target(self, port: int, t: float, turn: float) -> np.ndarray:
@@ -114,6 +143,69 @@ class TripodController:
             xy = home[:2] + stroke / 2 - stroke * s
             z = home[2] + cfg.lift * math.sin(math.pi * s)
         return np.array([xy[0], xy[1], z])
+
+    def _sighted_foot_targets(self, t: float, turn: float, body_z: float, heightmap: np.ndarray) -> dict:
+        """Every leg's foot target (body frame) for the sighted gait: the blind gait's stroke and
+        timing, with each stance foot at the height of its foothold (latched when it lands) relative to the mean
+        ground under the robot's feet and wheels, so that the body keeps its standing height and stays level; a
+        swinging foot rises ``lift`` above the highest ground between lift-off and landing, moves forward mostly
+        while up, and lands beyond a riser edge rather than just short of it, where the shin would catch on it."""
+        cfg = self.config
+        duty = cfg.duty
+        stance_time = cfg.period * duty
+
+        def ground(xy: np.ndarray) -> float:  # world z of the ground below a foot target
+            return body_z + ground_below(heightmap, xy)
+
+        phases, strokes = {}, {}
+        for port, home in self._feet.items():
+            phases[port] = (t / cfg.period + self._phase[port]) % 1.0
+            strokes[port] = -stance_time * (np.array([cfg.speed, 0.0]) + turn * np.array([-home[1], home[0]]))
+            if port not in self._footholds:
+                self._footholds[port], self._steps[port] = ground(home[:2]), 0.0
+                self._swinging[port] = phases[port] >= duty
+        for port, home in self._feet.items():  # a foot that has just landed takes the ground below it
+            if phases[port] < duty and self._swinging[port]:
+                step = self._step_past_edge(home[:2] - strokes[port] / 2, ground)
+                self._steps[port] = step
+                self._footholds[port] = ground(home[:2] - strokes[port] / 2 + np.array([step, 0.0]))
+            self._swinging[port] = phases[port] >= duty
+        reference = float(np.mean(list(self._footholds.values()) + [ground(wheel_contact(p)) for p in self._wheels]))
+        out = {}
+        for port, home in self._feet.items():
+            stroke, phase = strokes[port], phases[port]
+            front, back = home[:2] - stroke / 2, home[:2] + stroke / 2
+            z_from = home[2] + self._footholds[port] - reference
+            if phase < duty:
+                xy = front + (back - front) * (phase / duty) + np.array([self._steps[port], 0.0])
+                out[port] = np.array([xy[0], xy[1], z_from - cfg.stance_depth])
+                continue
+            lift_off = back + np.array([self._steps[port], 0.0])
+            landing = front + np.array([self._step_past_edge(front, ground), 0.0])
+            s = (phase - duty) / (1.0 - duty)
+            u = min(1.0, max(0.0, (s - 0.25) / 0.6))
+            u = u * u * (3 - 2 * u)
+            xy = lift_off + (landing - lift_off) * u
+            z_to = home[2] + ground(landing) - reference
+            highest = max(ground(lift_off + (landing - lift_off) * k / 4) for k in range(5))
+            apex = max(z_from, z_to, home[2] + highest - reference) + cfg.lift
+            base = z_from + (z_to - z_from) * u
+            out[port] = np.array([xy[0], xy[1], base + (apex - base) * min(1.0, 3.0 * math.sin(math.pi * s))])
+        return out
+
+    @staticmethod
+    def _step_past_edge(landing: np.ndarray, ground) -> float:
+        """How much further forward (m) a foot lands than planned: past the edge of a rise of over 3 cm that
+        begins within ``EDGE_AHEAD`` in front of the planned spot (the heightmap's 7.5 cm spacing blurs the edge:
+        it is taken where the ground has risen half way), else 0."""
+        below = ground(landing - np.array([0.05, 0.0]))
+        above = ground(landing + np.array([EDGE_AHEAD + 0.08, 0.0]))
+        if above - below < 0.03:
+            return 0.0
+        for dx in np.arange(-0.03, EDGE_AHEAD + 0.005, 0.01):
+            if ground(landing + np.array([dx, 0.0])) - below > 0.5 * (above - below):
+                return float(dx + EDGE_CLEARANCE)
+        return 0.0
 
     def _leg_ik(self, port: int, foot: np.ndarray) -> np.ndarray:
         leg, body = CATALOG.leg, CATALOG.body
@@ -143,12 +235,18 @@ class TripodController:
         yaw = state[5]
         turn = float(np.clip(-cfg.yaw_gain * yaw, -cfg.max_turn, cfg.max_turn))
         t_next = self.t + self.dt
+        feet = None
+        if cfg.sighted:
+            if heightmap is None:
+                raise ValueError("controller tripod:sighted=true: needs the heightmap, got none")
+            feet = self._sighted_foot_targets(t_next, turn, float(state[2]), np.asarray(heightmap))
         out = []
         k = 12  # module states start after the body's
         for node in self.design.modules:
             if node.type == "leg":
                 q = state[k:k + 3]
-                target = self._leg_ik(node.port, self._foot_target(node.port, t_next, turn))
+                foot = feet[node.port] if feet is not None else self._foot_target(node.port, t_next, turn)
+                target = self._leg_ik(node.port, foot)
                 out.append(cfg.tracking_gain * (target - q) / self.dt / self._leg_speeds)
                 k += 6
             else:

@@ -24,7 +24,7 @@ from torch import Tensor
 from modbot.design.design import NODE_TYPES, Design
 from modbot.learn.graph import LIMB_TYPES, compile_batch, compile_design
 from modbot.learn.networks import HEIGHTMAP_POINTS, HeightmapEncoder, ModularGNN
-from modbot.learn.policy import POLICY_INPUT_SIZES, ModularPolicy, add_observation_noise, observe
+from modbot.learn.policy import POLICY_INPUT_SIZES, ModularPolicy, add_observation_noise, heading_error, observe
 from modbot.sim.layout import BODY_OBS_INDEX
 from modbot.sim.observation import Delay, NoiseLike
 
@@ -79,6 +79,7 @@ class PolicyController:
         self._action_types = [t for t in LIMB_TYPES if g.count(t) > 0]
         self._action_inverse = (None if torch.equal(inverse, torch.arange(inverse.numel())) else inverse.to(dev))
         self._step = step
+        self._heading = self.policy.config.observe_heading
         self.hidden = step.step_hidden(self.hidden)  # from here on in the form the fast path carries
 
     @staticmethod
@@ -100,7 +101,8 @@ class PolicyController:
             n = self._counts[t]
             nodes[t] = seen_s.index_select(1, cols).reshape(self.batch * n, width) if n else self._empty[t]
         nodes, seen_h = add_observation_noise(nodes, seen_h, self.noise, self.generator)
-        action, self.hidden = self._step(nodes, seen_h, self.hidden, self.deterministic, self.generator)
+        heading = heading_error(seen_s) if self._heading else None  # the body's columns lead the state
+        action, self.hidden = self._step(nodes, seen_h, self.hidden, self.deterministic, self.generator, heading)
         B = self.batch
         if len(self._action_types) == 1:
             flat = action[self._action_types[0]].reshape(B, -1)

@@ -1,7 +1,10 @@
 """The recurrent modular visual-motor policy and its observation function.
 
 Observation (``observe``): the state without x, y, yaw and the body's linear velocity (body: roll, pitch, wx, wy,
-wz), module states as they are, plus the heightmap on the body node; Gaussian noise on request.
+wz), module states as they are, plus the heightmap on the body node; Gaussian noise on request. It also carries the
+heading error (the yaw from +x, the course), which only a policy with ``config.observe_heading`` reads: as the sine
+and cosine appended to its body input, a compass beyond the paper's observation. A policy trained without it is
+widened to one with it by ``observing_heading``, which starts with zero weights on those inputs.
 
 Policy (``ModularPolicy``): a :class:`ModularGNN` with GRU node updates. Each node keeps a hidden vector across
 control steps; one call = one control step = one internal propagation step. Each limb node outputs, per action
@@ -40,11 +43,13 @@ from modbot.learn.networks import HEIGHTMAP_POINTS, GNNConfig, GNNStep, ModularG
 from modbot.learn.mirror import ACTION_MAP, OBSERVATION_MAP, mirror_doubled, mirror_heightmap, mirror_values
 from modbot.learn.normalizer import TypeNormalizers
 from modbot.retired import RetiringModel
-from modbot.sim.layout import BODY_OBS_INDEX, action_size
+from modbot.sim.layout import BODY_OBS_INDEX, BODY_STATE, action_size
 from modbot.sim.observation import NoiseLike
 from modbot.sim.observation import noise_std as noise_std_of
 
 POLICY_INPUT_SIZES = {"body": len(BODY_OBS_INDEX), "leg": 6, "wheel": 3}
+HEADING_INPUTS = 2  # sin, cos of the heading error, after the body's other inputs (``observe_heading``)
+YAW = BODY_STATE.index("yaw")
 LOG_2PI_E = math.log(2 * math.pi * math.e)
 
 
@@ -65,6 +70,9 @@ class PolicyConfig(RetiringModel):
                                                   "are not all clipped at ±1")
     mirror: bool = Field(False, description="left-right equivariant: average the network with its mirror image "
                                             "(2× compute; symmetric designs cannot learn a turn)")
+    observe_heading: bool = Field(False, description="the body node also sees its heading error (sin and cos of the "
+                                                     "yaw from +x, the course): a compass, beyond the paper's "
+                                                     "observation, so the policy can steer back on course")
 
 
 @dataclass
@@ -76,6 +84,8 @@ class Observation:
     """body (N_body, 5: roll, pitch, wx, wy, wz); leg (N_leg, 6); wheel (N_wheel, 3)."""
     heightmap: Tensor
     """(N_body, 21, 21) terrain height minus body z, m."""
+    heading: Tensor | None = None
+    """(N_body,) heading error, rad in [-π, π]: the body's yaw from +x; read only by ``observe_heading`` policies."""
 
 
 def observe(graph: GraphBatch, state: NodeTensors, heightmap: Tensor, noise_std: float | NoiseLike | None = 0.0,
@@ -87,7 +97,18 @@ def observe(graph: GraphBatch, state: NodeTensors, heightmap: Tensor, noise_std:
     """
     nodes = {"body": state["body"][:, list(BODY_OBS_INDEX)], "leg": state["leg"], "wheel": state["wheel"]}
     nodes, heightmap = add_observation_noise(nodes, heightmap, noise_std, generator)
-    return Observation(graph, nodes, heightmap)
+    return Observation(graph, nodes, heightmap, heading_error(state["body"]))
+
+
+def heading_error(body_states: Tensor) -> Tensor:
+    """``(N, 12)`` body states -> ``(N,)`` yaw wrapped to [-π, π] (a model's rollout may run past ±π)."""
+    yaw = body_states[:, YAW]
+    return torch.atan2(torch.sin(yaw), torch.cos(yaw))
+
+
+def heading_features(heading: Tensor) -> Tensor:
+    """``(N,)`` heading errors -> the ``(N, 2)`` inputs an ``observe_heading`` body node gets: sin and cos."""
+    return torch.stack([torch.sin(heading), torch.cos(heading)], dim=-1)
 
 
 def no_noise(noise_std: float | NoiseLike | None) -> bool:
@@ -142,7 +163,10 @@ class ModularPolicy(nn.Module):
         super().__init__()
         self.config = config or PolicyConfig()
         out_sizes = {"body": 0, **{t: 2 * action_size(t) for t in LIMB_TYPES}}
-        self.net = ModularGNN(POLICY_INPUT_SIZES, out_sizes, self.config.gnn)
+        in_sizes = dict(POLICY_INPUT_SIZES)
+        if self.config.observe_heading:
+            in_sizes["body"] += HEADING_INPUTS
+        self.net = ModularGNN(in_sizes, out_sizes, self.config.gnn)
         self.input_norm = TypeNormalizers(POLICY_INPUT_SIZES, min_std=1e-3)
         for t, (mean, std) in _catalog_input_stats().items():
             self.input_norm[t].set(torch.tensor(mean), torch.tensor(std))
@@ -168,9 +192,19 @@ class ModularPolicy(nn.Module):
         the reshuffle at every step."""
         if self.config.mirror:
             return self._mirrored_distribution(obs, hidden, stacked_hidden)
-        out, h = self.net(obs.graph, self.input_norm.normalize(obs.nodes), obs.heightmap, hidden)
+        inputs = self.with_heading(self.input_norm.normalize(obs.nodes), obs.heading)
+        out, h = self.net(obs.graph, inputs, obs.heightmap, hidden)
         mean, std = self._heads(out)
         return mean, std, h
+
+    def with_heading(self, inputs: NodeTensors, heading: Tensor | None) -> NodeTensors:
+        """Normalised node inputs -> the network's: an ``observe_heading`` body node gets :func:`heading_features`
+        appended."""
+        if not self.config.observe_heading:
+            return inputs
+        if heading is None:
+            raise ValueError("this policy observes its heading (policy.observe_heading) but the observation has none")
+        return {**inputs, "body": torch.cat([inputs["body"], heading_features(heading)], dim=-1)}
 
     def _heads(self, out: NodeTensors) -> tuple[NodeTensors, NodeTensors]:
         lo, hi = self._log_std_bounds
@@ -189,7 +223,9 @@ class ModularPolicy(nn.Module):
         hm = torch.cat([hm, mirror_heightmap(hm)])
         h_in = hidden if hidden is None or stacked_hidden else {t: stack_halves(h) for t, h in hidden.items()}
         doubled = mirror_doubled(graph)
-        out, h = self.net(doubled, self.input_norm.normalize(nodes), hm, h_in)
+        # the mirror image turns the other way
+        heading = None if obs.heading is None else torch.cat([obs.heading, -obs.heading])
+        out, h = self.net(doubled, self.with_heading(self.input_norm.normalize(nodes), heading), hm, h_in)
         mean2, std2 = self._heads(out)
         mean, std = {}, {}
         for t in LIMB_TYPES:
@@ -221,6 +257,22 @@ class ModularPolicy(nn.Module):
     def entropy(self, graph: GraphBatch, std: NodeTensors) -> Tensor:
         """``(N_body,)`` mean entropy per action entry of each sample (nats)."""
         return graph.mean_over_actions(lambda t: gaussian_entropy(std[t]).sum(-1))
+
+    def observing_heading(self) -> ModularPolicy:
+        """This policy with ``observe_heading`` on and the same function: the body encoder's first layer gets zero
+        weights for the heading inputs, so the policy acts as before until training gives them weight (how a
+        policy trained without a compass is fine-tuned with one). Itself if it already observes its heading."""
+        if self.config.observe_heading:
+            return self
+        wider = ModularPolicy(self.config.model_copy(update={"observe_heading": True}))
+        state = self.state_dict()
+        key = "net.encoders.body.0.0.weight"  # the first Linear of the body encoder's MLP
+        weight, at = state[key], len(BODY_OBS_INDEX)
+        state[key] = torch.cat([weight[:, :at], weight.new_zeros((weight.shape[0], HEADING_INPUTS)),
+                                weight[:, at:]], dim=1)
+        wider.load_state_dict(state)
+        wider.train(self.training)
+        return wider
 
     # --- checkpoints --------------------------------------------------------------------------------------
     def to_checkpoint(self) -> dict:
@@ -294,10 +346,11 @@ class PolicyStep:
         return {t: side_by_side(h) for t, h in hidden.items()}
 
     def __call__(self, nodes: NodeTensors, heightmap: Tensor | None, hidden: NodeTensors | None,
-                 deterministic: bool = True, generator: torch.Generator | None = None
-                 ) -> tuple[NodeTensors, NodeTensors]:
-        """Observed ``nodes`` (as ``Observation.nodes``) and hidden vectors in this step's form (see
-        :meth:`step_hidden`; ``None`` for zeros) -> (action ``{limb type: (rows, A)}``, new hidden in that form)."""
+                 deterministic: bool = True, generator: torch.Generator | None = None,
+                 heading: Tensor | None = None) -> tuple[NodeTensors, NodeTensors]:
+        """Observed ``nodes`` (as ``Observation.nodes``; ``heading`` as ``Observation.heading``, needed by an
+        ``observe_heading`` policy) and hidden vectors in this step's form (see :meth:`step_hidden`; ``None`` for
+        zeros) -> (action ``{limb type: (rows, A)}``, new hidden in that form)."""
         x = dict(nodes)
         if self.mirror:
             for t, (sign, shift) in self.observation_maps.items():
@@ -305,9 +358,12 @@ class PolicyStep:
             if heightmap is not None:
                 heightmap = heightmap.reshape(-1).index_select(0, self.heightmap_index).reshape(
                     -1, HEIGHTMAP_POINTS, HEIGHTMAP_POINTS)
+            if heading is not None:
+                heading = torch.cat([heading, -heading])
         normalized = dict(x)
         for t, mean, std in self.norm:
             normalized[t] = (x[t] - mean) / std
+        normalized = self.policy.with_heading(normalized, heading)
         out, h = self.net(normalized, heightmap, hidden)
         p = self.policy
         lo, hi = p._log_std_bounds

@@ -111,9 +111,12 @@ def load_chunk(path: Path) -> dict:
     return _require(safe_load(path), ("design", "states", "actions", "heightmaps"), f"data chunk {path}")
 
 
-def module_layouts() -> dict:
+def module_layouts(observe_heading: bool = False) -> dict:
+    """Each module type's state, observation and action fields; a heading-observing policy's body also reads the
+    sine and cosine of its yaw (``policy.observe_heading``)."""
+    body_obs = list(BODY_OBS) + (["sin(yaw)", "cos(yaw)"] if observe_heading else [])
     return {
-        "body": {"state": list(STATE_FIELDS["body"]), "observation": list(BODY_OBS),
+        "body": {"state": list(STATE_FIELDS["body"]), "observation": body_obs,
                  "heightmap": {"points": HEIGHTMAP_POINTS, "extent_m": HEIGHTMAP_EXTENT}},
         "leg": {"state": list(STATE_FIELDS["leg"]), "observation": list(STATE_FIELDS["leg"]),
                 "action": list(ACTION_FIELDS["leg"])},
@@ -128,7 +131,7 @@ def policy_file(policy: ModularPolicy, model: ModularDynamics | None, config: di
     return {
         "format": POLICY_FORMAT,
         "modbot_version": __version__,
-        "module_types": module_layouts(),
+        "module_types": module_layouts(policy.config.observe_heading),
         "trained_module_types": trained_types,
         "policy": policy.to_checkpoint(),
         "model": model.to_checkpoint() if model is not None else None,

@@ -12,7 +12,8 @@ with its feet lifted higher climbs several. So, with ``imitation.enabled``:
                         → the usual evaluation, ``policy-best.pt`` and final selection
 
 The policy keeps its networks, its heightmap and its one-step latency; what it learns is its own closed-loop map
-from what it observes (no heading, no clock) to commands, so it can end above or below the gait it imitates.
+from what it observes (no clock; its heading only with ``policy.observe_heading``) to commands, so it can end above
+or below the gait it imitates.
 """
 
 from __future__ import annotations
@@ -36,13 +37,17 @@ SEARCH_DRAWS = 1 << 20  # the search's training draws start here, far above any 
 DRAWS_PER_ITERATION = 1 << 12
 
 
-def gait_labels(spec: str, design: Design | str, states: np.ndarray) -> np.ndarray:
+def gait_labels(spec: str, design: Design | str, states: np.ndarray, heightmaps: np.ndarray | None = None
+                ) -> np.ndarray:
     """``(T, A)``: what the gait ``spec`` commands at each of ``states[:-1]`` (``(T+1, S)``, one episode from its
-    start), its clock running with the episode's steps as when it drives."""
+    start), its clock running with the episode's steps as when it drives; ``heightmaps`` (``(T+1, 21, 21)``, the
+    episode's own) for a gait that reads them (``tripod:sighted=true``)."""
     design = design if isinstance(design, Design) else Design.from_string(design)
     gait = make_controller(spec, design)
     gait.reset(0)
-    return np.stack([np.asarray(gait.act(s), dtype=np.float32) for s in np.asarray(states, dtype=float)[:-1]])
+    states = np.asarray(states, dtype=float)[:-1]
+    seen = [None] * len(states) if heightmaps is None else np.asarray(heightmaps, dtype=float)
+    return np.stack([np.asarray(gait.act(s, h), dtype=np.float32) for s, h in zip(states, seen)])
 
 
 def choose_demonstrator(trainer: Trainer) -> str:
@@ -69,7 +74,8 @@ def demonstrations(trainer: Trainer, demonstrator: str) -> list[Demonstrations]:
     out = []
     for design, chunks in trainer.data.items():
         episodes = [(c.states[i].numpy(), c.heightmaps[i].numpy(), gait_labels(demonstrator, design,
-                                                                                c.states[i].numpy()))
+                                                                                c.states[i].numpy(),
+                                                                                c.heightmaps[i].numpy()))
                     for c in chunks for i in range(c.num_trajectories)]
         if episodes:
             out.append(Demonstrations.from_episodes(design, episodes, steps))

@@ -156,7 +156,11 @@ class Trainer:
             data = load_policy_file(Path(self.config.init_checkpoint))
             # The networks trained are the checkpoint's: the saved config must describe those, not the defaults
             # (else a resumed run or a reader of config.yaml would build other networks).
-            update = {"policy": PolicyConfig.model_validate(data["policy"]["config"])}
+            # A run that asks for a heading-observing policy gets the checkpoint's, widened (``observing_heading``).
+            policy_config = PolicyConfig.model_validate(data["policy"]["config"])
+            if self.config.policy.observe_heading:
+                policy_config = policy_config.model_copy(update={"observe_heading": True})
+            update = {"policy": policy_config}
             if data.get("model") is not None:
                 update["dynamics"] = DynamicsConfig.model_validate(data["model"]["config"])
             self.config = self.config.model_copy(update=update)
@@ -167,6 +171,8 @@ class Trainer:
         write_environment(self.run_dir, self.config.seed)
         if data is not None:
             self.policy = build_policy(data["policy"], self.config.init_checkpoint)
+            if self.config.policy.observe_heading:
+                self.policy = self.policy.observing_heading()
             if data.get("model") is not None:
                 self.model = build_model(data["model"], self.config.init_checkpoint)
                 self.model_trainer = ModelTrainer(self.model, self.config.model)
