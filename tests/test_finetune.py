@@ -55,16 +55,19 @@ def test_finetune_a_design_from_the_shipped_checkpoint_end_to_end(tmp_path):
     saved = yaml.safe_load((run_dir / "config.yaml").read_text())
     assert saved["init_checkpoint"] == str(SHIPPED.resolve()) and saved["designs"] == ["wlwlll"]
     assert saved["terrains"] == ["curbs"]
-    # config.yaml describes the networks trained: the checkpoint's, not the trainer's defaults.
-    assert saved["policy"] == PolicyConfig.model_validate(shipped["policy"]["config"]).model_dump(mode="json")
+    # config.yaml describes the networks trained: the checkpoint's, not the trainer's defaults, widened to observe
+    # the heading as the preset asks.
+    trained = PolicyConfig.model_validate(shipped["policy"]["config"]).model_copy(update={"observe_heading": True})
+    assert not PolicyConfig.model_validate(shipped["policy"]["config"]).observe_heading
+    assert saved["policy"] == trained.model_dump(mode="json")
     assert saved["dynamics"] == DynamicsConfig.model_validate(shipped["model"]["config"]).model_dump(mode="json")
     assert saved["policy"] != PolicyConfig().model_dump(mode="json")  # the shipped networks are not the defaults
     final = load_policy_file(run_dir / "policy.pt")
-    same = PolicyConfig.model_validate(final["policy"]["config"]) == PolicyConfig.model_validate(
-        shipped["policy"]["config"])
+    same = PolicyConfig.model_validate(final["policy"]["config"]) == trained
     assert same, "the fine-tuned policy has other networks than the checkpoint it started from"
     changed = [k for k, v in final["policy"]["state_dict"].items()
-               if not (v == shipped["policy"]["state_dict"][k]).all()]
+               if v.shape != shipped["policy"]["state_dict"][k].shape
+               or not (v == shipped["policy"]["state_dict"][k]).all()]
     assert changed, "the policy was not trained at all"
     from modbot.design.design import Design
 

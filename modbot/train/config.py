@@ -81,9 +81,14 @@ class CurriculumConfig(RetiringModel):
 
 def _gait_grid() -> list[str]:
     """The baseline with its foot lift, gait cycle and stance depth varied: 0.08-0.12 m lift (the baseline's 0.06
-    stops its feet at a 10 cm riser), 0.8-1.4 s cycles, feet pressed 0 or 2 cm lower in stance."""
-    return ["tripod"] + [f"tripod:lift={lift},period={period},stance_depth={depth}"
-                         for lift in (0.08, 0.10, 0.12) for period in (0.8, 1.0, 1.4) for depth in (0.0, 0.02)]
+    stops its feet at a 10 cm riser), 0.8-1.4 s cycles, feet pressed 0 or 2 cm lower in stance; then the sighted
+    baseline (feet placed on the heightmap's ground, so a lower lift clears a riser) at 0.04-0.08 m lift and the
+    same cycles: 28 candidates (docs/results.md, "Fine-tuning a new design")."""
+    blind = [f"tripod:lift={lift},period={period},stance_depth={depth}"
+             for lift in (0.08, 0.10, 0.12) for period in (0.8, 1.0, 1.4) for depth in (0.0, 0.02)]
+    sighted = [f"tripod:sighted=true,lift={lift},period={period}"
+               for lift in (0.04, 0.06, 0.08) for period in (0.8, 1.0, 1.4)]
+    return ["tripod", *blind, *sighted]
 
 
 class ImitationConfig(RetiringModel):
