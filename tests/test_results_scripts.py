@@ -266,6 +266,37 @@ def test_finetune_ratios_that_round_across_the_target_keep_a_third_decimal():
     assert module.ratio_text(1.42) == "1.42×" and module.ratio_text(1.14) == "1.14×"
 
 
+def test_the_paired_finetune_table_gives_each_seeds_difference_between_two_recipes(tmp_path):
+    import numpy as np
+    from scipy import stats
+
+    module = load_script("finetune/finetune_table.py")
+
+    def write(folder, stem, name, far, near, controller="policy"):
+        folder.mkdir(parents=True, exist_ok=True)
+        rows = [{"height_cm": h, "mean": m, "passed_mean": 0.0, "controller": controller}
+                for h, m in ((2.0, near), (10.0, far))]
+        (folder / f"{stem}-{name}.json").write_text(json.dumps(rows))
+        if name == "finetuned":
+            (folder / f"{stem}-time.txt").write_text("fine-tune wall time: 300 s\n")
+
+    # Recipe A goes 1.4, 1.2, 1.5 m at 10 cm on seeds 0-2 and recipe B 1.2, 1.29, 1.2 m.
+    for arm, far in (("a", (1.4, 1.2, 1.5)), ("b", (1.2, 1.29, 1.2))):
+        write(tmp_path / arm, "lllnll-stairs", "zero-shot", 0.9, 1.6, "zero")
+        write(tmp_path / arm, "lllnll-stairs", "tripod", 1.0, 3.8, "tripod")
+        write(tmp_path / arm, "lllnll-stairs", "demonstrator", 1.0, 2.0, "tripod:lift=0.1")
+        for seed, distance in enumerate(far):
+            tag = "" if seed == 0 else f"-s{seed}"
+            write(tmp_path / arm / ("" if seed == 0 else "seeds"), f"lllnll-stairs{tag}", "finetuned", distance, 2.0)
+    text = module.paired_table(tmp_path / "a" / "seeds", tmp_path / "b" / "seeds", ["lllnll"], [0, 1, 2])
+    row = text.splitlines()[2]
+    differences = np.array([0.2, -0.09, 0.3])
+    mean, half = differences.mean(), stats.t.ppf(0.975, 2) * differences.std(ddof=1) / np.sqrt(3)
+    assert f"+0.14 ({mean - half:+.2f} to {mean + half:+.2f}), can't tell at 95 %" in row
+    assert "| 1.37 / 1.23 |" in row and "+0.00 (+0.00 to +0.00)" in row  # 2 cm: the same on every seed
+    assert row.endswith("| 2 of 3 / 0 of 3 |")  # A meets the target (>= 1.3x the tripod's 1.0 m) on seeds 0 and 2
+
+
 def test_the_page_shows_the_gait_grid_tables_of_the_kept_files():
     named = re.findall(r"`python results/finetune/gait_grid\.py --from\s+(\S+)`", PAGE.read_text())
     assert named, "the page names the kept file of each gait-grid table"

@@ -2,13 +2,17 @@
 
     python results/finetune/finetune_table.py results/finetune wlllwl lwlwll llwllw lnllnl lwlnlw
     python results/finetune/finetune_table.py results/finetune/seeds --seeds 0-2 wlllwl lwlwll llwllw lnllnl lwlnlw
+    python results/finetune/finetune_table.py results/finetune/seeds --seeds 0-4 \
+        --against results/finetune/blind/seeds llnlll lllnll
 
 Per design (on stairs): the demonstrator the gait search chose, the fine-tune's wall time, the 2 and 10 cm
 distances of the fine-tuned policy, the shipped policy zero-shot, the tripod and the demonstrator, the 10 cm
 ratio to the tripod, and the target's three parts: 10 cm >= 1.3x the tripod, above zero-shot, 2 cm no worse than
 zero-shot. With ``--seeds``: one row per design with each seed's 10 cm ratio and how many seeds met the target
 (seed 0 and the references are the files in the folder above, seed N's in FOLDER as DESIGN-stairs-sN-*).
-A missing file is one line on stderr and exit 2.
+``--seeds`` with ``--against OTHER`` compares two
+recipes run on the same seeds: per design the seed-paired differences (FOLDER's fine-tune minus OTHER's) at 10 and
+2 cm, with their 95 % t intervals (``modbot.sweep.stats.paired``). A missing file is one line on stderr and exit 2.
 """
 
 from __future__ import annotations
@@ -18,6 +22,8 @@ import json
 import re
 import sys
 from pathlib import Path
+
+from modbot.sweep.stats import paired
 
 TARGET_RATIO = 1.3
 
@@ -82,12 +88,37 @@ def seeds_table(folder: Path, designs: list[str], seeds: list[int]) -> str:
     lines = ["| design | 10 cm ÷ tripod, seed by seed | 2 cm: fine-tuned, seed by seed (zero-shot) (m) | "
              "fine-tune (s), slowest | seeds meeting the target |", "|---|---|---|---|---|"]
     for design in designs:
-        runs = [design_figures(folder.parent, design) if s == 0 else
-                design_figures(folder, design, f"-s{s}", folder.parent) for s in seeds]
+        runs = list(seed_runs(folder, design, seeds).values())
         ratios = " / ".join(ratio_text(r["ratio"]) for r in runs)
         near = " / ".join(f"{r['tuned'][2.0]['mean']:.2f}" for r in runs)
         lines.append(f"| {design} | {ratios} | {near} ({runs[0]['zero'][2.0]['mean']:.2f}) | "
                      f"{max(r['seconds'] for r in runs)} | {sum(r['met'] for r in runs)} of {len(runs)} |")
+    return "\n".join(lines)
+
+
+def seed_runs(folder: Path, design: str, seeds: list[int]) -> dict[int, dict]:
+    """Each seed's figures: seed 0 from ``folder``'s parent (where the references are), seed N from ``folder``'s
+    ``-sN`` files."""
+    return {s: design_figures(folder.parent, design) if s == 0 else
+            design_figures(folder, design, f"-s{s}", folder.parent) for s in seeds}
+
+
+def paired_table(folder: Path, against: Path, designs: list[str], seeds: list[int]) -> str:
+    """Per design, ``folder``'s fine-tunes minus ``against``'s on the same seeds, at 10 and 2 cm."""
+    lines = ["| design | seeds | 10 cm: mean of each (m) | 10 cm: paired difference (95 % interval) (m) | "
+             "2 cm: paired difference (95 % interval) (m) | seeds meeting the target: each |",
+             "|---|---|---|---|---|---|"]
+    for design in designs:
+        runs, other = (seed_runs(f, design, seeds) for f in (folder, against))
+        cells = []
+        for height in (10.0, 2.0):
+            diff = paired({s: r["tuned"][height]["mean"] for s, r in runs.items()},
+                          {s: r["tuned"][height]["mean"] for s, r in other.items()})
+            low, high = diff["ci"] or (float("nan"), float("nan"))
+            cells.append(f"{diff['mean']:+.2f} ({low:+.2f} to {high:+.2f}), {diff['verdict']}")
+        means = " / ".join(f"{sum(r['tuned'][10.0]['mean'] for r in x.values()) / len(x):.2f}" for x in (runs, other))
+        met = " / ".join(f"{sum(r['met'] for r in x.values())} of {len(x)}" for x in (runs, other))
+        lines.append(f"| {design} | {seeds[0]}–{seeds[-1]} | {means} | {cells[0]} | {cells[1]} | {met} |")
     return "\n".join(lines)
 
 
@@ -101,9 +132,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("folder", type=Path)
     parser.add_argument("designs", nargs="+")
     parser.add_argument("--seeds", type=seed_list, help="fine-tune seeds, e.g. 1-2: the seed table")
+    parser.add_argument("--against", type=Path, help="with --seeds: another recipe's seed folder, for the "
+                        "seed-paired differences")
     args = parser.parse_args(argv)
     try:
-        if args.seeds:
+        if args.seeds and args.against:
+            print(paired_table(args.folder, args.against, args.designs, args.seeds))
+        elif args.seeds:
             print(seeds_table(args.folder, args.designs, args.seeds))
         else:
             print(table([design_figures(args.folder, d) for d in args.designs]))
