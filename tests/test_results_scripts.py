@@ -295,6 +295,8 @@ def test_the_paired_finetune_table_gives_each_seeds_difference_between_two_recip
     assert f"+0.14 ({mean - half:+.2f} to {mean + half:+.2f}), can't tell at 95 %" in row
     assert "| 1.37 / 1.23 |" in row and "+0.00 (+0.00 to +0.00)" in row  # 2 cm: the same on every seed
     assert row.endswith("| 2 of 3 / 0 of 3 |")  # A meets the target (>= 1.3x the tripod's 1.0 m) on seeds 0 and 2
+    unseeded = run("finetune/finetune_table.py", str(tmp_path / "a"), "lllnll", "--against", str(tmp_path / "b"))
+    assert unseeded.returncode == 2 and "--against" in unseeded.stderr and unseeded.stdout == ""
 
 
 def test_the_page_shows_the_gait_grid_tables_of_the_kept_files():

@@ -10,9 +10,10 @@ distances of the fine-tuned policy, the shipped policy zero-shot, the tripod and
 ratio to the tripod, and the target's three parts: 10 cm >= 1.3x the tripod, above zero-shot, 2 cm no worse than
 zero-shot. With ``--seeds``: one row per design with each seed's 10 cm ratio and how many seeds met the target
 (seed 0 and the references are the files in the folder above, seed N's in FOLDER as DESIGN-stairs-sN-*).
-``--seeds`` with ``--against OTHER`` compares two
-recipes run on the same seeds: per design the seed-paired differences (FOLDER's fine-tune minus OTHER's) at 10 and
-2 cm, with their 95 % t intervals (``modbot.sweep.stats.paired``). A missing file is one line on stderr and exit 2.
+``--seeds`` with ``--against OTHER`` compares two recipes run on the same seeds: per design the seed-paired
+differences (FOLDER's fine-tune minus OTHER's) at 10 and 2 cm, with their 95 % t intervals
+(``modbot.sweep.stats.paired``). A missing file, or ``--against`` without ``--seeds``, is one line on stderr and
+exit 2.
 """
 
 from __future__ import annotations
@@ -135,6 +136,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--against", type=Path, help="with --seeds: another recipe's seed folder, for the "
                         "seed-paired differences")
     args = parser.parse_args(argv)
+    if args.against and not args.seeds:
+        print("finetune_table: --against compares seed by seed: give --seeds too (e.g. --seeds 0-4)", file=sys.stderr)
+        return 2
     try:
         if args.seeds and args.against:
             print(paired_table(args.folder, args.against, args.designs, args.seeds))

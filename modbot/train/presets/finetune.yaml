@@ -9,7 +9,8 @@ init_checkpoint: checkpoints/modbot-wide.pt
 terrain_draw: iteration
 # Before iteration 1 the search over the default 28 gaits (the baseline, lift x cycle x stance depth, and the
 # sighted baseline, which places its feet on the heightmap's ground); then per iteration demonstrations and
-# cloning. About 5-6 minutes for one design on stairs on a 2-core laptop, inside the 20 a user is asked to wait.
+# cloning. 5-7.5 minutes for one design on stairs on a 2-core laptop (docs/results.md), inside the 20 a user is
+# asked to wait.
 iterations: 4
 # The gaits steer by the heading, so the policy that imitates them observes it too: the shipped policy is widened
 # with zero weights on the heading inputs (ModularPolicy.observing_heading) and starts as the shipped function.
